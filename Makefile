@@ -17,7 +17,7 @@ $(STAMP): pyproject.toml | $(BIN)/python
 install: $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/skysim demo --out runs/demo
+	$(BIN)/skysim run configs/scenarios/demo.toml --compare --out runs/demo --record runs/demo/run.rrd
 
 test: $(STAMP)
 	$(BIN)/python -m pytest

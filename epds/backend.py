@@ -11,6 +11,13 @@ segment is one recorded flight of the same direction (or, where that direction w
 flown, of the most similar recorded one, scaled by the distance ratio; see
 :mod:`epds.network`), chosen deterministically from the seed, the drone and the leg number.
 A physics engine can implement the same protocol and fly the segments instead.
+
+A backend whose ``holds_over_destination`` is True (the physics one) does not land a drone
+by itself: it reports ``arrived`` when the drone holds just outside its destination's
+airspace, lands it on the pad the scheduler names with :meth:`land`, and reports
+``landed`` at touchdown, with the time and charge spent holding. The scheduler also tells
+every backend when a drone's stay on a pad ends (:meth:`leave_pad`) and when it gives a
+drone up (:meth:`abort`); the replay has nothing to do then.
 """
 
 from __future__ import annotations
@@ -28,12 +35,19 @@ from epds.telemetry import TELEMETRY_PERIOD_S, read_table
 
 LANDED = "landed"
 CRASHED = "crashed"
+ARRIVED = "arrived"
 IN_FLIGHT_PHASES = ("takeoff", "hover", "cruise", "descend")
 
 
 @dataclass(frozen=True)
 class FlightEvent:
-    """The end of a segment: the drone touched down on its destination, or crashed."""
+    """The end of a segment (touchdown or crash), or, from a holding backend, the arrival.
+
+    ``flight_s`` and ``energy_mah`` exclude the hold over the destination, which
+    ``hold_s`` and ``hold_energy_mah`` give; ``ground_delay_s`` is how long after the
+    requested departure the drone really took off (airspace not yet free); ``approach_s``,
+    on an arrival, how long the drone needs from its hold point to touchdown once cleared.
+    """
 
     kind: str
     drone_id: int
@@ -43,6 +57,10 @@ class FlightEvent:
     flight_s: float
     energy_mah: float
     detail: str = ""
+    hold_s: float = 0.0
+    hold_energy_mah: float = 0.0
+    ground_delay_s: float = 0.0
+    approach_s: float = 0.0
 
 
 @runtime_checkable
@@ -51,6 +69,7 @@ class FlightBackend(Protocol):
 
     name: str
     period_s: float
+    holds_over_destination: bool
 
     def start_segment(self, drone_id: int, src: str, dst: str, payload_g: float, depart_s: float) -> None:
         """Take off from ``src`` for ``dst`` at ``depart_s`` (not before the backend's clock)."""
@@ -66,6 +85,18 @@ class FlightBackend(Protocol):
 
     def hover_energy_mah(self, drone_id: int, seconds: float) -> float:
         """Charge the drone draws hovering for ``seconds`` with its current payload."""
+
+    def departure_s(self, drone_id: int) -> float | None:
+        """When the drone's current segment really took off; None while it has not yet."""
+
+    def land(self, drone_id: int, pad: int, now_s: float) -> None:
+        """Clear a drone that ``arrived`` to land on ``pad`` (holding backends only)."""
+
+    def leave_pad(self, drone_id: int, now_s: float, final: bool) -> None:
+        """The drone's stay on its pad is over; ``final``: it has delivered and leaves."""
+
+    def abort(self, drone_id: int, now_s: float) -> None:
+        """The scheduler gave the drone up (battery exhausted holding): take it away."""
 
 
 @dataclass
@@ -95,6 +126,7 @@ class ReplayBackend:
 
     name = "replay"
     period_s = TELEMETRY_PERIOD_S
+    holds_over_destination = False
 
     def __init__(self, network: SkywayNetwork, *, speed_mps: float, seed: int):
         self.network = network
@@ -148,6 +180,18 @@ class ReplayBackend:
 
     def in_flight(self) -> int:
         return len(self._flights)
+
+    def departure_s(self, drone_id: int) -> float | None:
+        return self._current(drone_id).depart_s
+
+    def land(self, drone_id: int, pad: int, now_s: float) -> None:
+        raise SkywayError("the replay lands drones itself; land() is for backends that hold over the destination")
+
+    def leave_pad(self, drone_id: int, now_s: float, final: bool) -> None:
+        """Nothing to do: a replayed drone occupies no pad."""
+
+    def abort(self, drone_id: int, now_s: float) -> None:
+        """Nothing to do: a replayed drone given up simply flies no more segments."""
 
     def segment_energy_mah(self, drone_id: int) -> float:
         """Energy the drone's current segment will have drawn at its landing (a recorded value)."""

@@ -183,6 +183,8 @@ class EcpSegmentPredictor:
             raise ConfigError("the energy predictor must have predict_energy(window, segment_len_samples)")
         self.predictor = predictor
         self.name = name or f"ecp:{getattr(predictor, 'name', type(predictor).__name__)}"
+        self.last_forecast: np.ndarray | None = None
+        """The vbat sequence of the latest prediction (None when it failed), for review."""
 
     def predict_arrival_energy(self, window: Mapping[str, np.ndarray], segment: SegmentInfo) -> float | None:
         observed_samples = len(next(iter(window.values()))) if window else 0
@@ -193,10 +195,12 @@ class EcpSegmentPredictor:
             observed = float(np.sum(np.asarray(current, dtype=float))) * segment.period_s / 3.6
         if remaining <= 0:
             return usable_energy(observed)
+        self.last_forecast = None
         try:
-            _, rest = self.predictor.predict_energy(dict(window), remaining)
+            vbat, rest = self.predictor.predict_energy(dict(window), remaining)
         except (SkywayError, ValueError, RuntimeError, FloatingPointError, KeyError, IndexError):
             return None
+        self.last_forecast = np.asarray(vbat, dtype=float)
         rest = usable_energy(rest)
         if rest is None:
             return None
@@ -398,12 +402,17 @@ class ControlCenter:
         booking = self.bookings.get(drone)
         return None if booking is None else booking.takeoff_s
 
-    def predicted(self, drone: int, recharge_s: float, now_s: float) -> Changes:
-        """The energy prediction of an airborne drone gives its stay: reserve it ahead of time."""
+    def predicted(self, drone: int, recharge_s: float, now_s: float, landing_s: float | None = None) -> Changes:
+        """The energy prediction of an airborne drone gives its stay: reserve it ahead of time.
+
+        ``landing_s``, when the drone took off later than granted, moves the stay's start to
+        the landing that take-off gives (never earlier than the granted one).
+        """
         started = time.perf_counter()
         node = self.bookings[drone].request.node
         interval = self.nodes[node].interval(drone)
-        self.nodes[node], _ = self.nodes[node].update(drone, end_s=interval.start_s + recharge_s,
+        start = interval.start_s if landing_s is None else max(interval.start_s, landing_s)
+        self.nodes[node], _ = self.nodes[node].update(drone, start_s=start, end_s=start + recharge_s,
                                                       status=PRED_RECHARGING)
         changes = self._settle(node, now_s)
         self.cpu_s += time.perf_counter() - started

@@ -39,6 +39,16 @@ def read_toml(path: str | Path) -> dict:
         raise ConfigError(f"{path} is not valid TOML: {exc}") from exc
 
 
+def check_sections(raw: dict, sections, where: str) -> None:
+    """The file has exactly the named top-level sections, each a table."""
+    unknown = sorted(set(raw) - set(sections))
+    if unknown:
+        raise ConfigError(f"{where}: unknown section(s) {unknown}; valid sections are {list(sections)}")
+    for name in sections:
+        if name not in raw:
+            raise ConfigError(f"{where}: missing section [{name}]")
+
+
 def check_section(data: dict, spec: dict[str, Field], where: str) -> dict:
     """Validate ``data`` against ``spec``; return a dict with defaults filled in."""
     if not isinstance(data, dict):

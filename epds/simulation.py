@@ -13,6 +13,12 @@ backend, and the ends of recharges. Every request ends ``delivered`` or ``failed
 reason (unreachable within battery range, payload too heavy, invalid request, crash); none is
 dropped. A delivery's time runs from its release to its landing at the destination and splits
 into ground waiting, hovering, flying and charging at intermediate stations.
+
+With a backend that holds over the destination (physics), an arriving drone waits outside
+the node's airspace until the scheduler clears it to land; hover time and charge are then
+measured, not estimated. Every decision is logged (:class:`ScheduleEvent`): reservations
+made, take-offs moved, predictions with the pad time they reserve, early arrivals that
+hover, landings, failures; so a run can be reviewed as it happened.
 """
 
 from __future__ import annotations
@@ -27,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from epds.backend import CRASHED, FlightBackend, FlightEvent, ReplayBackend
+from epds.backend import ARRIVED, CRASHED, FlightBackend, FlightEvent, ReplayBackend
 from epds.composition import (
     REASON_CRASH,
     REASON_UNREACHABLE,
@@ -44,7 +50,7 @@ from epds.composition import (
     load_ecp_predictor,
     usable_energy,
 )
-from epds.config import Field, check_section, check_value, read_json_object, read_toml
+from epds.config import Field, check_section, check_sections, check_value, read_json_object, read_toml
 from epds.errors import ConfigError
 from epds.model import ER, DroneSpec, Node
 from epds.network import (
@@ -122,13 +128,8 @@ def load_settings(path: str | Path | None = None) -> SimulationSettings:
     """Read and validate the simulation configuration (default ``configs/simulation.toml``)."""
     path = Path(path) if path is not None else default_config_path()
     raw = read_toml(path)
-    unknown = sorted(set(raw) - set(_SECTIONS))
-    if unknown:
-        raise ConfigError(f"{path}: unknown section(s) {unknown}; valid sections are {list(_SECTIONS)}")
-    for name in _SECTIONS:
-        if name not in raw:
-            raise ConfigError(f"{path}: missing section [{name}]")
     where = str(path)
+    check_sections(raw, _SECTIONS, where)
     simulation = check_section(raw["simulation"], _SIMULATION_SPEC, f"{where} [simulation]")
     drone_values = check_section(raw["drone"], _DRONE_SPEC, f"{where} [drone]")
     battery = read_json_object(resolve(drone_values.pop("battery_params")), "battery parameters")
@@ -216,6 +217,46 @@ class Outcome:
 
 
 @dataclass(frozen=True)
+class ScheduleEvent:
+    """One decision or happening of the schedule, for review (recordings, reports).
+
+    Kinds: ``reservation`` (a pad granted with a take-off time), ``takeoff_moved``,
+    ``takeoff``, ``prediction``, ``hover_early`` (arrived before the pad was free),
+    ``cleared`` (a holding drone may land), ``landing``, ``leave`` (a stay ended),
+    ``failed``.
+    """
+
+    time_s: float
+    drone: int
+    kind: str
+    text: str
+    node: str | None = None
+    pad: int | None = None
+
+
+@dataclass(frozen=True)
+class Reservation:
+    """A ``pred_recharging`` pad interval reserved from an in-flight energy prediction."""
+
+    node: str
+    pad: int
+    drone: int
+    start_s: float
+    end_s: float
+    made_s: float
+
+
+@dataclass(frozen=True)
+class Forecast:
+    """The predicted vbat for the rest of a segment, one value a ``period_s`` from ``made_s``."""
+
+    drone: int
+    made_s: float
+    period_s: float
+    vbat: np.ndarray
+
+
+@dataclass(frozen=True)
 class SimulationResult:
     approach: str
     network: str
@@ -226,6 +267,9 @@ class SimulationResult:
     nodes: dict[str, Node]
     initial: InitialComposition
     summary: dict
+    log: tuple[ScheduleEvent, ...] = ()
+    reservations: tuple[Reservation, ...] = ()
+    forecasts: tuple[Forecast, ...] = ()
 
 
 @dataclass
@@ -241,6 +285,8 @@ class _Drone:
     takeoff_battery_mah: float = math.nan
     arrival_s: float = math.nan
     flight_event: FlightEvent | None = None
+    cleared: bool = False
+    takeoff_planned: bool = False
     predicted_mah: float | None = None
     legs: list[LegRecord] = field(default_factory=list)
     done: bool = False
@@ -271,6 +317,17 @@ class _Run:
         self.failed_predictions = 0
         self.prediction_s = 0.0
         self.events = 0
+        self.log: list[ScheduleEvent] = []
+        self.reservations: list[Reservation] = []
+        self.forecasts: list[Forecast] = []
+
+    def note(self, time_s: float, drone: int, kind: str, text: str, node: str | None = None,
+             pad: int | None = None) -> None:
+        self.log.append(ScheduleEvent(time_s, drone, kind, text, node, pad))
+
+    def pad_of(self, drone: int, node: str) -> int | None:
+        found = self.center.nodes[node].find(drone)
+        return None if found is None else found[0]
 
     def push(self, time_s: float, kind: str, drone: int, token: int = 0) -> None:
         heapq.heappush(self.queue, (time_s, next(self.order), kind, drone, token))
@@ -278,8 +335,18 @@ class _Run:
     def apply(self, changes: Changes, now_s: float) -> None:
         for drone_id, takeoff in changes.takeoffs.items():
             drone = self.drones[drone_id]
+            node = drone.path[drone.leg + 1]
+            pad = self.pad_of(drone_id, node)
+            if drone.takeoff_planned and abs(takeoff - drone.takeoff_s) >= 0.05:
+                way = "earlier" if takeoff < drone.takeoff_s else "later"
+                self.note(now_s, drone_id, "takeoff_moved", f"take-off for {node} moved {way}: "
+                          f"{drone.takeoff_s:.1f} s -> {takeoff:.1f} s", node, pad)
+            elif not drone.takeoff_planned:
+                self.note(now_s, drone_id, "reservation", f"pad {node}/{pad} reserved, take-off at {takeoff:.1f} s",
+                          node, pad)
             drone.token += 1
             drone.takeoff_s = takeoff
+            drone.takeoff_planned = True
             self.push(takeoff, "takeoff", drone_id, drone.token)
         for node in sorted(changes.nodes):
             self.land_hovering(node, now_s)
@@ -309,6 +376,7 @@ class _Run:
     def request_next(self, drone: _Drone, now_s: float, ready_s: float) -> None:
         u, v = drone.path[drone.leg], drone.path[drone.leg + 1]
         drone.ready_s = ready_s
+        drone.takeoff_planned = False
         changes = self.center.request(drone.request.id, v, ready_s=ready_s, priority_s=now_s, rank=drone.rank,
                                       flight_s=self.network.flight_s(u, v, self.speed), now_s=now_s)
         self.apply(changes, now_s)
@@ -330,6 +398,8 @@ class _Run:
         drone.takeoff_s = now_s
         drone.takeoff_battery_mah = drone.battery_mah
         drone.predicted_mah = None
+        drone.cleared = False
+        self.note(now_s, drone.request.id, "takeoff", f"take-off {u} -> {v}", u)
         self.backend.start_segment(drone.request.id, u, v, drone.request.payload_g, now_s)
         if self.predictor is not None:
             flight = self.network.flight_s(u, v, self.speed)
@@ -339,7 +409,13 @@ class _Run:
         if token != drone.token or drone.done or drone.flight_event is not None:
             return
         u, v = drone.path[drone.leg], drone.path[drone.leg + 1]
-        info = SegmentInfo(drone.request.id, u, v, drone.request.payload_g, drone.takeoff_s,
+        flight = self.network.flight_s(u, v, self.speed)
+        departed = self.backend.departure_s(drone.request.id)
+        due = None if departed is None else departed + self.settings.prediction_share * flight
+        if due is None or due > now_s + 1e-6:
+            self.push(due if due is not None else now_s + self.backend.period_s, "predict", drone.request.id, token)
+            return
+        info = SegmentInfo(drone.request.id, u, v, drone.request.payload_g, departed,
                            self.network.flight_s(u, v, self.speed),
                            self.network.energy_mah(u, v, self.speed, drone.request.payload_g), self.backend.period_s)
         started = time.perf_counter()
@@ -351,7 +427,18 @@ class _Run:
             self.failed_predictions += 1
             return
         drone.predicted_mah = energy
-        self.apply(self.center.predicted(drone.request.id, self.stay_s(drone, energy), now_s), now_s)
+        stay = self.stay_s(drone, energy)
+        forecast = getattr(self.predictor, "last_forecast", None)
+        if forecast is not None and len(forecast):
+            self.forecasts.append(Forecast(drone.request.id, now_s, self.backend.period_s,
+                                           np.asarray(forecast, dtype=float)))
+        changes = self.center.predicted(drone.request.id, stay, now_s, landing_s=departed + flight)
+        pad = self.pad_of(drone.request.id, v)
+        interval = self.center.nodes[v].interval(drone.request.id)
+        self.reservations.append(Reservation(v, pad, drone.request.id, interval.start_s, interval.end_s, now_s))
+        self.note(now_s, drone.request.id, "prediction", f"predicted {energy:.2f} mAh on arrival at {v}: "
+                  f"pad {v}/{pad} pred_recharging {interval.start_s:.1f}-{interval.end_s:.1f} s", v, pad)
+        self.apply(changes, now_s)
 
     def stay_s(self, drone: _Drone, energy_mah: float) -> float:
         """How long the drone holds the pad it lands on: its recharge, or nothing at the end."""
@@ -362,13 +449,22 @@ class _Run:
 
     def flight_ended(self, event: FlightEvent) -> None:
         drone = self.drones[event.drone_id]
-        drone.battery_mah -= event.energy_mah
+        if event.kind == ARRIVED:
+            self.arrived(drone, event)
+            return
+        self.hovering.get(event.dst, set()).discard(drone.request.id)
+        drone.battery_mah -= event.energy_mah + event.hold_energy_mah
+        if event.ground_delay_s:
+            drone.takeoff_s += event.ground_delay_s
         if event.kind == CRASHED:
             drone.flight_event = event
             self.fail(drone, REASON_CRASH, f"crashed on {event.src}-{event.dst}: {event.detail}", event.time_s,
-                      flown=event)
+                      flown=event, hover_s=event.hold_s)
             return
         drone.flight_event = event
+        if self.backend.holds_over_destination:
+            self.land(drone, event.time_s)
+            return
         if drone.battery_mah < -1e-9:
             self.fail(drone, REASON_CRASH, f"battery ran out on {event.src}-{event.dst}: the flight drew "
                       f"{event.energy_mah:.2f} mAh, more than the {event.energy_mah + drone.battery_mah:.2f} mAh "
@@ -379,20 +475,53 @@ class _Run:
         if self.center.can_land(drone.request.id, node, event.time_s):
             self.land(drone, event.time_s)
             return
-        self.hovering.setdefault(node, set()).add(drone.request.id)
+        self.hover(drone, event, drone.battery_mah)
+
+    def hover(self, drone: _Drone, event: FlightEvent, battery_mah: float) -> None:
+        """The drone's pad is not free yet: it hovers, and gives up when its battery is spent."""
+        self.hovering.setdefault(event.dst, set()).add(drone.request.id)
+        self.note(event.time_s, drone.request.id, "hover_early", f"arrived at {event.dst} before its pad is free: "
+                  "hovering", event.dst, self.pad_of(drone.request.id, event.dst))
         current = self.drone_spec.current_a(drone.request.payload_g)
-        endurance = max(drone.battery_mah, 0.0) / (current * 1000.0 / 3600.0)
+        endurance = max(battery_mah, 0.0) / (current * 1000.0 / 3600.0)
         self.push(event.time_s + endurance, "empty", drone.request.id, drone.token)
+
+    def arrived(self, drone: _Drone, event: FlightEvent) -> None:
+        """A holding backend's drone waits outside its destination: clear it if its pad is free
+        by the time it would touch down, else let it hover."""
+        drone.flight_event = event
+        drone.arrival_s = event.time_s
+        if self.center.can_land(drone.request.id, event.dst, event.time_s + event.approach_s):
+            self.clear(drone, event.time_s)
+            return
+        self.hover(drone, event, drone.battery_mah - event.energy_mah)
+
+    def clear(self, drone: _Drone, now_s: float) -> None:
+        node = drone.flight_event.dst
+        self.hovering.get(node, set()).discard(drone.request.id)
+        pad = self.pad_of(drone.request.id, node)
+        drone.cleared = True
+        if now_s > drone.arrival_s + 1e-9:
+            self.note(now_s, drone.request.id, "cleared", f"cleared to land on {node}/{pad} after "
+                      f"{now_s - drone.arrival_s:.1f} s hovering", node, pad)
+        self.backend.land(drone.request.id, pad, now_s)
 
     def land_hovering(self, node: str, now_s: float) -> None:
         for drone_id in sorted(self.hovering.get(node, ())):
-            if drone_id in self.hovering[node] and self.center.can_land(drone_id, node, now_s):
-                self.land(self.drones[drone_id], now_s)
+            if drone_id not in self.hovering[node]:
+                continue
+            lead = self.drones[drone_id].flight_event.approach_s
+            if self.center.can_land(drone_id, node, now_s + lead):
+                if self.backend.holds_over_destination:
+                    self.clear(self.drones[drone_id], now_s)
+                else:
+                    self.land(self.drones[drone_id], now_s)
 
     def on_empty(self, drone: _Drone, now_s: float, token: int) -> None:
         if token != drone.token or drone.done or drone.request.id not in self.hovering.get(drone.flight_event.dst, ()):
             return
         self.hovering[drone.flight_event.dst].discard(drone.request.id)
+        self.backend.abort(drone.request.id, now_s)
         hover = now_s - drone.arrival_s
         drone.battery_mah -= self.backend.hover_energy_mah(drone.request.id, hover)
         self.fail(drone, REASON_CRASH, f"battery exhausted hovering {hover:.1f} s for a pad at {drone.flight_event.dst}",
@@ -401,9 +530,12 @@ class _Run:
     def land(self, drone: _Drone, now_s: float) -> None:
         event = drone.flight_event
         self.hovering.get(event.dst, set()).discard(drone.request.id)
-        hover = now_s - drone.arrival_s
-        hover_energy = self.backend.hover_energy_mah(drone.request.id, hover) if hover > 0 else 0.0
-        drone.battery_mah -= hover_energy
+        if self.backend.holds_over_destination:
+            hover, hover_energy = event.hold_s, event.hold_energy_mah
+        else:
+            hover = now_s - drone.arrival_s
+            hover_energy = self.backend.hover_energy_mah(drone.request.id, hover) if hover > 0 else 0.0
+            drone.battery_mah -= hover_energy
         used = event.energy_mah + hover_energy
         stay = self.stay_s(drone, used)
         drone.token += 1
@@ -415,6 +547,8 @@ class _Run:
                                     drone.takeoff_battery_mah, planned, drone.predicted_mah, pad))
         drone.flight_event = None
         drone.battery_mah = self.drone_spec.capacity_mah
+        self.note(now_s, drone.request.id, "landing", f"landed on {event.dst}/{pad}, {used:.2f} mAh used, "
+                  f"stays {stay:.1f} s", event.dst, pad)
         drone.leg += 1
         self.apply(changes, now_s)
         self.push(now_s + stay, "leave", drone.request.id, drone.token)
@@ -425,15 +559,28 @@ class _Run:
             self.request_next(drone, now_s, now_s + stay)
 
     def on_leave(self, drone: _Drone, now_s: float, token: int) -> None:
-        """A recharge ended: the drone steps off its pad (the pad's stay ends now)."""
+        """A recharge ended: the drone steps off its pad (the pad's stay ends now).
+
+        A drone that takes off at this very instant leaves from the pad; the backend is told
+        of the stay's end only when it does not.
+        """
+        final = drone.leg == len(drone.path) - 1
+        departing = not final and not drone.done and drone.takeoff_planned and drone.takeoff_s <= now_s + 1e-9
+        if not departing and drone.status != FAILED:
+            self.backend.leave_pad(drone.request.id, now_s, final)
+        self.note(now_s, drone.request.id, "leave", f"stay on {drone.legs[-1].dst}/{drone.legs[-1].pad} ended",
+                  drone.legs[-1].dst, drone.legs[-1].pad)
         self.land_hovering(drone.legs[-1].dst, now_s)
 
     def fail(self, drone: _Drone, reason: str, message: str, now_s: float, flown: FlightEvent | None = None,
              hover_s: float = 0.0) -> None:
         if flown is not None:
+            if self.backend.holds_over_destination:
+                hover_energy = flown.hold_energy_mah
+            else:
+                hover_energy = self.backend.hover_energy_mah(drone.request.id, hover_s) if hover_s else 0.0
             drone.legs.append(LegRecord(flown.src, flown.dst, drone.ready_s, drone.takeoff_s, flown.time_s, math.nan,
-                                        math.nan, flown.flight_s, hover_s, flown.energy_mah,
-                                        self.backend.hover_energy_mah(drone.request.id, hover_s) if hover_s else 0.0,
+                                        math.nan, flown.flight_s, hover_s, flown.energy_mah, hover_energy,
                                         0.0, drone.takeoff_battery_mah,
                                         self.network.energy_mah(flown.src, flown.dst, self.speed,
                                                                 drone.request.payload_g),
@@ -443,6 +590,9 @@ class _Run:
         drone.reason = reason
         drone.message = message
         drone.token += 1
+        self.note(now_s, drone.request.id, "failed", f"{reason}: {message}")
+        if flown is None and math.isfinite(now_s):
+            self.backend.leave_pad(drone.request.id, now_s, True)
         if math.isfinite(now_s):
             self.apply(self.center.cancel(drone.request.id, now_s), now_s)
 
@@ -538,7 +688,8 @@ def simulate(network: SkywayNetwork, requests: Sequence[ER], *, approach_name: s
                         failed_predictions=run.failed_predictions, wall_s=time.perf_counter() - started,
                         events=run.events)
     return SimulationResult(approach_name, network.name, getattr(run.predictor, "name", None), backend.name, outcomes,
-                            tuple(run.center.grants), dict(run.center.nodes), initial, summary)
+                            tuple(run.center.grants), dict(run.center.nodes), initial, summary, tuple(run.log),
+                            tuple(run.reservations), tuple(run.forecasts))
 
 
 def run_simulation(*, network: str = "cbd7", drones: int | None = None, approach_name: str = "epds",

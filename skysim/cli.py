@@ -47,6 +47,16 @@ def _parser() -> argparse.ArgumentParser:
     demo.add_argument("--out", type=Path, default=Path("runs/demo"))
     demo.add_argument("--seed", type=int, default=0)
 
+    run = sub.add_parser("run", help="fly a delivery scenario in physics with the scheduler and prediction")
+    run.add_argument("scenario", type=Path, help="scenario TOML, e.g. configs/scenarios/demo.toml")
+    run.add_argument("--approach", default=None,
+                     help="approach to fly (default: the scenario's first); see epds.composition.APPROACHES")
+    run.add_argument("--compare", action="store_true", help="fly every approach the scenario lists")
+    run.add_argument("--record", type=Path, default=None,
+                     help="write a Rerun .rrd (with --compare: one per approach, NAME_<approach>.rrd)")
+    run.add_argument("--out", type=Path, default=None, help="output folder (default runs/<scenario name>)")
+    run.add_argument("--json", action="store_true", help="print the summary JSON instead of the table")
+
     fit = sub.add_parser("fit-battery", help="fit the battery model to real Crazyflie logs")
     fit.add_argument("--data", type=Path, required=True,
                      help="folder with cf21-hover-steps/ (and optionally cf20-battery-flights/)")
@@ -96,7 +106,8 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
-        handlers = {"dataset": _dataset, "fly": _fly, "demo": _demo, "bench": _bench, "fit-battery": _fit_battery,
+        handlers = {"dataset": _dataset, "fly": _fly, "demo": _demo, "run": _run, "bench": _bench,
+                    "fit-battery": _fit_battery,
                     "replay-log": _replay_log, "plot-current": _plot_current,
                     "segment-energy": _segment_energy, "endurance": _endurance}
         return handlers[args.command](args)
@@ -235,6 +246,47 @@ def _demo(args) -> int:
     result = run_demo(args.out, seed=args.seed)
     for line in result["lines"]:
         print(line)
+    print(f"wall time {time.perf_counter() - start:.1f} s")
+    return 0
+
+
+def _run(args) -> int:
+    from epds.composition import approach
+    from skysim.operation import run_scenario
+    from skysim.operation_report import comparison_rows, format_table
+    from skysim.scenario_config import load_scenario
+
+    start = time.perf_counter()
+    scenario = load_scenario(args.scenario)
+    if args.compare and args.approach:
+        raise SkywayError("give --compare (every approach of the scenario) or --approach NAME, not both")
+    if args.approach:
+        approach(args.approach)
+    approaches = list(scenario.approaches) if args.compare else [args.approach or scenario.approaches[0]]
+    out = args.out or Path("runs") / scenario.name
+    if args.record is not None and args.record.suffix.lower() != ".rrd":
+        raise SkywayError(f"--record {args.record}: a recording file must end in .rrd")
+
+    def announce(name: str) -> None:
+        if not args.json:
+            print(f"flying {scenario.name} with {name} ...", flush=True)
+
+    run = run_scenario(scenario, approaches, out_dir=out, record=args.record, on_approach=announce)
+    if args.json:
+        print(json.dumps({"scenario": run["scenario"], "outputs": run["outputs"],
+                          "summaries": {k: v["summary"] for k, v in run["approaches"].items()}}, indent=1))
+        return 0
+    for line in format_table(comparison_rows(run)):
+        print(line)
+    for name, entry in run["approaches"].items():
+        for delivery in entry["deliveries"]:
+            if delivery["status"] != "delivered":
+                print(f"{name}: request {delivery['request']} failed ({delivery['reason']}): {delivery['message']}")
+    print(f"outputs in {out}: report.md, summary.json, plots, telemetry"
+          + (", recordings" if args.record else ""))
+    for key, path in run["outputs"].items():
+        if key.startswith("recording"):
+            print(f"  {path}")
     print(f"wall time {time.perf_counter() - start:.1f} s")
     return 0
 

@@ -47,6 +47,7 @@ class _Departure:
     plan: SegmentPlan
     flight_id: int
     segment: int
+    hold_leg: int = -1
 
 
 class Fleet:
@@ -144,10 +145,23 @@ class Fleet:
             raise ConfigError(f"node {node} has {len(pads)} pad(s); pad {pad} does not exist")
         x, y, z = pads[pad].position
         position = (x, y, z + self.airframe.rest_height_m)
+        if drone in self.world.out_of_play:
+            self.world.return_to_play(drone, float(self.mass[drone]))
         self.world.place(drone, position)
         self.pos[drone] = position
         self.vel[drone] = 0.0
         self.node[drone], self.pad[drone] = node, pad
+        self.mode[drone] = LANDED
+
+    def place_in_bay(self, drone: int, node: str, position) -> None:
+        """Bring a drone out of the station's rack to the launch bay beside ``node``'s roof;
+        it must take off at once (nothing holds it up there)."""
+        if drone in self.world.out_of_play:
+            self.world.return_to_play(drone, float(self.mass[drone]))
+        self.world.place(drone, position)
+        self.pos[drone] = position
+        self.vel[drone] = 0.0
+        self.node[drone], self.pad[drone] = node, -1
         self.mode[drone] = LANDED
 
     def set_payload(self, drone: int, payload_g: float) -> None:
@@ -176,8 +190,12 @@ class Fleet:
                             self.airframe.rest_height_m, self.plan_settings, cruise_altitude)
 
     def schedule_plan(self, drone: int, plan: SegmentPlan, depart_s: float, *,
-                      flight_id: int = 0, segment: int = 0) -> SegmentPlan:
-        """Fly a prepared plan (which must start from the drone's pad) from ``depart_s``."""
+                      flight_id: int = 0, segment: int = 0, hold_leg: int = -1) -> SegmentPlan:
+        """Fly a prepared plan (which must start from the drone's pad) from ``depart_s``.
+
+        With ``hold_leg``, the drone stops on that leg (an ``arrived`` event) until
+        :meth:`release_hold` gives it the rest of its plan.
+        """
         if self.mode[drone] not in (LANDED, CHARGING):
             raise ConfigError(f"drone {drone} is not on a pad; it cannot take off")
         if self.pending[drone] is not None:
@@ -185,7 +203,7 @@ class Fleet:
         if plan.src != self.node[drone] or plan.src_pad != self.pad[drone]:
             raise ConfigError(f"plan starts at {plan.src} pad {plan.src_pad}, but drone {drone}"
                               f" is at {self.node[drone]} pad {self.pad[drone]}")
-        self.pending[drone] = _Departure(max(depart_s, self.now), plan, flight_id, segment)
+        self.pending[drone] = _Departure(max(depart_s, self.now), plan, flight_id, segment, hold_leg)
         self._due_step = None
         self.flight_id[drone] = flight_id
         self.segment[drone] = segment
@@ -196,6 +214,27 @@ class Fleet:
         if self.mode[drone] != LANDED:
             raise ConfigError(f"drone {drone} must be landed on a pad to charge")
         self.mode[drone] = CHARGING
+
+    def stop_charging(self, drone: int) -> None:
+        """Unplug a charging drone (it stays on its pad); nothing happens to one not charging."""
+        if self.mode[drone] == CHARGING:
+            self.mode[drone] = LANDED
+
+    def release_hold(self, drone: int, plan: SegmentPlan, next_hold_leg: int = -1) -> None:
+        """Let a holding drone fly on along ``plan`` (its held plan with the legs after the
+        hold, see :func:`skysim.plan.approach_legs`), holding again on ``next_hold_leg``."""
+        if self.mode[drone] != FLYING or self.tracker.gate[drone] < 0:
+            raise ConfigError(f"drone {drone} is not flying a held plan; nothing to release")
+        self.tracker.release(drone, plan, self.now, next_hold_leg)
+
+    def open_hold(self, drone: int) -> None:
+        """Let a drone holding (or about to hold) on a leg go on at once."""
+        self.tracker.open_gate(drone, self.now)
+
+    def take_down(self, drone: int, reason: str) -> None:
+        """End a flying drone's flight where it is (given up by its operator): a crash."""
+        if self.mode[drone] == FLYING:
+            self._crash(drone, self.now, reason)
 
     def retire(self, drone: int) -> None:
         """Take a drone that has finished off its pad and out of the world (it leaves)."""
@@ -300,7 +339,10 @@ class Fleet:
             self._window_steps += s.control_decimation
             self.step_count += s.control_decimation
             return
-        self.tracker.advance(flying, t)
+        for d in self.tracker.advance(flying, t):
+            if self.tracker.holding(d):
+                plan = self.tracker.plans[d]
+                self.events.append(FlightEvent(t, d, "arrived", plan.dst, f"holding on {plan.src}-{plan.dst}"))
         p_ref, v_ref = self.tracker.reference(flying, t)
         airspeed = vel - self.wind.velocity(t, pos)
         drag_body = self.drag.force_body(airspeed, rot, self.motors.rpm[flying])
@@ -335,7 +377,7 @@ class Fleet:
             self._due_step = None
             self._flying_cache = None
             self.mode[drone] = FLYING
-            self.tracker.start(drone, dep.plan, t)
+            self.tracker.start(drone, dep.plan, t, dep.hold_leg)
             self.controller.reset(drone)
             self.distance[drone] = 0.0
             self.takeoff_mah[drone] = self.drawn_mah[drone]
@@ -507,3 +549,13 @@ class Fleet:
     def telemetry(self) -> dict[str, np.ndarray]:
         """All telemetry logged so far, one row per logging drone per 100 ms."""
         return concat_tables(self._tables)
+
+    @property
+    def telemetry_chunk_count(self) -> int:
+        """How many 100 ms telemetry chunks have been logged (for reading only new ones)."""
+        return len(self._tables)
+
+    def telemetry_since(self, chunk: int, drone: int) -> dict[str, np.ndarray]:
+        """The drone's telemetry rows logged from chunk number ``chunk`` on."""
+        rows = [{k: v[t["drone_id"] == drone] for k, v in t.items()} for t in self._tables[chunk:]]
+        return concat_tables([r for r in rows if len(r["time_ms"])])

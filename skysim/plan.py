@@ -30,6 +30,8 @@ _PLAN_SPEC = {
     "landing_timeout_s": Field(float, minimum=0.0, exclusive_minimum=True),
     "node_zone_radius_m": Field(float, minimum=0.0),
     "node_zone_margin_s": Field(float, minimum=0.0),
+    "hold_spacing_m": Field(float, minimum=0.0, exclusive_minimum=True),
+    "launch_bay_offset_m": Field(float, minimum=0.0, exclusive_minimum=True),
 }
 
 
@@ -47,6 +49,8 @@ class PlanSettings:
     landing_timeout_s: float
     node_zone_radius_m: float
     node_zone_margin_s: float
+    hold_spacing_m: float
+    launch_bay_offset_m: float
 
 
 def load_plan_settings(path: str | Path | None = None) -> PlanSettings:
@@ -128,6 +132,85 @@ def plan_segment(layout: CityLayout, src: str, dst: str, src_pad: int, dst_pad: 
     return SegmentPlan(src, dst, src_pad, dst_pad, altitude, speed, legs)
 
 
+HOLD_LEG = 3
+"""Index of the hold leg of a :func:`plan_held_segment` plan (after climb, hover, cruise)."""
+OVER_PAD_LEG = HOLD_LEG + 2
+"""Index of the hover over the pad in an :func:`approach_legs` plan (before the descent)."""
+
+
+def launch_bay(layout: CityLayout, node: str, rest_height: float,
+               settings: PlanSettings) -> tuple[float, float, float]:
+    """Where a drone from the station's rack takes off: beside the roof, at roof height,
+    ``launch_bay_offset_m`` beyond the roof's edge, in the middle of the widest angle
+    between the node's segments (so its climb crosses no lane)."""
+    x, y, z = layout.node(node).position
+    building = layout.building_of(node)
+    angles = sorted(math.atan2(layout.node(o).position[1] - y, layout.node(o).position[0] - x)
+                    for o in layout.neighbours(node))
+    if angles:
+        gaps = [(b - a) for a, b in zip(angles, angles[1:] + [angles[0] + 2 * math.pi])]
+        widest = max(range(len(gaps)), key=gaps.__getitem__)
+        heading = angles[widest] + gaps[widest] / 2
+    else:
+        heading = 0.0
+    cos, sin = math.cos(heading), math.sin(heading)
+    half_x, half_y = building.size[0] / 2, building.size[1] / 2
+    to_edge = min(half_x / abs(cos) if abs(cos) > 1e-9 else math.inf,
+                  half_y / abs(sin) if abs(sin) > 1e-9 else math.inf)
+    reach = to_edge + settings.launch_bay_offset_m
+    return (x + reach * cos, y + reach * sin, z + rest_height)
+
+
+def plan_held_segment(layout: CityLayout, src: str, dst: str, src_pad: int | None, speed: float,
+                      rest_height: float, settings: PlanSettings, queue_position: int = 0) -> SegmentPlan:
+    """Take off from ``src`` (a pad, or with ``src_pad`` None its launch bay) and cruise to a
+    hold point outside ``dst``'s airspace.
+
+    The hold point is on the segment's lane, ``node_zone_radius_m`` (plus
+    ``queue_position`` times ``hold_spacing_m`` for drones already queued on the lane)
+    before the destination, but never inside the source's airspace. The plan ends with a
+    zero-length hold that the tracker does not leave until :func:`approach_legs` replace
+    what follows (the drone is cleared to land on a known pad).
+    """
+    full = plan_segment(layout, src, dst, src_pad or 0, 0, speed, rest_height, settings)
+    climb, settle, cruise = full.legs[0], full.legs[1], full.legs[2]
+    if src_pad is None:
+        bay = launch_bay(layout, src, rest_height, settings)
+        top = (bay[0], bay[1], full.cruise_altitude)
+        climb = Leg("takeoff", bay, top, (top[2] - bay[2]) / settings.climb_speed_mps, "start", src)
+        settle = Leg("hover", top, top, settings.hover_s, "start", src)
+    length = math.dist(cruise.start, cruise.end)
+    back = settings.node_zone_radius_m + queue_position * settings.hold_spacing_m
+    back = min(back, max(length - settings.node_zone_radius_m, 0.0))
+    share = 1.0 - back / length if length > 0 else 1.0
+    hold = tuple(float(a + (b - a) * share) for a, b in zip(cruise.start, cruise.end))
+    segment = f"{src}-{dst}"
+    legs = (
+        climb,
+        settle,
+        Leg("cruise", settle.end, hold, math.dist(settle.end, hold) / speed, "fly", segment),
+        Leg("hover", hold, hold, 0.0, "fly", segment),
+    )
+    return SegmentPlan(src, dst, -1 if src_pad is None else src_pad, -1, full.cruise_altitude, speed, legs)
+
+
+def approach_legs(layout: CityLayout, plan: SegmentPlan, dst_pad: int, rest_height: float,
+                  settings: PlanSettings) -> SegmentPlan:
+    """The held plan completed: from its hold point over ``dst_pad``, settle, descend, land."""
+    hold = plan.legs[HOLD_LEG].end
+    end = _pad_position(layout, plan.dst, dst_pad, rest_height)
+    top = (end[0], end[1], plan.cruise_altitude)
+    dst = plan.dst
+    legs = plan.legs[:HOLD_LEG + 1] + (
+        Leg("cruise", hold, top, math.dist(hold, top) / plan.speed, "fly", f"{plan.src}-{dst}"),
+        Leg("hover", top, top, settings.hover_s, "destination", dst),
+        Leg("descend", top, end, (plan.cruise_altitude - end[2]) / settings.descend_speed_mps,
+            "destination", dst),
+        Leg("landing", end, end, settings.landing_timeout_s, "destination", dst),
+    )
+    return SegmentPlan(plan.src, dst, plan.src_pad, dst_pad, plan.cruise_altitude, plan.speed, legs)
+
+
 def _pad_position(layout: CityLayout, node: str, pad: int, rest_height: float):
     pads = layout.node(node).pads
     if not 0 <= pad < len(pads):
@@ -169,15 +252,40 @@ class ReferenceTracker:
         self.plans: list[SegmentPlan | None] = [None] * n_drones
         self.leg_index = np.zeros(n_drones, dtype=int)
         self.on_final_leg = np.zeros(n_drones, dtype=bool)
+        self.gate = np.full(n_drones, -1)
+        """Per drone, a leg it does not leave until :meth:`release` (-1: none)."""
 
-    def start(self, drone: int, plan: SegmentPlan, t: float) -> None:
+    def start(self, drone: int, plan: SegmentPlan, t: float, gate: int = -1) -> None:
         self.plans[drone] = plan
+        self.gate[drone] = gate
         self._enter(drone, 0, t)
 
     def clear(self, drone: int) -> None:
         self.plans[drone] = None
         self.t1[drone] = np.inf
         self.on_final_leg[drone] = False
+        self.gate[drone] = -1
+
+    def holding(self, drone: int) -> bool:
+        """The drone is on its gate leg (it has reached its hold point)."""
+        return self.plans[drone] is not None and self.leg_index[drone] == self.gate[drone]
+
+    def release(self, drone: int, plan: SegmentPlan, t: float, gate: int = -1) -> None:
+        """Open the drone's gate: it flies on along ``plan`` (same legs up to the gate), up
+        to the next ``gate`` if one is given."""
+        self.plans[drone] = plan
+        self.gate[drone] = gate
+        self.on_final_leg[drone] = self.leg_index[drone] == len(plan.legs) - 1
+        if self.t1[drone] < t:
+            self.t1[drone] = t
+
+    def open_gate(self, drone: int, t: float) -> None:
+        """Remove the drone's gate; on its gate leg already, it leaves once the leg's time is up."""
+        if self.leg_index[drone] == self.gate[drone] and self.t1[drone] < t:
+            self.t1[drone] = t
+        self.gate[drone] = -1
+        if self.plans[drone] is not None:
+            self.on_final_leg[drone] = self.leg_index[drone] == len(self.plans[drone].legs) - 1
 
     def _enter(self, drone: int, index: int, t: float) -> None:
         leg = self.plans[drone].legs[index]
@@ -188,7 +296,7 @@ class ReferenceTracker:
         self.duration[drone] = leg.duration
         self.t0[drone] = t
         self.t1[drone] = t + leg.duration
-        self.on_final_leg[drone] = index == len(self.plans[drone].legs) - 1
+        self.on_final_leg[drone] = index == len(self.plans[drone].legs) - 1 and index != self.gate[drone]
 
     def leg(self, drone: int) -> Leg:
         return self.plans[drone].legs[self.leg_index[drone]]
@@ -202,7 +310,7 @@ class ReferenceTracker:
         for d in drones[self.t1[drones] <= t]:
             plan = self.plans[d]
             nxt = self.leg_index[d] + 1
-            if plan is None or nxt >= len(plan.legs):
+            if plan is None or nxt >= len(plan.legs) or self.leg_index[d] == self.gate[d]:
                 continue
             self._enter(d, nxt, self.t1[d])
             entered.append(int(d))

@@ -57,6 +57,7 @@ class World:
                              physicsClientId=cid)
             self.bodies.append(body)
         self.drone_of_body = {b: i for i, b in enumerate(self.bodies)}
+        self.out_of_play: set[int] = set()
 
     def close(self) -> None:
         if self.client is not None and p.isConnected(self.client):
@@ -74,11 +75,21 @@ class World:
         p.resetBaseVelocity(body, _ORIGIN, _ORIGIN, physicsClientId=self.client)
 
     def remove_from_play(self, drone: int) -> None:
-        """Take a crashed drone out of the world: parked far below, colliding with nothing."""
+        """Take a drone out of the world (crashed, stowed or gone): parked far below,
+        colliding with nothing, static."""
         body = self.bodies[drone]
         p.setCollisionFilterGroupMask(body, -1, 0, 0, physicsClientId=self.client)
         self.place(drone, (0.0, 0.0, -100.0 - drone))
         p.changeDynamics(body, -1, mass=0.0, physicsClientId=self.client)
+        self.out_of_play.add(drone)
+
+    def return_to_play(self, drone: int, mass_kg: float) -> None:
+        """Undo :meth:`remove_from_play`: Bullet's default filter for a dynamic body (group
+        1, colliding with everything) and its mass back."""
+        body = self.bodies[drone]
+        p.setCollisionFilterGroupMask(body, -1, 1, -1, physicsClientId=self.client)
+        p.changeDynamics(body, -1, mass=mass_kg, physicsClientId=self.client)
+        self.out_of_play.discard(drone)
 
     def read(self, drones) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Positions (k,3), attitude matrices (k,3,3), linear and angular velocities (k,3),

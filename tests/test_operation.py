@@ -1,0 +1,201 @@
+"""Delivery scenarios flown in physics: the scheduler, the prediction and PyBullet together."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from epds.errors import ConfigError
+from epds.simulation import load_network, simulate
+from epds.telemetry import read_table
+from skysim.cli import main
+from skysim.operation import fly_approach, scenario_requests, scenario_settings
+from skysim.recording import read_recording_summary
+from skysim.scenario_config import load_scenario
+
+DEMO = Path(__file__).resolve().parents[1] / "configs" / "scenarios" / "demo.toml"
+PNG = b"\x89PNG\r\n\x1a\n"
+BODY_SPAN_M = 0.092
+
+
+def scenario_file(tmp_path: Path, *, requests=(), count=4, wind="N6.1", model="data/models/default",
+                  approaches=("epds", "astar"), extra="") -> Path:
+    listed = "".join(
+        f'\n[[requests.list]]\nsource = "{s}"\ndestination = "{d}"\n' for s, d in requests)
+    text = f"""
+[scenario]
+name = "small"
+city = "cbd7"
+wind = "{wind}"
+seed = 3
+approaches = {json.dumps(list(approaches))}
+full_recharge_s = 150.0
+prediction_share = 0.2
+recharge_at_destination = true
+dataset = "data/sample_dataset"
+model = "{model}"
+{extra}
+[drones]
+count = {count}
+speed_mps = 0.06
+cell_seed = 7
+
+[requests]
+payload_min_g = 0.0
+payload_max_g = 0.0
+release_interval_s = 0.0
+{listed}"""
+    path = tmp_path / "scenario.toml"
+    path.write_text(text)
+    return path
+
+
+@pytest.fixture(scope="module")
+def busy_run():
+    """The shipped demo scenario with EPDS on dataset means: ten drones, much contention."""
+    scenario = dataclasses.replace(load_scenario(DEMO), model="")
+    return scenario, fly_approach(scenario, "epds")
+
+
+def test_a_small_scenario_runs_end_to_end_with_every_output(tmp_path, capsys):
+    path = scenario_file(tmp_path, requests=[("N1", "N5"), ("N5", "N1"), ("N2", "N5"), ("N6", "N3")])
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--compare", "--out", str(out), "--record", str(out / "run.rrd")]) == 0
+    printed = capsys.readouterr().out
+    assert "epds" in printed and "astar" in printed and "report.md" in printed
+
+    run = json.loads((out / "summary.json").read_text())
+    assert run["scenario"]["approaches"] == ["epds", "astar"] and set(run["approaches"]) == {"epds", "astar"}
+    for name, entry in run["approaches"].items():
+        summary = entry["summary"]
+        assert summary["requests"] == 4 and summary["delivered"] + summary["failed"] == 4
+        assert summary["backend"] == "physics" and summary["real_time_factor"] > 1
+        for delivery in entry["deliveries"]:
+            if delivery["status"] == "delivered":
+                parts = sum(delivery[k] for k in ("ground_wait_s", "hover_s", "flight_s", "charging_s"))
+                assert math.isclose(parts, delivery["delivery_s"], abs_tol=1e-6)
+        telemetry = read_table(out / f"telemetry_{name}.parquet")
+        assert set(np.unique(telemetry["drone_id"])) == {0, 1, 2, 3}
+    epds = run["approaches"]["epds"]
+    assert epds["summary"]["predictor"].startswith("ecp:")
+    assert epds["summary"]["prediction_error"]["segments"] >= 4
+    assert any(i["status"] == "pred_recharging" for i in epds["pad_intervals"])
+    assert not any(i["status"] == "pred_recharging" for i in run["approaches"]["astar"]["pad_intervals"])
+
+    report = (out / "report.md").read_text()
+    assert "| approach |" in report and "delivery_times.png" in report
+    for png in ("delivery_times.png", "pads_epds.png", "pads_astar.png"):
+        assert (out / png).read_bytes()[:8] == PNG
+
+    recording = read_recording_summary(out / "run_epds.rrd")
+    entities = set(recording["entities"])
+    for drone in range(4):
+        assert f"world/drones/drone_{drone}" in entities and f"plots/vbat/drone_{drone}" in entities
+        assert f"plots/vbat/drone_{drone}_predicted" in entities
+        assert f"events/drone_{drone}" in entities
+    assert recording["rows"]["world/pads"] > 1
+    kinds = {e["kind"] for e in epds["events"]}
+    assert {"reservation", "takeoff", "prediction", "landing"} <= kinds
+    astar = read_recording_summary(out / "run_astar.rrd")
+    assert not any(e.endswith("_predicted") for e in astar["entities"])
+
+
+def test_pads_never_hold_two_drones_and_flying_drones_keep_apart(busy_run):
+    scenario, flown = busy_run
+    result = flown.result
+    assert result.summary["delivered"] == scenario.drones
+    stays: dict[tuple[str, int], list[tuple[float, float]]] = {}
+    for outcome in result.outcomes:
+        for leg in outcome.legs:
+            stays.setdefault((leg.dst, leg.pad), []).append((leg.landing_s, leg.leave_s))
+    for pad, intervals in stays.items():
+        intervals.sort()
+        for (_, end), (start, _) in zip(intervals, intervals[1:]):
+            assert start >= end - 1e-9, f"pad {pad} held by two drones at {start:.1f} s"
+
+    table = flown.telemetry
+    times = table["time_ms"]
+    positions = np.column_stack([table["x"], table["y"], table["z"]])
+    on_pad = np.isin(table["phase"].astype(str), ("landed", "charging"))
+    airborne = ~on_pad
+    closest = math.inf
+    for t in np.unique(times):
+        here = times == t
+        parked = positions[here & on_pad]
+        if len(parked) > 1:
+            gaps = np.linalg.norm(parked[:, None, :2] - parked[None, :, :2], axis=2)
+            assert gaps[np.triu_indices(len(parked), 1)].min() > BODY_SPAN_M, f"two drones on one pad at {t} ms"
+        flying = positions[here & airborne]
+        if len(flying) > 1:
+            gaps = np.linalg.norm(flying[:, None, :] - flying[None, :, :], axis=2)
+            closest = min(closest, gaps[np.triu_indices(len(flying), 1)].min())
+    assert closest > BODY_SPAN_M
+
+
+def test_holding_drones_wait_outside_the_airspace_and_pay_for_it(busy_run):
+    _, flown = busy_run
+    legs = [leg for o in flown.result.outcomes for leg in o.legs if leg.hover_s > 1.0]
+    assert legs, "the busy scenario should make some drone hold"
+    for leg in legs:
+        mean_current_a = leg.hover_energy_mah * 3.6 / leg.hover_s
+        assert 1.5 < mean_current_a < 3.0, "holding draws the hover current (about 2 A)"
+    kinds = [e.kind for e in flown.result.log]
+    assert "hover_early" in kinds and "cleared" in kinds
+
+
+def test_replay_and_physics_agree_on_an_uncongested_scenario(tmp_path):
+    path = scenario_file(tmp_path, requests=[("N1", "N3"), ("N4", "N6"), ("N7", "N5"), ("N2", "N4")], model="")
+    scenario = load_scenario(path)
+    settings = scenario_settings(scenario)
+    network = load_network(scenario.city, settings, scenario.dataset)
+    requests = scenario_requests(scenario, network)
+    for approach in ("epds", "astar"):
+        physics = fly_approach(scenario, approach, network=network).result.summary
+        replay = simulate(network, requests, approach_name=approach, settings=settings).summary
+        assert physics["delivered"] == replay["delivered"] == 4
+        ratio = physics["average_delivery_s"] / replay["average_delivery_s"]
+        assert abs(ratio - 1) < 0.10, f"{approach}: physics {physics['average_delivery_s']:.1f} s, " \
+                                      f"replay {replay['average_delivery_s']:.1f} s"
+        assert abs(physics["energy_mah"] / replay["energy_mah"] - 1) < 0.10
+
+
+def test_a_crash_fails_that_delivery_and_the_rest_goes_on(tmp_path):
+    path = scenario_file(tmp_path, count=4, wind="const:0,-4,0", model="", approaches=("astar",))
+    flown = fly_approach(load_scenario(path), "astar")
+    summary = flown.result.summary
+    assert summary["failures"].get("crash", 0) >= 1
+    assert summary["delivered"] >= 1 and summary["delivered"] + summary["failed"] == 4
+    crashed = {o.request.id: o for o in flown.result.outcomes if o.reason == "crash"}
+    assert all("hit" in o.message for o in crashed.values())
+    held = [(node.id, i.drone) for node in flown.result.nodes.values() for pad in node.status for i in pad
+            if i.drone in crashed and i.status != "recharging"]
+    assert held == [], "a crashed drone's reservations must be released"
+    assert any(e.kind == "failed" and e.drone in crashed for e in flown.result.log)
+
+
+def test_scenario_files_are_validated_with_clear_messages(tmp_path):
+    with pytest.raises(ConfigError, match="approaches"):
+        load_scenario(scenario_file(tmp_path, approaches=("epds", "teleport")))
+    with pytest.raises(ConfigError, match="count"):
+        load_scenario(scenario_file(tmp_path, count=0))
+    with pytest.raises(ConfigError, match="listed requests"):
+        load_scenario(scenario_file(tmp_path, count=3, requests=[("N1", "N2")]))
+    with pytest.raises(ConfigError, match="unknown field"):
+        load_scenario(scenario_file(tmp_path, extra="speed = 3"))
+    with pytest.raises(ConfigError, match="does not exist"):
+        load_scenario(scenario_file(tmp_path, model="data/models/missing"))
+
+
+def test_the_cli_reports_bad_input_in_one_line(tmp_path, capsys):
+    bad = scenario_file(tmp_path, approaches=("warp",))
+    assert main(["run", str(bad)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "approaches" in err[0]
+    good = scenario_file(tmp_path)
+    assert main(["run", str(good), "--compare", "--approach", "astar"]) == 2
+    assert main(["run", str(good), "--record", str(tmp_path / "x.txt")]) == 2
