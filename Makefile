@@ -25,6 +25,7 @@ test: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/skysim bench --drones 1,10,50 --seconds 20
 	$(BIN)/python -m epds.bench --seeds 10
+	$(BIN)/python -m skysim.operation_bench --seeds 8
 
 train: $(STAMP)
 	$(BIN)/skysim dataset --config configs/campaign.toml --out runs/campaign --quiet

@@ -10,10 +10,15 @@ It is a holding backend: the scheduler decides when a drone may land, the physic
 how. The station rules it applies are what keeps drones apart:
 
 - A drone starts in its source station's rack: off the pads, out of the world.
-- A take-off needs the source node's airspace free: no drone landing on it, and no other
-  drone climbing from it until that one is ``hold_spacing_m`` out on its lane. A drone on a
-  pad takes off from it; a drone in the rack from the node's launch bay beside the roof
-  (:func:`skysim.plan.launch_bay`), so that it never needs a charging pad.
+- A node's airspace (``node_zone_radius_m`` around its roof) is shared in space and time: a
+  drone may climb out of it or fly in to land only if, along the reference paths, it never
+  comes within ``separation_m`` of another drone climbing out or landing there at the same
+  time (give or take ``node_zone_margin_s`` for tracking lag). A landing drone holds the
+  column over its pad until touchdown. Lanes at other altitudes pass, a drone may follow one
+  that has moved on, and the same column waits.
+- A drone takes off only onto a lane with room to hold it (see :meth:`_lane_room`).
+- A drone on a pad takes off from it; a drone in the rack from the node's launch bay beside
+  the roof (:func:`skysim.plan.launch_bay`), so that it never needs a charging pad.
 - A drone cruises its lane to a hold point outside the destination's airspace and reports
   ``arrived``, with the time it needs from there to touchdown (so the scheduler can clear it
   for a pad that frees before it would land). Cleared, it flies on once the node's airspace
@@ -37,7 +42,7 @@ from epds.backend import ARRIVED, CRASHED, IN_FLIGHT_PHASES, LANDED, FlightEvent
 from epds.errors import SkywayError
 from epds.telemetry import TELEMETRY_PERIOD_S
 from skysim.fleet import FLYING, Fleet
-from skysim.plan import HOLD_LEG, OVER_PAD_LEG, SegmentPlan, approach_legs, node_windows, plan_held_segment
+from skysim.plan import HOLD_LEG, OVER_PAD_LEG, SegmentPlan, approach_legs, plan_held_segment
 
 RACK, PAD, AIR, GONE = "rack", "pad", "air", "gone"
 _FLEET_STOPS = ("arrived", "landing", "crash")
@@ -68,6 +73,23 @@ class _Segment:
     hold_mah: float = 0.0
 
 
+@dataclass(frozen=True)
+class _Occupancy:
+    """Places (k, 3) in a node's airspace, each taken from ``starts`` to ``ends`` (s)."""
+
+    points: np.ndarray
+    starts: np.ndarray
+    ends: np.ndarray
+    until_s: float
+
+    def meets(self, other: _Occupancy, separation_m: float) -> bool:
+        close = np.linalg.norm(self.points[:, None, :] - other.points[None, :, :], axis=2) < separation_m
+        if not close.any():
+            return False
+        i, j = np.nonzero(close)
+        return bool(np.any((self.starts[i] < other.ends[j]) & (other.starts[j] < self.ends[i])))
+
+
 class PhysicsBackend:
     """Fly the scheduler's segments in ``fleet``; drone ``i`` is the drone of request ``i``.
 
@@ -86,8 +108,10 @@ class PhysicsBackend:
         self.period_s = TELEMETRY_PERIOD_S
         self.speed_mps = float(speed_mps)
         ps = fleet.plan_settings
-        self.clear_m = ps.hold_spacing_m
+        self.zone_m = ps.node_zone_radius_m
+        self.separation_m = ps.separation_m
         self.margin_s = ps.node_zone_margin_s
+        self.poll_s = 0.5
         self.min_hold_s = 2 * fleet.settings.control_dt
         self.where: dict[int, str] = {}
         self.node: dict[int, str | None] = {}
@@ -97,8 +121,8 @@ class PhysicsBackend:
         self.launches: dict[int, _Segment] = {}
         self.flights: dict[int, _Segment] = {}
         self.finished: dict[int, _Segment] = {}
-        self.climbing: dict[str, dict[int, float]] = {}
-        self.approaching: dict[str, set[int]] = {}
+        self.moves: dict[str, dict[int, _Occupancy]] = {}
+        """Per node, the drones using its airspace: where they are there, and when."""
         self.lanes: dict[tuple[str, str], list[int]] = {}
         self.destroyed: dict[int, str] = {}
         self.aborted: set[int] = set()
@@ -243,7 +267,7 @@ class PhysicsBackend:
     def _on_landing(self, event) -> None:
         drone = event.drone
         segment = self.flights.pop(drone)
-        self.approaching.get(segment.dst, set()).discard(drone)
+        self.moves.get(segment.dst, {}).pop(drone, None)
         self.where[drone], self.node[drone], self.pad[drone] = PAD, segment.dst, segment.cleared_pad
         self.fleet.start_charging(drone)
         self.finished[drone] = segment
@@ -283,28 +307,59 @@ class PhysicsBackend:
         self.where[drone] = GONE
         if segment is None:
             return
-        self.approaching.get(segment.dst, set()).discard(drone)
-        self.climbing.get(segment.src, {}).pop(drone, None)
+        self.moves.get(segment.dst, {}).pop(drone, None)
+        self.moves.get(segment.src, {}).pop(drone, None)
         lane = self.lanes.get((segment.src, segment.dst), [])
         if drone in lane:
             lane.remove(drone)
 
     # -- station rules ---------------------------------------------------------------------------
 
-    def _airspace_busy(self, node: str, now: float) -> bool:
-        """Someone climbs from the node (until out of its zone) or is cleared to land on it."""
-        climbing = self.climbing.get(node, {})
-        for drone, end in list(climbing.items()):
-            if end <= now + _EPS:
-                del climbing[drone]
-        return bool(climbing) or bool(self.approaching.get(node))
+    def _airspace_free(self, node: str, mine: _Occupancy, drone: int, now: float) -> bool:
+        """No other drone in the node's airspace comes within ``separation_m`` of us at once."""
+        moves = self.moves.get(node, {})
+        for other, theirs in list(moves.items()):
+            if theirs.until_s <= now + _EPS:
+                del moves[other]
+                continue
+            if other != drone and mine.meets(theirs, self.separation_m):
+                return False
+        return True
+
+    def _occupancy(self, node: str, legs, start_s: float, *, held_from: int | None = None) -> _Occupancy:
+        """Where and when a drone following ``legs`` from ``start_s`` is inside the node's
+        airspace, sampled every 0.1 s; from leg ``held_from`` on (the hover over the pad, the
+        descent) each place stays taken until the drone is removed (touchdown)."""
+        centre = np.asarray(self.layout.node(node).position[:2])
+        points, starts, ends = [], [], []
+        t = start_s
+        for index, leg in enumerate(legs):
+            count = max(2, int(np.ceil(leg.duration / 0.1)) + 1)
+            share = np.linspace(0.0, 1.0, count)
+            a, b = np.asarray(leg.start), np.asarray(leg.end)
+            points.append(a + share[:, None] * (b - a))
+            times = t + share * leg.duration
+            held = held_from is not None and index >= held_from
+            starts.append(times - self.margin_s)
+            ends.append(np.full(count, np.inf) if held else times + self.margin_s)
+            t += leg.duration
+        points, starts, ends = np.concatenate(points), np.concatenate(starts), np.concatenate(ends)
+        inside = np.linalg.norm(points[:, :2] - centre, axis=1) <= self.zone_m
+        if not inside.any():
+            inside[0] = True
+        until = float(ends[inside].max())
+        return _Occupancy(points[inside], starts[inside], ends[inside], until)
 
     def _wake_s(self) -> float:
         """When a waiting launch or release may become possible by time alone."""
         now = self.fleet.now
         times = [s.depart_s for s in self.launches.values()]
-        for windows in self.climbing.values():
-            times.extend(windows.values())
+        for moves in self.moves.values():
+            times.extend(m.until_s for m in moves.values())
+        waiting = any(s.depart_s <= now + _EPS for s in self.launches.values()) or any(
+            s.cleared_pad is not None and not s.released for s in self.flights.values())
+        if waiting:
+            times.append(now + self.poll_s)
         return min((t for t in times if t > now + _EPS), default=math.inf)
 
     def _occupant(self, node: str, pad: int) -> int | None:
@@ -324,17 +379,30 @@ class PhysicsBackend:
         now = self.fleet.now
         for drone in sorted(self.launches, key=lambda d: (self.launches[d].depart_s, d)):
             segment = self.launches[drone]
-            if segment.depart_s > now + _EPS or self._airspace_busy(segment.src, now):
+            if segment.depart_s > now + _EPS:
+                continue
+            pad = self.pad[drone] if self.where[drone] == PAD else None
+            lane = self.lanes.setdefault((segment.src, segment.dst), [])
+            if len(lane) >= self._lane_room(segment.src, segment.dst):
+                continue
+            plan = plan_held_segment(self.layout, segment.src, segment.dst, pad, self.speed_mps,
+                                     self.fleet.airframe.rest_height_m, self.fleet.plan_settings, len(lane))
+            path = self._occupancy(segment.src, plan.legs[:HOLD_LEG], now)
+            if not self._airspace_free(segment.src, path, drone, now):
                 continue
             del self.launches[drone]
-            self._launch(drone, segment, now)
+            self._launch(drone, segment, plan, pad, path, now)
 
-    def _launch(self, drone: int, segment: _Segment, now: float) -> None:
+    def _lane_room(self, src: str, dst: str) -> int:
+        """How many drones can hold on a lane at once, ``hold_spacing_m`` apart, all outside
+        both nodes' airspace (a drone never takes off onto a full lane)."""
+        spare = self.layout.edge(src, dst).length - 2 * self.zone_m
+        return 1 + max(0, int(spare // self.fleet.plan_settings.hold_spacing_m))
+
+    def _launch(self, drone: int, segment: _Segment, plan: SegmentPlan, pad: int | None, path: _Occupancy,
+                now: float) -> None:
         fleet = self.fleet
-        pad = self.pad[drone] if self.where[drone] == PAD else None
-        lane = self.lanes.setdefault((segment.src, segment.dst), [])
-        plan = plan_held_segment(self.layout, segment.src, segment.dst, pad, self.speed_mps,
-                                 fleet.airframe.rest_height_m, fleet.plan_settings, len(lane))
+        lane = self.lanes[(segment.src, segment.dst)]
         if pad is None:
             fleet.place_in_bay(drone, segment.src, plan.legs[0].start)
         fleet.stop_charging(drone)
@@ -345,8 +413,7 @@ class PhysicsBackend:
         segment.plan = plan
         segment.takeoff_s = now
         segment.start_mah = float(fleet.drawn_mah[drone])
-        (_, leave_src), _ = node_windows(plan, self.clear_m)
-        self.climbing.setdefault(segment.src, {})[drone] = now + leave_src + self.margin_s
+        self.moves.setdefault(segment.src, {})[drone] = path
         lane.append(drone)
         self.flights[drone] = segment
         self.where[drone], self.pad[drone] = AIR, None
@@ -360,9 +427,12 @@ class PhysicsBackend:
             lane = self.lanes.get((segment.src, segment.dst), [])
             if lane and lane[0] != drone:
                 continue
-            if self._airspace_busy(segment.dst, now):
+            plan = approach_legs(self.layout, self.fleet.tracker.plans[drone], segment.cleared_pad,
+                                 self.fleet.airframe.rest_height_m, self.fleet.plan_settings)
+            path = self._occupancy(segment.dst, plan.legs[HOLD_LEG + 1:], now, held_from=1)
+            if not self._airspace_free(segment.dst, path, drone, now):
                 continue
-            self._release(drone, segment, now)
+            self._release(drone, segment, plan, path, now)
 
     def _try_descents(self) -> None:
         """Drones hovering over their pad descend once it is empty; an occupant whose stay
@@ -384,10 +454,8 @@ class PhysicsBackend:
                 segment.hold_mah += (float(self.fleet.drawn_mah[drone]) - segment.over_pad_mah) * \
                     (now - settled) / max(now - segment.over_pad_s, _EPS)
 
-    def _release(self, drone: int, segment: _Segment, now: float) -> None:
+    def _release(self, drone: int, segment: _Segment, plan: SegmentPlan, path: _Occupancy, now: float) -> None:
         fleet = self.fleet
-        plan = approach_legs(self.layout, fleet.tracker.plans[drone], segment.cleared_pad,
-                             fleet.airframe.rest_height_m, fleet.plan_settings)
         fleet.release_hold(drone, plan, OVER_PAD_LEG)
         segment.released = True
         occupant = self._occupant(segment.dst, segment.cleared_pad)
@@ -397,4 +465,4 @@ class PhysicsBackend:
             segment.hold_s = now - segment.arrival_s
             segment.hold_mah = float(fleet.drawn_mah[drone]) - segment.arrival_mah
         self.lanes[(segment.src, segment.dst)].remove(drone)
-        self.approaching.setdefault(segment.dst, set()).add(drone)
+        self.moves.setdefault(segment.dst, {})[drone] = path

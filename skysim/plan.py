@@ -32,6 +32,7 @@ _PLAN_SPEC = {
     "node_zone_margin_s": Field(float, minimum=0.0),
     "hold_spacing_m": Field(float, minimum=0.0, exclusive_minimum=True),
     "launch_bay_offset_m": Field(float, minimum=0.0, exclusive_minimum=True),
+    "separation_m": Field(float, minimum=0.0, exclusive_minimum=True),
 }
 
 
@@ -51,6 +52,7 @@ class PlanSettings:
     node_zone_margin_s: float
     hold_spacing_m: float
     launch_bay_offset_m: float
+    separation_m: float
 
 
 def load_plan_settings(path: str | Path | None = None) -> PlanSettings:
