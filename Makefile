@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench train install clean
+.PHONY: demo test bench train experiments install clean
 
 $(BIN)/python:
 	$(shell command -v $(PYTHON) >/dev/null 2>&1 && echo $(PYTHON) || echo python3) -m venv $(VENV)
@@ -30,6 +30,9 @@ bench: $(STAMP)
 train: $(STAMP)
 	$(BIN)/skysim dataset --config configs/campaign.toml --out runs/campaign --quiet
 	$(BIN)/epds train --dataset runs/campaign --model bilstm --features vbat --len-in 25 --len-pred 50 --out data/models/default --seed 0
+
+experiments: $(STAMP)
+	$(BIN)/epds experiments --out results
 
 clean:
 	rm -rf runs results .pytest_cache

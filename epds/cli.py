@@ -303,6 +303,9 @@ def build_parser() -> argparse.ArgumentParser:
     from epds.simulate_cli import register
 
     register(sub)
+    from epds.experiments.cli import register as register_experiments
+
+    register_experiments(sub)
     return parser
 
 

@@ -1,0 +1,10 @@
+"""The paper's section "Experiments and Results", regenerated end to end.
+
+``epds experiments --out results/`` generates the dataset campaign, trains the energy
+models and flies every approach, in units of (experiment family, point, seed) saved as
+they finish, then writes one data file and one figure per experiment and ``report.md``
+beside the paper's claims. Modules: :mod:`.config` (the configuration),
+:mod:`.units` and :mod:`.store` (units of work and their files), :mod:`.runner` (the
+process pool and the outputs), :mod:`.prediction` (experiments 1, 2), :mod:`.delivery`
+(3-7), :mod:`.plots`, :mod:`.report` and :mod:`.cli`.
+"""

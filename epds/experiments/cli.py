@@ -1,0 +1,62 @@
+"""``epds experiments``: the paper's experiments into one folder, resumable.
+
+::
+
+    epds experiments [--out results/] [--quick] [--only NAME ...] [--workers N]
+                     [--dataset DIR] [--config FILE] [--quiet]
+
+An interrupted run picks up where it stopped when the same command is run again; a folder
+made with another configuration is refused. Exit status 0 on success, 2 on bad input
+(one line on stderr), 130 when interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from epds.errors import SkywayError
+from epds.experiments.units import EXPERIMENTS
+
+EXIT_INPUT_ERROR = 2
+EXIT_INTERRUPTED = 130
+
+
+def register(subparsers) -> argparse.ArgumentParser:
+    """Add the ``experiments`` subcommand to an ``argparse`` subparsers object."""
+    p = subparsers.add_parser("experiments", help="reproduce the paper's experiments: data, plots and a report",
+                              description=__doc__.splitlines()[0])
+    p.add_argument("--out", type=Path, default=Path("results"), help="output folder (default results/)")
+    p.add_argument("--quick", action="store_true",
+                   help="fewer seeds and points ([quick.*] in the configuration): a check, not results")
+    p.add_argument("--only", nargs="+", choices=list(EXPERIMENTS), default=None, metavar="NAME",
+                   help=f"run only these experiments: {', '.join(EXPERIMENTS)}")
+    p.add_argument("--workers", type=int, default=None, help="worker processes (default [run] workers)")
+    p.add_argument("--dataset", type=Path, default=None,
+                   help="use this dataset folder instead of generating the campaign into OUT/dataset")
+    p.add_argument("--config", type=Path, default=None,
+                   help="experiments configuration (default configs/experiments.toml)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(handler=run)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the experiments the arguments name and print where the report is."""
+    from epds.experiments.runner import run_experiments
+
+    log = (lambda line: None) if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
+    try:
+        summary = run_experiments(args.out, config_path=args.config, quick=args.quick, only=args.only,
+                                  workers=args.workers, dataset=args.dataset, progress=not args.quiet, log=log)
+    except SkywayError as exc:
+        print(f"epds experiments: error: {exc}", file=sys.stderr)
+        return EXIT_INPUT_ERROR
+    except KeyboardInterrupt:
+        print(f"epds experiments: interrupted; the finished units are saved in {args.out}/units, run the same "
+              "command again to go on", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    print(f"{summary['units_computed']} of {summary['units_total']} units computed in {summary['wall_s']:.0f} s; "
+          f"report: {summary['files'].get('report')}")
+    return 0

@@ -1,0 +1,209 @@
+"""``configs/experiments.toml``: the experiments' seeds, points and the paper's figures.
+
+Every field is checked on load (type, range, list contents) so that a typo fails with the
+file and the field named, before any work starts. ``[quick.<section>]`` tables replace
+fields for ``--quick``; :func:`digest` fingerprints the values a run uses, which is what
+marks an output folder.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+from epds.config import Field, check_section, check_value, read_toml
+from epds.errors import ConfigError
+from epds.network import parse_network_name
+from epds.paths import project_root
+
+MODEL_NAMES = ("rnn-vbat", "bilstm-vbat", "bilstm-all", "bilstm-pca")
+"""The paper's model table: model kind and feature selection."""
+
+_LENGTH = Field(int, minimum=2, maximum=1000)
+_EPOCHS = Field(int, minimum=1, maximum=1000)
+_DRONES = Field(int, minimum=1, maximum=10_000)
+
+_SPECS: dict[str, dict[str, Field]] = {
+    "run": {
+        "seeds": Field(int, minimum=2, maximum=1000),
+        "workers": Field(int, minimum=1, maximum=256),
+        "campaign": Field(str),
+    },
+    "paper": {
+        "delivery_reduction_pct": Field(float),
+        "long_distance_fast_recharge_reduction_pct": Field(float),
+        "rmse_rnn_vbat": Field(float, minimum=0.0),
+        "rmse_bilstm_vbat": Field(float, minimum=0.0),
+        "rmse_bilstm_all": Field(float, minimum=0.0),
+        "rmse_bilstm_pca": Field(float, minimum=0.0),
+        "ci_prediction_s": Field(list),
+    },
+    "models": {
+        "hidden": Field(int, minimum=1, maximum=4096),
+        "layers": Field(int, minimum=1, maximum=16),
+        "lr": Field(float, minimum=0.0, exclusive_minimum=True, maximum=1.0),
+        "patience": Field(int, minimum=1),
+        "max_train_windows": Field(int, minimum=1),
+    },
+    "scheduler": {
+        "kind": Field(str, choices=("bilstm", "rnn")),
+        "features": Field(str, choices=("vbat", "all", "pca")),
+        "len_in": _LENGTH,
+        "len_pred": _LENGTH,
+        "epochs": _EPOCHS,
+        "split_seed": Field(int, minimum=0),
+    },
+    "rmse_table": {
+        "models": Field(list),
+        "len_in": _LENGTH,
+        "len_pred": _LENGTH,
+        "epochs": _EPOCHS,
+    },
+    "length_sweep": {
+        "len_in": Field(list),
+        "len_pred": Field(list),
+        "ci_len_pred": Field(list),
+        "epochs": _EPOCHS,
+        "max_train_windows": Field(int, minimum=1),
+        "network": Field(str),
+        "drones": _DRONES,
+    },
+    "drones": {
+        "networks": Field(list),
+        "drones": Field(list),
+        "timing_network": Field(str),
+    },
+    "speed_recharge": {
+        "network": Field(str),
+        "drones": _DRONES,
+        "speed_mps": Field(list),
+        "full_recharge_s": Field(list),
+    },
+    "network_size": {
+        "nodes": Field(list),
+        "drones": _DRONES,
+    },
+}
+
+_LISTS: dict[tuple[str, str], Field] = {
+    ("paper", "ci_prediction_s"): Field(float, minimum=0.0, exclusive_minimum=True),
+    ("length_sweep", "len_in"): _LENGTH,
+    ("length_sweep", "len_pred"): Field(int, minimum=1, maximum=1000),
+    ("length_sweep", "ci_len_pred"): Field(int, minimum=1, maximum=1000),
+    ("drones", "networks"): Field(str),
+    ("drones", "drones"): _DRONES,
+    ("speed_recharge", "speed_mps"): Field(float, minimum=0.0, exclusive_minimum=True, maximum=1.0),
+    ("speed_recharge", "full_recharge_s"): Field(float, minimum=0.0, exclusive_minimum=True),
+    ("network_size", "nodes"): Field(int, minimum=7, maximum=36),
+    ("rmse_table", "models"): Field(str, choices=MODEL_NAMES),
+}
+"""Element specs of the list fields; every list must be non-empty and free of repeats."""
+
+
+@dataclass(frozen=True)
+class ExperimentsConfig:
+    """The validated experiments configuration, one dict per section."""
+
+    sections: dict
+    source: str
+    quick: bool
+
+    def __getitem__(self, section: str) -> dict:
+        return self.sections[section]
+
+    @property
+    def seeds(self) -> tuple[int, ...]:
+        return tuple(range(self["run"]["seeds"]))
+
+    def campaign_path(self) -> Path:
+        path = Path(self["run"]["campaign"])
+        return path if path.is_absolute() else project_root() / path
+
+    def values(self) -> dict:
+        """Plain values of every section (what the digest and the report record)."""
+        return json.loads(json.dumps(self.sections, sort_keys=True))
+
+
+def default_config_path() -> Path:
+    return project_root() / "configs" / "experiments.toml"
+
+
+def load_config(path: str | Path | None = None, *, quick: bool = False) -> ExperimentsConfig:
+    """Read and validate the configuration; ``quick`` applies the ``[quick.*]`` replacements."""
+    path = Path(path) if path is not None else default_config_path()
+    raw = read_toml(path)
+    where = str(path)
+    overrides = raw.pop("quick", {})
+    unknown = sorted(set(raw) - set(_SPECS))
+    if unknown:
+        raise ConfigError(f"{where}: unknown section(s) {unknown}; valid sections are {sorted(_SPECS)} and [quick.*]")
+    if not isinstance(overrides, dict):
+        raise ConfigError(f"{where}: [quick] must hold tables such as [quick.run]")
+    bad = sorted(set(overrides) - set(_SPECS))
+    if bad:
+        raise ConfigError(f"{where}: unknown quick table(s) {['quick.' + b for b in bad]}; "
+                          f"valid: {['quick.' + s for s in sorted(_SPECS)]}")
+    sections = {}
+    for name, spec in _SPECS.items():
+        if name not in raw:
+            raise ConfigError(f"{where}: missing section [{name}]")
+        values = check_section(raw[name], spec, f"{where} [{name}]")
+        if quick and name in overrides:
+            replacement = overrides[name]
+            if not isinstance(replacement, dict):
+                raise ConfigError(f"{where}: [quick.{name}] must be a table of fields")
+            optional = {k: Field(f.kind, f.minimum, f.maximum, f.choices, False, None, f.exclusive_minimum)
+                        for k, f in spec.items()}
+            checked = check_section(replacement, optional, f"{where} [quick.{name}]")
+            values.update({k: v for k, v in checked.items() if k in replacement})
+        elif name in overrides:
+            optional = {k: Field(f.kind, f.minimum, f.maximum, f.choices, False, None, f.exclusive_minimum)
+                        for k, f in spec.items()}
+            check_section(overrides[name], optional, f"{where} [quick.{name}]")
+        sections[name] = values
+    for (section, name), element in _LISTS.items():
+        sections[section][name] = _check_list(sections[section][name], element,
+                                              f"{where} [{section}] {name}")
+    _check_relations(sections, where)
+    return ExperimentsConfig(sections, where, quick)
+
+
+def _check_list(values: list, element: Field, where: str) -> list:
+    if not values:
+        raise ConfigError(f"{where} must list at least one value")
+    checked = [check_value(v, element, f"{where} item {i + 1}") for i, v in enumerate(values)]
+    if len(set(checked)) != len(checked):
+        raise ConfigError(f"{where} lists a value twice: {values}")
+    return checked
+
+
+def _check_relations(sections: dict, where: str) -> None:
+    """Checks that span fields: networks that exist, bands drawn on swept lengths."""
+    sweep = sections["length_sweep"]
+    missing = [n for n in sweep["ci_len_pred"] if n not in sweep["len_pred"]]
+    if missing:
+        raise ConfigError(f"{where} [length_sweep] ci_len_pred {missing} must be among len_pred "
+                          f"{sweep['len_pred']}: a band is drawn through swept points")
+    for section, name in (("length_sweep", "network"), ("speed_recharge", "network"),
+                          ("drones", "timing_network")):
+        _check_network(sections[section][name], f"{where} [{section}] {name}")
+    for name in sections["drones"]["networks"]:
+        _check_network(name, f"{where} [drones] networks")
+    if sections["drones"]["timing_network"] not in sections["drones"]["networks"]:
+        raise ConfigError(f"{where} [drones] timing_network '{sections['drones']['timing_network']}' "
+                          f"must be one of networks {sections['drones']['networks']}")
+
+
+def _check_network(name: str, where: str) -> None:
+    try:
+        parse_network_name(name)
+    except ConfigError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+
+
+def digest(config: ExperimentsConfig, extra: dict) -> str:
+    """SHA-256 of the configuration's values and ``extra`` (the dataset's identity)."""
+    text = json.dumps({"config": config.values(), "quick": config.quick, **extra}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()

@@ -1,0 +1,271 @@
+"""Experiments 3-7: the approaches flown on the same requests and the same replayed flights.
+
+Every unit dispatches one seed's requests and flies them once per approach, each with a
+fresh replay of the same seed, so the runs of a unit differ only in the approach: paths,
+schedule and predictions. EPDS predicts with the run's trained Bi-LSTM (``epds``); the
+drone-count experiments also fly it with the dataset's per-segment means
+(``epds/segment-mean``) and with the recorded energies themselves (``epds/recorded``, the
+best any predictor could do). Reductions are paired by seed.
+
+The *no-congestion lower bound* of a request is its delivery time with no waiting at all:
+the flight times of its fastest path plus the recharges at its intermediate stations
+(Dijkstra's plan, from the network's mean flight times and energies). Replayed flights
+scatter around those means, so a single run can dip slightly below it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import statistics
+from collections.abc import Sequence
+
+from epds.experiments.stats import flatten, interval, reduction_pct
+from epds.experiments.units import cached
+
+ALL_VARIANTS = ("epds", "epds/segment-mean", "epds/recorded", "astar", "dijkstra", "bellman-ford")
+COMPARED = ("epds", "astar", "dijkstra")
+PLANNERS = ("bellman-ford", "dijkstra", "astar", "epds")
+BASELINES = ("astar", "dijkstra")
+EXECUTION_REPEATS = 5
+DELIVERY_PARTS = ("delivery_s", "ground_wait_s", "hover_s", "flight_s", "charging_s")
+
+
+def settings():
+    from epds.simulation import load_settings
+
+    return cached(("settings",), load_settings)
+
+
+def network(context: dict, spec: str, run_settings):
+    from epds.simulation import load_network
+
+    return cached(("network", context["dataset"], spec, run_settings.full_recharge_s),
+                  lambda: load_network(spec, run_settings, context["dataset"]))
+
+
+def scheduler_predictor(context: dict):
+    from epds.composition import load_ecp_predictor
+
+    return cached(("scheduler-model", context["model"]), lambda: load_ecp_predictor(context["model"], threads=1))
+
+
+def compare(context: dict, spec: str, drones: int, seed: int, variants: Sequence[str], *, predictor,
+            speed_mps: float | None = None, full_recharge_s: float | None = None) -> tuple[dict, dict]:
+    """Fly one seed's requests once per variant; the summaries, the lower bound and the timings."""
+    from epds.backend import ReplayBackend
+    from epds.composition import RecordedEnergyPredictor, SegmentMeanPredictor
+    from epds.simulation import dispatch_requests, simulate
+
+    values = {"seed": seed}
+    if speed_mps is not None:
+        values["speed_mps"] = speed_mps
+    if full_recharge_s is not None:
+        values["full_recharge_s"] = full_recharge_s
+    run_settings = settings().with_values(**values)
+    net = network(context, spec, run_settings)
+    requests = dispatch_requests(net, drones, seed=seed, payload_min_g=run_settings.payload_min_g,
+                                 payload_max_g=run_settings.payload_max_g,
+                                 release_interval_s=run_settings.release_interval_s)
+    _warm_up(net, run_settings.speed_mps)
+    runs, timing, bound = {}, {}, None
+    for variant in variants:
+        backend = ReplayBackend(net, speed_mps=run_settings.speed_mps, seed=seed)
+        approach_name, chosen = {
+            "epds": ("epds", predictor),
+            "epds/segment-mean": ("epds", SegmentMeanPredictor()),
+            "epds/recorded": ("epds", RecordedEnergyPredictor(backend)),
+        }.get(variant, (variant, None))
+        result = simulate(net, requests, approach_name=approach_name, settings=run_settings, backend=backend,
+                          predictor=chosen)
+        runs[variant] = _summary(result, run_settings)
+        s = result.summary
+        timing[variant] = {"execution_s": _execution_s(net, requests, approach_name, run_settings),
+                           "scheduling_s": s["scheduling_s"], "prediction_s": s["prediction_s"],
+                           "wall_s": s["wall_s"]}
+        if variant == "dijkstra":
+            plans = result.initial.plans.values()
+            bound = statistics.fmean(p.total_s for p in plans) if plans else None
+    return {"network": net.name, "drones": drones, "lower_bound_s": bound, "runs": runs}, {"runs": timing}
+
+
+def _execution_s(net, requests, approach_name: str, run_settings) -> float:
+    """Median time of the composition (paths + initial FCFS plan) over ``EXECUTION_REPEATS`` runs.
+
+    A composition takes about a millisecond, as long as the operating system's time slice, so
+    one measurement is at the mercy of a preemption; the median of a few is not.
+    """
+    from epds.composition import approach, initial_composition
+
+    planner_name, _ = approach(approach_name)
+    times = []
+    for _ in range(EXECUTION_REPEATS):
+        plan = initial_composition(requests, net, planner_name, speed=run_settings.speed_mps, drone=run_settings.drone,
+                                   recharge_at_destination=run_settings.recharge_at_destination)
+        times.append(plan.planning_s + plan.scheduling_s)
+    return statistics.median(times)
+
+
+def _warm_up(net, speed_mps: float) -> None:
+    """Fill the network's per-speed caches and import every planner before anything is timed.
+
+    Otherwise the first approach flown on a network would be charged for them.
+    """
+    from epds.planning import PLANNER_MODULES, planner
+
+    net.adjacency(speed_mps)
+    net.min_energy_per_m(speed_mps)
+    for name in PLANNER_MODULES:
+        planner(name)
+
+
+def _summary(result, run_settings) -> dict:
+    """What a run's figures are made of (no timings: those go apart, as they are not repeatable)."""
+    s = result.summary
+    errors, recharge_errors = [], []
+    for outcome in result.outcomes:
+        for leg in outcome.legs:
+            if leg.predicted_energy_mah is not None and leg.energy_mah > 0:
+                errors.append(abs(leg.predicted_energy_mah - leg.energy_mah) / leg.energy_mah * 100.0)
+                recharge_errors.append(run_settings.drone.recharge_s(abs(leg.predicted_energy_mah - leg.energy_mah)))
+    paths = ";".join("-".join(o.path) for o in result.outcomes)
+    return {
+        "delivery_s": s["average_delivery_s"], "ground_wait_s": s["average_ground_wait_s"],
+        "hover_s": s["average_hover_s"], "flight_s": s["average_flight_s"], "charging_s": s["average_charging_s"],
+        "makespan_s": s["makespan_s"], "energy_mah": s["energy_mah"], "hovers": s["hovers"],
+        "requests": s["requests"], "delivered": s["delivered"], "predictions": s["predictions"],
+        "failed_predictions": s["failed_predictions"],
+        "prediction_error_pct": statistics.fmean(errors) if errors else None,
+        "recharge_error_s": statistics.fmean(recharge_errors) if recharge_errors else None,
+        "paths_sha": hashlib.sha256(paths.encode()).hexdigest()[:16],
+        "expanded": sum(plan.expanded for plan in result.initial.plans.values()),
+    }
+
+
+# -- units ---------------------------------------------------------------------------------
+
+def drones_unit(unit: dict, context: dict) -> tuple[dict, dict]:
+    p = unit["params"]
+    return compare(context, p["network"], p["drones"], unit["seed"], ALL_VARIANTS,
+                   predictor=scheduler_predictor(context))
+
+
+def speed_recharge_unit(unit: dict, context: dict) -> tuple[dict, dict]:
+    p, grid = unit["params"], context["config"]["speed_recharge"]
+    return compare(context, grid["network"], grid["drones"], unit["seed"], COMPARED,
+                   predictor=scheduler_predictor(context), speed_mps=p["speed_mps"],
+                   full_recharge_s=p["full_recharge_s"])
+
+
+def network_size_unit(unit: dict, context: dict) -> tuple[dict, dict]:
+    size = context["config"]["network_size"]
+    return compare(context, f"full:{unit['params']['nodes']}", size["drones"], unit["seed"], PLANNERS,
+                   predictor=scheduler_predictor(context))
+
+
+# -- tables --------------------------------------------------------------------------------
+
+TIMINGS = ("execution_s", "scheduling_s", "prediction_s", "wall_s")
+"""Times of computation: kept apart from the results, as no two runs repeat them exactly.
+
+*Execution time* is the composition's: every request's path and the initial FCFS time plan
+(what the paper's planners compute), the median of a few repetitions. The control center's rescheduling while the drones
+fly (``scheduling_s``) and the Bi-LSTM's inference (``prediction_s``) are measured apart."""
+
+
+def value(record: dict, variant: str, metric: str) -> float | None:
+    """A run's figure: from its timings for times of computation, else from its result."""
+    runs = record["timing" if metric in TIMINGS else "result"]["runs"]
+    return runs.get(variant, {}).get(metric)
+
+
+def group(records: list[dict], names: Sequence[str]) -> dict[tuple, list[dict]]:
+    """Records by point (the values of ``names``), points in sorted order."""
+    points: dict[tuple, list[dict]] = {}
+    for r in records:
+        if "runs" not in r["result"]:
+            continue
+        points.setdefault(tuple(r["params"][n] for n in names), []).append(r)
+    return dict(sorted(points.items()))
+
+
+def delivery_rows(records: list[dict], names: Sequence[str], variants: Sequence[str]) -> list[dict]:
+    """Delivery time and its parts per point and variant, with reductions paired by seed."""
+    rows = []
+    for point, cell in group(records, names).items():
+        bound = interval([r["result"]["lower_bound_s"] for r in cell])
+        for variant in variants:
+            if all(variant not in r["result"]["runs"] for r in cell):
+                continue
+            row = {**dict(zip(names, point)), "variant": variant, "seeds": len(cell)}
+            for metric in DELIVERY_PARTS:
+                stats = interval([value(r, variant, metric) for r in cell])
+                row.update(flatten(metric, stats) if metric == "delivery_s" else {metric: stats["mean"]})
+            for baseline in BASELINES:
+                row.update(flatten(f"reduction_vs_{baseline}_pct", interval(
+                    [reduction_pct(value(r, variant, "delivery_s"), value(r, baseline, "delivery_s"))
+                     for r in cell])))
+            predictions = sum(value(r, variant, "predictions") or 0 for r in cell)
+            failed = sum(value(r, variant, "failed_predictions") or 0 for r in cell)
+            row["failed_prediction_share"] = failed / predictions if predictions else math.nan
+            row["prediction_error_pct"] = interval([value(r, variant, "prediction_error_pct") for r in cell])["mean"]
+            row["recharge_error_s"] = interval([value(r, variant, "recharge_error_s") for r in cell])["mean"]
+            row["delivered"] = sum(value(r, variant, "delivered") for r in cell)
+            row["requests"] = sum(value(r, variant, "requests") for r in cell)
+            row.update(flatten("lower_bound_s", bound))
+            rows.append(row)
+    return rows
+
+
+def execution_rows(records: list[dict], names: Sequence[str], variants: Sequence[str]) -> list[dict]:
+    """Execution time and, apart, rescheduling and inference time, and their total, per point."""
+    rows = []
+    for point, cell in group(records, names).items():
+        for variant in variants:
+            row = {**dict(zip(names, point)), "approach": variant, "seeds": len(cell)}
+            for metric in ("execution", "scheduling", "prediction"):
+                row.update(flatten(f"{metric}_ms", interval([1000 * value(r, variant, f"{metric}_s") for r in cell])))
+            row.update(flatten("total_ms", interval([1000 * sum(value(r, variant, f"{m}_s") for m in
+                                                                ("execution", "scheduling", "prediction"))
+                                                     for r in cell])))
+            rows.append(row)
+    return rows
+
+
+def same_paths(records: list[dict], a: str, b: str) -> tuple[int, int]:
+    """In how many runs two approaches chose the same paths for every request."""
+    pairs = [(r["result"]["runs"][a]["paths_sha"], r["result"]["runs"][b]["paths_sha"]) for r in records
+             if "runs" in r["result"] and a in r["result"]["runs"] and b in r["result"]["runs"]]
+    return sum(x == y for x, y in pairs), len(pairs)
+
+
+def headline(records: list[dict], names: Sequence[str], metric: str = "delivery_s",
+             select=lambda point: True) -> dict:
+    """EPDS, A* and Dijkstra over the experiment's points: per seed, the mean over points.
+
+    The reduction of a seed is the mean of its per-point reductions (each point weighs the
+    same); the spread of the per-point mean reductions is given as their range.
+    """
+    points = {p: cell for p, cell in group(records, names).items() if select(p)}
+    by_seed: dict[int, dict[tuple, dict]] = {}
+    for point, cell in points.items():
+        for r in cell:
+            by_seed.setdefault(r["seed"], {})[point] = r
+    out = {"points": len(points), "seeds": len(by_seed), "metric": metric}
+    for variant in COMPARED:
+        out[variant] = interval([_mean([value(r, variant, metric) for r in seed_points.values()])
+                                 for seed_points in by_seed.values()])
+    for baseline in BASELINES:
+        per_seed = [_mean([reduction_pct(value(r, "epds", metric), value(r, baseline, metric))
+                           for r in seed_points.values()]) for seed_points in by_seed.values()]
+        per_point = [interval([reduction_pct(value(r, "epds", metric), value(r, baseline, metric))
+                               for r in cell])["mean"] for cell in points.values()]
+        finite = [v for v in per_point if math.isfinite(v)]
+        out[f"reduction_vs_{baseline}_pct"] = interval(per_seed)
+        out[f"reduction_vs_{baseline}_range"] = (min(finite), max(finite)) if finite else (math.nan, math.nan)
+    return out
+
+
+def _mean(values: list[float | None]) -> float | None:
+    finite = [v for v in values if v is not None and math.isfinite(v)]
+    return statistics.fmean(finite) if finite else None

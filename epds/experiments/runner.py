@@ -1,0 +1,384 @@
+"""``epds experiments``: the dataset, the units in a process pool, then tables, figures, report.
+
+1. The dataset: the campaign is generated into ``<out>/dataset`` by the ``skysim`` command
+   (a subprocess, so that the planner never imports the physics engine), or ``--dataset``
+   names one. Its checksum and the configuration's values make the folder's digest.
+2. The units (:mod:`epds.experiments.units`) that are not saved yet run in a pool of
+   ``workers`` processes; the scheduler's model first, as the delivery units fly with it.
+   A progress bar counts them; each is saved as it finishes, so an interrupted run resumes.
+3. Every experiment whose units are all saved gets its data file, its figure and its
+   section of ``report.md`` (with ``summary.json`` holding the headline numbers).
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import math
+import os
+import subprocess
+import sys
+import time
+from collections import deque
+from collections.abc import Callable, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from multiprocessing import get_context
+from pathlib import Path
+
+from epds.atomic import atomic_path, write_json
+from epds.errors import ConfigError, SkywayError
+from epds.experiments import delivery, plots, prediction, report
+from epds.experiments.config import ExperimentsConfig, digest, load_config
+from epds.experiments.stats import interval
+from epds.experiments.store import Store
+from epds.experiments.units import (
+    EXPERIMENTS,
+    NEEDS_SCHEDULER_MODEL,
+    SCHEDULER_KEY,
+    Unit,
+    clear_cache,
+    execute,
+    plan_units,
+    start_worker,
+)
+
+DATASET_DIR = "dataset"
+MODEL_DIR = "models/scheduler"
+
+
+def choose(only: Sequence[str] | None) -> tuple[str, ...]:
+    """The experiments to run, in the paper's order; ``only`` names some of them."""
+    if not only:
+        return tuple(EXPERIMENTS)
+    unknown = [name for name in only if name not in EXPERIMENTS]
+    if unknown:
+        raise ConfigError(f"unknown experiment(s) {unknown}; choose from {list(EXPERIMENTS)}")
+    return tuple(name for name in EXPERIMENTS if name in only)
+
+
+def run_experiments(out: str | Path, *, config_path: str | Path | None = None, quick: bool = False,
+                    only: Sequence[str] | None = None, workers: int | None = None,
+                    dataset: str | Path | None = None, progress: bool = True,
+                    log: Callable[[str], None] = print, stop_after: int | None = None) -> dict:
+    """Run (or finish) the experiments into ``out``; return the run's summary.
+
+    ``stop_after`` ends the run after that many units have been computed, as an
+    interruption would (what is saved stays, and a rerun computes the rest).
+    """
+    started = time.perf_counter()
+    config = load_config(config_path, quick=quick)
+    experiments = choose(only)
+    workers = config["run"]["workers"] if workers is None else workers
+    if workers < 1:
+        raise ConfigError(f"--workers must be at least 1, got {workers}")
+    out = Path(out)
+    store = Store(out)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"output {out} is a file; name a folder")
+    with store.lock():
+        return _run_locked(store, config, experiments, workers, quick, dataset, progress, log, stop_after, started)
+
+
+def _run_locked(store: Store, config: ExperimentsConfig, experiments: tuple[str, ...], workers: int, quick: bool,
+                dataset: str | Path | None, progress: bool, log: Callable[[str], None], stop_after: int | None,
+                started: float) -> dict:
+    out = store.out
+    data_dir, identity = prepare_dataset(out, config, dataset, workers, log)
+    store.open(digest(config, identity), {"config": config.values(), "quick": quick, "dataset": identity})
+    context = {"out": str(out), "dataset": str(data_dir), "model": str(out / MODEL_DIR),
+               "config": config.values()}
+    units = plan_units(config, experiments)
+    missing = [u for u in units if store.load(u.key) is None or (u.key == SCHEDULER_KEY and not _model_saved(out))]
+    log(f"{len(units)} units for {', '.join(experiments)}: {len(units) - len(missing)} saved, "
+        f"{len(missing)} to compute on {workers} worker(s)")
+    computed = compute(missing, context, workers, progress=progress, done=len(units) - len(missing),
+                       total=len(units), stop_after=stop_after)
+    wall = time.perf_counter() - started
+    run = {"started_unix_s": round(time.time() - wall, 1), "wall_s": round(wall, 1), "units_total": len(units),
+           "units_computed": computed, "workers": workers, "cpu_count": os.cpu_count(),
+           "experiments": list(experiments), "quick": quick}
+    if computed < len(missing):
+        store.record_run({**run, "complete": False})
+        return {**run, "complete": False, "files": {}}
+    summary = write_outputs(out, config, store, run, log)
+    store.record_run({**run, "complete": True, "wall_s": summary["wall_s"]})
+    return summary
+
+
+def prepare_dataset(out: Path, config: ExperimentsConfig, dataset: str | Path | None, workers: int,
+                    log: Callable[[str], None]) -> tuple[Path, dict]:
+    """The dataset folder and what identifies it (its files' checksums)."""
+    if dataset is not None:
+        folder = Path(dataset)
+        if not folder.is_dir():
+            raise ConfigError(f"dataset {folder} is not a folder; give a folder written by `skysim dataset`")
+        return folder.resolve(), {"dataset": str(folder.resolve()), "checksums": _checksums(folder)}
+    folder = out / DATASET_DIR
+    campaign = config.campaign_path()
+    if not campaign.is_file():
+        raise ConfigError(f"campaign configuration {campaign} does not exist; fix [run] campaign")
+    if not (folder / "manifest.json").is_file():
+        log(f"generating the dataset campaign {campaign.name} into {folder} (skysim dataset)")
+    command = [sys.executable, "-m", "skysim.cli", "dataset", "--config", str(campaign), "--out", str(folder),
+               "--quiet", "--workers", str(workers)]
+    done = subprocess.run(command, capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        tail = (done.stderr or done.stdout).strip().splitlines()[-1:] or ["no output"]
+        raise SkywayError(f"generating the dataset into {folder} failed (exit {done.returncode}): {tail[0]}; "
+                          "run the command `skysim dataset` alone to see why, or pass --dataset")
+    return folder.resolve(), {"campaign": hashlib.sha256(campaign.read_bytes()).hexdigest(),
+                              "checksums": _checksums(folder)}
+
+
+def _checksums(folder: Path) -> dict[str, str]:
+    files = sorted(p for p in folder.iterdir() if p.suffix in (".parquet", ".csv") and p.is_file())
+    if not files:
+        raise ConfigError(f"dataset {folder} holds no .parquet or .csv tables")
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in files}
+
+
+def _model_saved(out: Path) -> bool:
+    folder = out / MODEL_DIR
+    return (folder / "model.json").is_file() and (folder / "weights.pt").is_file()
+
+
+def compute(units: list[Unit], context: dict, workers: int, *, progress: bool, done: int, total: int,
+            stop_after: int | None = None) -> int:
+    """Run the units (the scheduler's model before the units that fly with it); how many ran."""
+    from skysim.progress import ProgressBar
+
+    bar = ProgressBar(total, "units", enabled=progress)
+    bar.advance(done)
+    waiting = [u for u in units if u.family in NEEDS_SCHEDULER_MODEL]
+    queue = deque(u for u in units if u.family not in NEEDS_SCHEDULER_MODEL)
+    scheduler_pending = any(u.key == SCHEDULER_KEY for u in units)
+    if not scheduler_pending:
+        queue.extend(waiting)
+        waiting = []
+    limit = len(units) if stop_after is None else min(stop_after, len(units))
+    computed = 0
+    if not units:
+        bar.close()
+        return 0
+    if workers == 1:
+        computed = _compute_here(queue, waiting, context, bar, limit)
+        bar.close()
+        return computed
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"), initializer=start_worker)
+    running: dict[Future, Unit] = {}
+    submitted = 0
+    try:
+        while queue or running or waiting:
+            while queue and len(running) < workers + 1 and submitted < limit:
+                unit = queue.popleft()
+                running[pool.submit(execute, unit.to_dict(), context)] = unit
+                submitted += 1
+            if not running:
+                break
+            finished, _ = wait(running, return_when=FIRST_COMPLETED)
+            for future in finished:
+                unit = running.pop(future)
+                _result(future, unit)
+                computed += 1
+                bar.advance()
+                if unit.key == SCHEDULER_KEY:
+                    queue.extend(waiting)
+                    waiting = []
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+        bar.close()
+    return computed
+
+
+def _compute_here(queue: deque, waiting: list[Unit], context: dict, bar, limit: int) -> int:
+    """One worker: the units in this process, with torch's thread count restored afterwards."""
+    import torch
+
+    threads = torch.get_num_threads()
+    computed = 0
+    clear_cache()
+    try:
+        start_worker()
+        while queue and computed < limit:
+            unit = queue.popleft()
+            _call(unit, context)
+            computed += 1
+            bar.advance()
+            if unit.key == SCHEDULER_KEY:
+                queue.extend(waiting)
+                waiting = []
+    finally:
+        torch.set_num_threads(threads)
+    return computed
+
+
+def _call(unit: Unit, context: dict) -> dict:
+    try:
+        return execute(unit.to_dict(), context)
+    except SkywayError as exc:
+        raise SkywayError(f"unit {unit.key}: {exc}") from exc
+
+
+def _result(future: Future, unit: Unit) -> dict:
+    try:
+        return future.result()
+    except SkywayError as exc:
+        raise SkywayError(f"unit {unit.key}: {exc}") from exc
+
+
+# -- outputs -------------------------------------------------------------------------------
+
+def write_outputs(out: Path, config: ExperimentsConfig, store: Store, run: dict,
+                  log: Callable[[str], None]) -> dict:
+    """Data file, figure and report section of every experiment whose units are all saved."""
+    values = config.values()
+    sections, files = {}, {}
+    for name in EXPERIMENTS:
+        units = [u for u in plan_units(config, (name,)) if u.family != "scheduler"]
+        records = [store.load(u.key) for u in units]
+        if any(r is None for r in records):
+            continue
+        built = BUILDERS[name](out, values, records, store)
+        sections[name] = built
+        files.update(built["files"])
+    scheduler = store.load(SCHEDULER_KEY)
+    state = store.read_state() or {}
+    run = {**run, "wall_s": round(run["wall_s"], 1)}
+    text = report.markdown(values, sections, scheduler["result"] if scheduler else None, run,
+                           state.get("runs", []), state.get("description", {}).get("dataset", {}),
+                           _simulation_defaults())
+    with atomic_path(out / "report.md") as tmp:
+        tmp.write_text(text)
+    files["report"] = str(out / "report.md")
+    summary = {**run, "complete": True, "experiments_reported": list(sections),
+               "headline": report.headline_rows(sections), "files": files}
+    write_json(out / "summary.json", summary, default=_number)
+    log(f"report: {out / 'report.md'}")
+    return summary
+
+
+def _simulation_defaults() -> dict:
+    from epds.simulation import load_settings
+
+    s = load_settings()
+    return {"speed_mps": s.speed_mps, "full_recharge_s": s.full_recharge_s, "prediction_share": s.prediction_share}
+
+
+def _number(value):
+    if hasattr(value, "item"):
+        return value.item()
+    raise TypeError(f"cannot write {type(value).__name__} to JSON")
+
+
+def write_csv(path: Path, rows: Sequence[dict]) -> Path:
+    """Rows as CSV, columns in the first row's order (floats in full precision; NaN empty)."""
+    columns = list(rows[0]) if rows else []
+    for row in rows[1:]:
+        columns += [c for c in row if c not in columns]
+    with atomic_path(path) as tmp, open(tmp, "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=columns)
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({c: _cell(row.get(c)) for c in columns})
+    return Path(path)
+
+
+def _cell(value):
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return ""
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, (tuple, list)):
+        return " ".join(str(v) for v in value)
+    return value
+
+
+def _rmse_table(out: Path, config: dict, records: list[dict], store: Store) -> dict:
+    rows = prediction.rmse_table(records, config)
+    files = {"rmse_table.csv": str(write_csv(out / "rmse_table.csv", rows)),
+             "rmse_table.png": str(plots.rmse_table(rows, out / "rmse_table.png"))}
+    return {"rows": rows, "files": files, "wins": prediction.paired_wins(records)}
+
+
+def _length_rmse(out: Path, config: dict, records: list[dict], store: Store) -> dict:
+    rows = prediction.length_rmse_table(records, config)
+    ci = config["length_sweep"]["ci_len_pred"]
+    files = {"length_rmse.csv": str(write_csv(out / "length_rmse.csv", rows)),
+             "length_rmse.png": str(plots.length_rmse(rows, ci, out / "length_rmse.png"))}
+    return {"rows": rows, "files": files}
+
+
+def _execution_time(out: Path, config: dict, records: list[dict], store: Store) -> dict:
+    networks = config["drones"]["networks"]
+    order = [config["drones"]["timing_network"], *[n for n in networks if n != config["drones"]["timing_network"]]]
+    rows = delivery.execution_rows(records, ("network", "drones"), delivery.PLANNERS)
+    files = {"execution_time.csv": str(write_csv(out / "execution_time.csv", rows)),
+             "execution_time.png": str(plots.execution_time(rows, order, out / "execution_time.png"))}
+    timing = config["drones"]["timing_network"]
+    chosen = [r for r in records if r["params"]["network"] == timing]
+    expanded = {a: interval([delivery.value(r, a, "expanded") / delivery.value(r, a, "requests")
+                             for r in chosen])["mean"] for a in delivery.PLANNERS}
+    return {"rows": rows, "files": files, "network": timing, "expanded": expanded,
+            "headline": delivery.headline(chosen, ("network", "drones"), "execution_s")}
+
+
+def _delivery_time(out: Path, config: dict, records: list[dict], store: Store) -> dict:
+    networks = config["drones"]["networks"]
+    rows = delivery.delivery_rows(records, ("network", "drones"), delivery.ALL_VARIANTS)
+    files = {"delivery_time.csv": str(write_csv(out / "delivery_time.csv", rows)),
+             "delivery_time.png": str(plots.delivery_time(rows, networks, out / "delivery_time.png"))}
+    headlines = {n: delivery.headline([r for r in records if r["params"]["network"] == n], ("network", "drones"))
+                 for n in networks}
+    return {"rows": rows, "files": files, "headlines": headlines,
+            "bellman_ford_same_paths": delivery.same_paths(records, "bellman-ford", "dijkstra"),
+            "astar_same_paths": delivery.same_paths(records, "astar", "dijkstra")}
+
+
+def _length_delivery(out: Path, config: dict, records: list[dict], store: Store) -> dict:
+    rows = delivery.delivery_rows(records, ("len_in", "len_pred"), delivery.COMPARED)
+    files = {"length_delivery.csv": str(write_csv(out / "length_delivery.csv", rows)),
+             "length_delivery.png": str(plots.length_delivery(rows, out / "length_delivery.png"))}
+    return {"rows": rows, "files": files, "headline": delivery.headline(records, ("len_in", "len_pred"))}
+
+
+def _speed_recharge(out: Path, config: dict, records: list[dict], store: Store) -> dict:
+    from epds.simulation import load_settings
+
+    grid = config["speed_recharge"]
+    defaults = load_settings()
+    speed = min(grid["speed_mps"], key=lambda v: abs(v - defaults.speed_mps))
+    recharge = min(grid["full_recharge_s"], key=lambda v: abs(v - defaults.full_recharge_s))
+    rows = delivery.delivery_rows(records, ("speed_mps", "full_recharge_s"), delivery.COMPARED)
+    files = {"speed_recharge.csv": str(write_csv(out / "speed_recharge.csv", rows)),
+             "speed_recharge.png": str(plots.speed_recharge(rows, speed, recharge, out / "speed_recharge.png"))}
+    corner = (min(grid["speed_mps"]), min(grid["full_recharge_s"]))
+    names = ("speed_mps", "full_recharge_s")
+    return {"rows": rows, "files": files, "fixed_speed": speed, "fixed_recharge": recharge, "corner": corner,
+            "headline": delivery.headline(records, names),
+            "corner_headline": delivery.headline(records, names, select=lambda p: p == corner)}
+
+
+def _network_size(out: Path, config: dict, records: list[dict], store: Store) -> dict:
+    names = ("nodes",)
+    rows = delivery.delivery_rows(records, names, delivery.PLANNERS)
+    execution = delivery.execution_rows(records, names, delivery.PLANNERS)
+    merged = [{**r, **{k: v for k, v in e.items() if k.startswith(("execution_ms", "prediction_ms"))}}
+              for r in rows for e in execution if e["nodes"] == r["nodes"] and e["approach"] == r["variant"]]
+    files = {"network_size.csv": str(write_csv(out / "network_size.csv", merged)),
+             "network_size.png": str(plots.network_size(rows, execution, out / "network_size.png"))}
+    largest = [r for r in records if r["params"]["nodes"] == max(config["network_size"]["nodes"])]
+    expanded = {a: interval([delivery.value(r, a, "expanded") / delivery.value(r, a, "requests")
+                             for r in largest])["mean"] for a in delivery.PLANNERS}
+    return {"rows": merged, "files": files, "expanded": expanded, "headline": delivery.headline(records, names),
+            "execution_headline": delivery.headline(records, names, "execution_s")}
+
+
+BUILDERS = {
+    "rmse_table": _rmse_table,
+    "length_rmse": _length_rmse,
+    "execution_time": _execution_time,
+    "delivery_time": _delivery_time,
+    "length_delivery": _length_delivery,
+    "speed_recharge": _speed_recharge,
+    "network_size": _network_size,
+}

@@ -1,0 +1,142 @@
+"""Units of work: one experiment family at one point for one seed, and what each needs.
+
+A unit is the smallest piece that is computed, saved and resumed on its own. Families:
+
+- ``scheduler``: the Bi-LSTM EPDS predicts with in the delivery experiments (one unit);
+- ``rmse``: one model of the paper's model table trained and scored on one split;
+- ``length``: one (input length, prediction length) Bi-LSTM, scored and then flown as
+  EPDS's predictor (experiments 2 and 5 share these units);
+- ``drones``: every approach on one network with one number of drones (experiments 3, 4);
+- ``speed_recharge``: EPDS, A* and Dijkstra at one speed and recharging time;
+- ``network_size``: every approach on one fully connected network.
+
+Workers keep what they load (dataset, networks, models) in a per-process cache, so only
+the first unit of a process pays for it.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from epds.experiments.config import ExperimentsConfig
+
+EXPERIMENTS: dict[str, tuple[str, ...]] = {
+    "rmse_table": ("rmse",),
+    "length_rmse": ("length",),
+    "execution_time": ("scheduler", "drones"),
+    "delivery_time": ("scheduler", "drones"),
+    "length_delivery": ("length",),
+    "speed_recharge": ("scheduler", "speed_recharge"),
+    "network_size": ("scheduler", "network_size"),
+}
+"""Experiment name (``--only``) -> the unit families its figures are made from, in the
+order of the paper's section "Results and Discussion"."""
+
+NEEDS_SCHEDULER_MODEL = frozenset({"drones", "speed_recharge", "network_size"})
+SCHEDULER_KEY = "scheduler/model"
+
+
+@dataclass(frozen=True)
+class Unit:
+    family: str
+    params: tuple[tuple[str, Any], ...]
+    seed: int
+
+    @property
+    def key(self) -> str:
+        """Stable name of the unit, also its file name under ``units/``."""
+        if self.family == "scheduler":
+            return SCHEDULER_KEY
+        parts = [f"{name}={_text(value)}" for name, value in self.params] + [f"seed={self.seed}"]
+        return f"{self.family}/{','.join(parts)}"
+
+    def param(self, name: str) -> Any:
+        return dict(self.params)[name]
+
+    def to_dict(self) -> dict:
+        return {"family": self.family, "params": dict(self.params), "seed": self.seed}
+
+
+def _text(value: Any) -> str:
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+def plan_units(config: ExperimentsConfig, experiments: tuple[str, ...]) -> list[Unit]:
+    """Every unit the chosen experiments need, the long training ones first (for balance)."""
+    families = {family for name in experiments for family in EXPERIMENTS[name]}
+    seeds = config.seeds
+    units: list[Unit] = []
+    if "scheduler" in families:
+        units.append(Unit("scheduler", (), config["scheduler"]["split_seed"]))
+    if "length" in families:
+        sweep = config["length_sweep"]
+        for len_in in sorted(sweep["len_in"], reverse=True):
+            for len_pred in sorted(sweep["len_pred"], reverse=True):
+                units += [Unit("length", (("len_in", len_in), ("len_pred", len_pred)), s) for s in seeds]
+    if "rmse" in families:
+        for model in config["rmse_table"]["models"]:
+            units += [Unit("rmse", (("model", model),), s) for s in seeds]
+    if "drones" in families:
+        for network in config["drones"]["networks"]:
+            for drones in sorted(config["drones"]["drones"], reverse=True):
+                units += [Unit("drones", (("network", network), ("drones", drones)), s) for s in seeds]
+    if "speed_recharge" in families:
+        grid = config["speed_recharge"]
+        for speed in grid["speed_mps"]:
+            for recharge in grid["full_recharge_s"]:
+                units += [Unit("speed_recharge", (("speed_mps", speed), ("full_recharge_s", recharge)), s)
+                          for s in seeds]
+    if "network_size" in families:
+        for nodes in sorted(config["network_size"]["nodes"], reverse=True):
+            units += [Unit("network_size", (("nodes", nodes),), s) for s in seeds]
+    return units
+
+
+def execute(unit: dict, context: dict) -> dict:
+    """Compute one unit in a worker, save it, and return its record.
+
+    ``context`` holds the plain values every worker needs: the output folder, the dataset,
+    the scheduler model's folder and the configuration's values.
+    """
+    from epds.experiments import delivery, prediction
+    from epds.experiments.store import Store
+
+    work: dict[str, Callable[[dict, dict], dict]] = {
+        "scheduler": prediction.scheduler_unit,
+        "rmse": prediction.rmse_unit,
+        "length": prediction.length_unit,
+        "drones": delivery.drones_unit,
+        "speed_recharge": delivery.speed_recharge_unit,
+        "network_size": delivery.network_size_unit,
+    }
+    started = time.perf_counter()
+    result, timing = work[unit["family"]](unit, context)
+    record = {**unit, "result": result, "timing": {**timing, "unit_s": time.perf_counter() - started}}
+    key = Unit(unit["family"], tuple(unit["params"].items()), unit["seed"]).key
+    Store(context["out"]).save(key, record)
+    return {**record, "key": key}
+
+
+_CACHE: dict[tuple, Any] = {}
+
+
+def cached(key: tuple, build: Callable[[], Any]) -> Any:
+    """What ``build`` returns, built once per worker process for each ``key``."""
+    if key not in _CACHE:
+        _CACHE[key] = build()
+    return _CACHE[key]
+
+
+def clear_cache() -> None:
+    """Forget what earlier runs in this process loaded (their files may have changed since)."""
+    _CACHE.clear()
+
+
+def start_worker() -> None:
+    """Process-pool initialiser: one torch thread per worker, as the workers share the cores."""
+    import torch
+
+    torch.set_num_threads(1)
