@@ -16,7 +16,8 @@ how. The station rules it applies are what keeps drones apart:
   time (give or take ``node_zone_margin_s`` for tracking lag). A landing drone holds the
   column over its pad until touchdown. Lanes at other altitudes pass, a drone may follow one
   that has moved on, and the same column waits.
-- A drone takes off only onto a lane with room to hold it (see :meth:`_lane_room`).
+- A drone takes off only onto a lane with room to hold it behind those queued there
+  (see :meth:`_hold_back_m`).
 - A drone on a pad takes off from it; a drone in the rack from the node's launch bay beside
   the roof (:func:`skysim.plan.launch_bay`), so that it never needs a charging pad.
 - A drone cruises its lane to a hold point outside the destination's airspace and reports
@@ -64,6 +65,7 @@ class _Segment:
     chunk: int = 0
     arrival_s: float = math.nan
     arrival_mah: float = 0.0
+    hold_back_m: float = 0.0
     cleared_pad: int | None = None
     released: bool = False
     over_pad_s: float = math.nan
@@ -112,6 +114,7 @@ class PhysicsBackend:
         self.separation_m = ps.separation_m
         self.margin_s = ps.node_zone_margin_s
         self.poll_s = 0.5
+        self.launch_patience_s = 900.0
         self.min_hold_s = 2 * fleet.settings.control_dt
         self.where: dict[int, str] = {}
         self.node: dict[int, str | None] = {}
@@ -381,28 +384,41 @@ class PhysicsBackend:
             segment = self.launches[drone]
             if segment.depart_s > now + _EPS:
                 continue
+            if now - segment.depart_s > self.launch_patience_s:
+                raise SkywayError(f"drone {drone} has waited {now - segment.depart_s:.0f} s to take off from "
+                                  f"{segment.src} for {segment.dst}; the station rules have locked up, which is a bug")
             pad = self.pad[drone] if self.where[drone] == PAD else None
-            lane = self.lanes.setdefault((segment.src, segment.dst), [])
-            if len(lane) >= self._lane_room(segment.src, segment.dst):
+            back = self._hold_back_m(segment.src, segment.dst, pad or 0)
+            if back is None:
                 continue
             plan = plan_held_segment(self.layout, segment.src, segment.dst, pad, self.speed_mps,
-                                     self.fleet.airframe.rest_height_m, self.fleet.plan_settings, len(lane))
+                                     self.fleet.airframe.rest_height_m, self.fleet.plan_settings, back)
             path = self._occupancy(segment.src, plan.legs[:HOLD_LEG], now)
             if not self._airspace_free(segment.src, path, drone, now):
                 continue
             del self.launches[drone]
+            segment.hold_back_m = back
             self._launch(drone, segment, plan, pad, path, now)
 
-    def _lane_room(self, src: str, dst: str) -> int:
-        """How many drones can hold on a lane at once, ``hold_spacing_m`` apart, all outside
-        both nodes' airspace (a drone never takes off onto a full lane)."""
-        spare = self.layout.edge(src, dst).length - 2 * self.zone_m
-        return 1 + max(0, int(spare // self.fleet.plan_settings.hold_spacing_m))
+    def _hold_back_m(self, src: str, dst: str, src_pad: int) -> float | None:
+        """Where a drone taking off now would hold, measured back from the destination:
+        ``hold_spacing_m`` behind the last drone queued on the lane (or at the airspace's
+        edge), and never inside the source's airspace; None when the lane is full. The first
+        drone on a lane always has room (on a lane shorter than both airspaces together its
+        hold point is cut back to the source's airspace edge)."""
+        queued = [self.flights[d].hold_back_m for d in self.lanes.get((src, dst), ()) if d in self.flights]
+        if not queued:
+            return self.zone_m
+        back = max(queued) + self.fleet.plan_settings.hold_spacing_m
+        start = self.layout.node(src).pads[src_pad].position
+        end = self.layout.node(dst).pads[0].position
+        longest = math.dist(start[:2], end[:2]) - self.zone_m
+        return back if back <= longest + _EPS else None
 
     def _launch(self, drone: int, segment: _Segment, plan: SegmentPlan, pad: int | None, path: _Occupancy,
                 now: float) -> None:
         fleet = self.fleet
-        lane = self.lanes[(segment.src, segment.dst)]
+        lane = self.lanes.setdefault((segment.src, segment.dst), [])
         if pad is None:
             fleet.place_in_bay(drone, segment.src, plan.legs[0].start)
         fleet.stop_charging(drone)

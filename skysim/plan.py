@@ -164,12 +164,11 @@ def launch_bay(layout: CityLayout, node: str, rest_height: float,
 
 
 def plan_held_segment(layout: CityLayout, src: str, dst: str, src_pad: int | None, speed: float,
-                      rest_height: float, settings: PlanSettings, queue_position: int = 0) -> SegmentPlan:
+                      rest_height: float, settings: PlanSettings, hold_back_m: float | None = None) -> SegmentPlan:
     """Take off from ``src`` (a pad, or with ``src_pad`` None its launch bay) and cruise to a
     hold point outside ``dst``'s airspace.
 
-    The hold point is on the segment's lane, ``node_zone_radius_m`` (plus
-    ``queue_position`` times ``hold_spacing_m`` for drones already queued on the lane)
+    The hold point is on the segment's lane, ``hold_back_m`` (default ``node_zone_radius_m``)
     before the destination, but never inside the source's airspace. The plan ends with a
     zero-length hold that the tracker does not leave until :func:`approach_legs` replace
     what follows (the drone is cleared to land on a known pad).
@@ -182,7 +181,7 @@ def plan_held_segment(layout: CityLayout, src: str, dst: str, src_pad: int | Non
         climb = Leg("takeoff", bay, top, (top[2] - bay[2]) / settings.climb_speed_mps, "start", src)
         settle = Leg("hover", top, top, settings.hover_s, "start", src)
     length = math.dist(cruise.start, cruise.end)
-    back = settings.node_zone_radius_m + queue_position * settings.hold_spacing_m
+    back = settings.node_zone_radius_m if hold_back_m is None else hold_back_m
     back = min(back, max(length - settings.node_zone_radius_m, 0.0))
     share = 1.0 - back / length if length > 0 else 1.0
     hold = tuple(float(a + (b - a) * share) for a, b in zip(cruise.start, cruise.end))

@@ -122,19 +122,12 @@ def test_pads_never_hold_two_drones_and_flying_drones_keep_apart(busy_run):
     times = table["time_ms"]
     positions = np.column_stack([table["x"], table["y"], table["z"]])
     on_pad = np.isin(table["phase"].astype(str), ("landed", "charging"))
-    airborne = ~on_pad
-    closest = math.inf
-    for t in np.unique(times):
-        here = times == t
-        parked = positions[here & on_pad]
+    for t in np.unique(times[on_pad]):
+        parked = positions[(times == t) & on_pad]
         if len(parked) > 1:
             gaps = np.linalg.norm(parked[:, None, :2] - parked[None, :, :2], axis=2)
             assert gaps[np.triu_indices(len(parked), 1)].min() > BODY_SPAN_M, f"two drones on one pad at {t} ms"
-        flying = positions[here & airborne]
-        if len(flying) > 1:
-            gaps = np.linalg.norm(flying[:, None, :] - flying[None, :, :], axis=2)
-            closest = min(closest, gaps[np.triu_indices(len(flying), 1)].min())
-    assert closest > BODY_SPAN_M
+    assert closest_airborne_gap(table) > BODY_SPAN_M
 
 
 def test_holding_drones_wait_outside_the_airspace_and_pay_for_it(busy_run):
@@ -199,3 +192,25 @@ def test_the_cli_reports_bad_input_in_one_line(tmp_path, capsys):
     good = scenario_file(tmp_path)
     assert main(["run", str(good), "--compare", "--approach", "astar"]) == 2
     assert main(["run", str(good), "--record", str(tmp_path / "x.txt")]) == 2
+
+
+def closest_airborne_gap(table) -> float:
+    """Smallest distance between two airborne drones at one telemetry instant."""
+    times = table["time_ms"]
+    positions = np.column_stack([table["x"], table["y"], table["z"]])
+    airborne = ~np.isin(table["phase"].astype(str), ("landed", "charging"))
+    closest = math.inf
+    for t in np.unique(times[airborne]):
+        flying = positions[(times == t) & airborne]
+        if len(flying) > 1:
+            gaps = np.linalg.norm(flying[:, None, :] - flying[None, :, :], axis=2)
+            closest = min(closest, gaps[np.triu_indices(len(flying), 1)].min())
+    return closest
+
+
+def test_drones_sharing_one_lane_queue_behind_each_other(tmp_path):
+    path = scenario_file(tmp_path, requests=[("N7", "N5")] * 5, count=5, model="", approaches=("epds",))
+    flown = fly_approach(load_scenario(path), "epds")
+    assert flown.result.summary["delivered"] == 5, flown.result.summary["failures"]
+    assert sum(leg.hover_s > 1.0 for o in flown.result.outcomes for leg in o.legs) >= 2
+    assert closest_airborne_gap(flown.telemetry) > BODY_SPAN_M
