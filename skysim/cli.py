@@ -44,7 +44,7 @@ def _parser() -> argparse.ArgumentParser:
     dataset.add_argument("--quiet", action="store_true", help="no progress bar")
 
     demo = sub.add_parser("demo", help="fly a few drones on the default city, write outputs")
-    demo.add_argument("--out", type=Path, default=Path("runs/demo"))
+    demo.add_argument("--out", type=Path, default=Path("runs/flight-demo"))
     demo.add_argument("--seed", type=int, default=0)
 
     run = sub.add_parser("run", help="fly a delivery scenario in physics with the scheduler and prediction")
