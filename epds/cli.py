@@ -14,6 +14,7 @@ import sys
 import time
 from pathlib import Path
 
+from epds.atomic import json_plain
 from epds.errors import SkywayError
 
 EXIT_INPUT_ERROR = 2
@@ -44,17 +45,7 @@ def _add_config(parser: argparse.ArgumentParser) -> None:
 
 
 def _print_json(data: dict) -> None:
-    print(json.dumps(data, indent=1, sort_keys=False, default=_plain))
-
-
-def _plain(value):
-    import numpy as np
-
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    raise TypeError(f"cannot write {type(value).__name__} to JSON")
+    print(json.dumps(data, indent=1, sort_keys=False, default=json_plain))
 
 
 def _rmse_lines(rmse: dict) -> list[str]:

@@ -415,8 +415,7 @@ class _Run:
         if due is None or due > now_s + 1e-6:
             self.push(due if due is not None else now_s + self.backend.period_s, "predict", drone.request.id, token)
             return
-        info = SegmentInfo(drone.request.id, u, v, drone.request.payload_g, departed,
-                           self.network.flight_s(u, v, self.speed),
+        info = SegmentInfo(drone.request.id, u, v, drone.request.payload_g, departed, flight,
                            self.network.energy_mah(u, v, self.speed, drone.request.payload_g), self.backend.period_s)
         started = time.perf_counter()
         window = self.backend.telemetry(drone.request.id) if getattr(self.predictor, "reads_window", True) else {}

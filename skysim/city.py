@@ -8,8 +8,6 @@ Coordinates stay in the layout's frame (x East, y North, z up, metres) in every 
 
 from __future__ import annotations
 
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -17,6 +15,7 @@ import numpy as np
 from skysim.bullet import pybullet
 import trimesh
 
+from epds.atomic import write_with
 from epds.layout import Building, CityLayout
 
 NODE_WALL_RGBA = (0.55, 0.60, 0.70, 1.0)
@@ -31,7 +30,6 @@ PAD_MARKER_THICKNESS_M = 0.004
 PAD_MARKER_SECTIONS = 32
 
 _EXPORT_TYPES = {".glb": "glb", ".obj": "obj"}
-_EXPORTED_FILE_MODE = 0o644
 
 
 @dataclass(frozen=True)
@@ -124,17 +122,7 @@ def export_city_mesh(layout: CityLayout, path: str | Path) -> Path:
     payload = mesh.export(file_type=file_type)
     if isinstance(payload, str):
         payload = payload.encode("utf-8")
-    target.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent)
-    try:
-        with os.fdopen(handle, "wb") as stream:
-            stream.write(payload)
-        os.chmod(temporary, _EXPORTED_FILE_MODE)
-        os.replace(temporary, target)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-    return target
+    return write_with(target, lambda tmp: tmp.write_bytes(payload))
 
 
 def add_city_to_bullet(client_id: int, layout: CityLayout) -> CityBodies:

@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from epds import __version__
-from epds.atomic import atomic_path, write_json
+from epds.atomic import atomic_path, sha256_file, write_json
 from epds.config import Field, check_section, check_value, read_toml
 from epds.errors import ConfigError
 from epds.layout import CityLayout, load_layout
@@ -222,14 +222,6 @@ def _flight_rows(result: RouteResult, session: Session) -> list[dict]:
 # -- storage -------------------------------------------------------------------------------
 
 
-def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
 def _write_json(path: Path, data: dict) -> None:
     write_json(path, data, default=_json_default)
 
@@ -316,7 +308,7 @@ class CampaignStore:
         if not meta.exists():
             return False
         info = self._read_json(meta)
-        if not table.exists() or _sha256(table) != info.get("telemetry_sha256"):
+        if not table.exists() or sha256_file(table) != info.get("telemetry_sha256"):
             raise ConfigError(f"session {index} in {self.state_dir} is damaged (checksum "
                               f"mismatch); delete {meta.name} and {table.name} to fly it again")
         return True
@@ -325,7 +317,7 @@ class CampaignStore:
         table, meta = self._part_paths(index)
         write_table(result["telemetry"], table)
         _write_json(meta, {"flights": result["flights"], "events": result["events"],
-                           "end_s": result["end_s"], "telemetry_sha256": _sha256(table)})
+                           "end_s": result["end_s"], "telemetry_sha256": sha256_file(table)})
 
     def load_session(self, index: int) -> dict:
         table, meta = self._part_paths(index)
@@ -348,7 +340,7 @@ class CampaignStore:
             "rows": {"telemetry": len(telemetry["time_ms"]), "flights": len(flights)},
             "sessions": [{"index": s.index, "wind": s.wind, "flights": len(s.orders),
                           "end_s": round(p["end_s"], 3)} for s, p in zip(sessions, parts)],
-            "checksums": {name: _sha256(path) for name, path in files.items()},
+            "checksums": {name: sha256_file(path) for name, path in files.items()},
             "energy_by_wind": energy_by_wind(flights),
         }
         _write_json(out / "manifest.json", manifest)
@@ -363,7 +355,7 @@ class CampaignStore:
                               "choose a new --out")
         for name, digest in manifest.get("checksums", {}).items():
             path = self.out / name
-            if not path.exists() or _sha256(path) != digest:
+            if not path.exists() or sha256_file(path) != digest:
                 raise ConfigError(f"{path} is missing or damaged (checksum mismatch); remove "
                                   f"{self.out} to regenerate the dataset")
 

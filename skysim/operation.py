@@ -73,9 +73,10 @@ def scenario_requests(scenario: Scenario, network: SkywayNetwork) -> list[ER]:
 
 
 def fly_approach(scenario: Scenario, approach_name: str, *, layout: CityLayout | None = None,
-                 network: SkywayNetwork | None = None, predictor: SegmentPredictor | None = None) -> ApproachRun:
+                 network: SkywayNetwork | None = None, predictor: SegmentPredictor | None = None,
+                 settings: SimulationSettings | None = None) -> ApproachRun:
     """Fly every request of the scenario with one approach in a fresh world."""
-    settings = scenario_settings(scenario)
+    settings = settings or scenario_settings(scenario)
     layout = layout or load_layout()
     network = network or load_network(scenario.city, settings, scenario.dataset)
     requests = scenario_requests(scenario, network)
@@ -116,7 +117,7 @@ def run_scenario(scenario: Scenario, approaches: Sequence[str], *, out_dir: Path
     for name in approaches:
         if on_approach is not None:
             on_approach(name)
-        flown = fly_approach(scenario, name, layout=layout, network=network,
+        flown = fly_approach(scenario, name, layout=layout, network=network, settings=settings,
                              predictor=predictor if approach(name)[1] else None)
         run["approaches"][name] = approach_entry(flown)
         if out_dir is not None:

@@ -41,7 +41,8 @@ def measure(scenario_path: Path, seeds: int) -> dict:
         requests = scenario_requests(scenario, network)
         row = {"seed": seed}
         for name in APPROACHES:
-            flown = fly_approach(scenario, name, network=network, predictor=predictor if name == "epds" else None)
+            flown = fly_approach(scenario, name, network=network, settings=settings,
+                                 predictor=predictor if name == "epds" else None)
             entry = approach_entry(flown)["summary"]
             replay = simulate(network, requests, approach_name=name, settings=settings).summary
             row[name] = {"physics_s": entry["average_delivery_s"], "replay_s": replay["average_delivery_s"],

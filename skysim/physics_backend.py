@@ -143,10 +143,6 @@ class PhysicsBackend:
 
     # -- the protocol --------------------------------------------------------------------------
 
-    @property
-    def clock_s(self) -> float:
-        return self.fleet.now
-
     def start_segment(self, drone_id: int, src: str, dst: str, payload_g: float, depart_s: float) -> None:
         leg = self.legs.get(drone_id, 0)
         self.legs[drone_id] = leg + 1

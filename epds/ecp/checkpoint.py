@@ -11,10 +11,7 @@ between two saves is detected on load instead of silently mixing models.
 
 from __future__ import annotations
 
-import hashlib
 import json
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
@@ -23,6 +20,7 @@ import numpy as np
 import torch
 
 from epds import __version__
+from epds.atomic import sha256_file, write_with
 from epds.ecp.baselines import NominalCurrent, fit_nominal_current
 from epds.ecp.data import (Dataset, EcpConfig, FeaturePipeline, Segment, Split, data_checksum,
                            flight_fingerprints, require_windows, training_arrays, window_positions)
@@ -77,26 +75,6 @@ class Checkpoint:
             self.pipeline.check(s)
 
 
-def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
-def _atomic_write(path: Path, write) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def save_checkpoint(checkpoint: Checkpoint, path: str | Path) -> Path:
     """Write ``path/weights.pt`` then ``path/model.json``, each atomically; return ``path``."""
     path = Path(path)
@@ -105,14 +83,14 @@ def save_checkpoint(checkpoint: Checkpoint, path: str | Path) -> Path:
     path.mkdir(parents=True, exist_ok=True)
     weights = path / WEIGHTS_FILE
     state = {k: v.detach().to(torch.float32).contiguous() for k, v in checkpoint.model.state_dict().items()}
-    _atomic_write(weights, lambda tmp: torch.save(state, tmp))
+    write_with(weights, lambda tmp: torch.save(state, tmp))
     meta = dict(checkpoint.meta)
     meta["format"] = FORMAT
     meta["pipeline"] = checkpoint.pipeline.to_dict()
-    meta["weights"] = {"file": WEIGHTS_FILE, "sha256": _sha256(weights),
+    meta["weights"] = {"file": WEIGHTS_FILE, "sha256": sha256_file(weights),
                        "parameters": int(sum(v.numel() for v in state.values()))}
     text = json.dumps(meta, indent=1, sort_keys=True, default=_json_default) + "\n"
-    _atomic_write(path / META_FILE, lambda tmp: tmp.write_text(text))
+    write_with(path / META_FILE, lambda tmp: tmp.write_text(text))
     checkpoint.meta = meta
     return path
 
@@ -140,7 +118,7 @@ def load_checkpoint(path: str | Path) -> Checkpoint:
     weights = path / meta.get("weights", {}).get("file", WEIGHTS_FILE)
     if not weights.is_file():
         raise ConfigError(f"{path}: weights file {weights.name} is missing")
-    if _sha256(weights) != meta["weights"].get("sha256"):
+    if sha256_file(weights) != meta["weights"].get("sha256"):
         raise ConfigError(f"{path}: {weights.name} does not match {META_FILE} (checksum differs); "
                           "the folder mixes two saves, retrain or restore it")
     pipeline = FeaturePipeline.from_dict(meta.get("pipeline", {}))

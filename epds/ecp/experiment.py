@@ -21,8 +21,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -31,6 +29,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from epds import __version__
+from epds.atomic import json_plain, write_with
 from epds.ecp.baselines import fit_nominal_current
 from epds.ecp.checkpoint import train_checkpoint
 from epds.ecp.data import (Dataset, EcpConfig, Split, kfold_flights, load_dataset, load_logs,
@@ -67,37 +66,15 @@ def confidence_interval(values: Sequence[float]) -> dict:
     return {"mean": mean, "low": mean - half, "high": mean + half, "n": int(len(v))}
 
 
-def _atomic(path: Path, write: Callable[[Path], None]) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
-
-
 def write_json(path: Path, data: dict) -> Path:
-    text = json.dumps(data, indent=1, sort_keys=False, default=_plain) + "\n"
-    return _atomic(path, lambda tmp: tmp.write_text(text))
-
-
-def _plain(value):
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    raise TypeError(f"cannot write {type(value).__name__} to JSON")
+    text = json.dumps(data, indent=1, sort_keys=False, default=json_plain) + "\n"
+    return write_with(path, lambda tmp: tmp.write_text(text))
 
 
 def _save_figure(fig, path: Path) -> Path:
     import matplotlib.pyplot as plt
 
-    out = _atomic(path, lambda tmp: fig.savefig(tmp, format="png", dpi=130, bbox_inches="tight"))
+    out = write_with(path, lambda tmp: fig.savefig(tmp, format="png", dpi=130, bbox_inches="tight"))
     plt.close(fig)
     return out
 
@@ -352,7 +329,7 @@ class Report:
         files["heatmap.png"] = plot_heatmap(report["sweep"], self.out / "heatmap.png")
         files["ci.png"] = plot_ci(report["sweep"], self.out / "ci.png")
         files["energy.png"] = plot_energy(report["models"]["energy"]["by_wind"], self.out / "energy.png")
-        files["report.md"] = _atomic(self.out / "report.md", lambda tmp: tmp.write_text(markdown(report)))
+        files["report.md"] = write_with(self.out / "report.md", lambda tmp: tmp.write_text(markdown(report)))
         report["files"] = {k: str(v) for k, v in files.items()}
         return report
 

@@ -16,7 +16,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-from epds.atomic import write_json
+from epds.atomic import json_plain, write_json
 from epds.errors import ConfigError
 
 FORMAT = "epds-experiments/1"
@@ -112,7 +112,7 @@ class Store:
 
     def save(self, key: str, record: dict) -> Path:
         return write_json(self.path(key), {**record, "key": key, "saved_unix_s": round(time.time(), 3)},
-                          default=_plain)
+                          default=json_plain)
 
 
 def _holder(path: Path) -> int | None:
@@ -123,12 +123,3 @@ def _holder(path: Path) -> int | None:
     except (OSError, ValueError):
         return None
     return pid
-
-
-def _plain(value):
-    """numpy scalars and arrays as JSON numbers and lists."""
-    if hasattr(value, "item") and getattr(value, "ndim", 1) == 0:
-        return value.item()
-    if hasattr(value, "tolist"):
-        return value.tolist()
-    raise TypeError(f"cannot write {type(value).__name__} to JSON")
