@@ -114,3 +114,13 @@ def _real_like_logs(folder, count):
                 w.writerow([0.0, 0.0, 0.0, 3.9])
         paths.append(path)
     return paths
+
+
+def test_the_inference_bench_predicts_the_rest_of_real_segments(capsys):
+    from epds.ecp.bench import main as bench_main
+
+    assert bench_main(["--drones", "3", "--repeats", "1", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["drones"] == 3 and result["len_in"] == 25 and result["len_pred"] == 50
+    assert result["samples_predicted_mean"] > result["len_pred"], "a segment's rest needs chained predictions"
+    assert bench_main(["--share", "1.5"]) == 2
