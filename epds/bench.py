@@ -128,7 +128,8 @@ def run_bench(dataset: str | Path | None = None, seeds: int = 10, out: Callable[
     """Run every benchmark, print a table of each, and return the numbers."""
     settings = settings or load_settings()
     source = dataset or settings.dataset
-    out(f"dataset {source}; speed {settings.speed_mps} m/s, full recharge {settings.full_charge_s:g} s, "
+    out(f"dataset {source}; speed {settings.speed_mps} m/s, pads at {settings.charge_time_scale:g}x real time "
+        f"(full charge {settings.drone.full_charge_s:.0f} s), "
         f"prediction after {100 * settings.prediction_share:g} % of a segment; {seeds} seeds")
     predictor = load_ecp_predictor(model) if model is not None else None
     delivery = delivery_comparison(settings, dataset, seeds=seeds, model=predictor)

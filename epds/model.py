@@ -20,6 +20,7 @@ import math
 from collections.abc import Iterable
 from dataclasses import dataclass, replace
 
+from epds.core.charging import ChargingSettings
 from epds.core.errors import SkywayError
 from epds.core.units import MAH_PER_AMP_SECOND
 
@@ -42,17 +43,19 @@ class PayloadError(SkywayError):
 class DroneSpec:
     """Battery, recharge and lift of the delivery drone (the EPDS QoS attributes).
 
-    A recharge takes time in proportion to the charge it puts back:
-    ``recharge_s = energy_mah / capacity_mah * full_charge_s``, where ``full_charge_s`` is the
-    pads' time scale (``assets/charging.toml``: a full charge, 50-150 s on the paper's testbed).
-    This is the planner's estimate and the replay's recharge; in physics the pad's charger
-    decides (:meth:`epds.backend.FlightBackend.charge`).
+    A recharge takes time in proportion to the charge it puts back, at the constant current
+    the pads' charger gives a drone drawing ``on_pad_load_a`` (``assets/charging.toml``,
+    :meth:`epds.core.charging.ChargingSettings.recharge_rate_mah_per_s`): a drone that left
+    its last pad full tops up within the charger's constant-current phase. This is the
+    planner's estimate and the replay's recharge; in physics the pad's charger decides
+    (:meth:`epds.backend.FlightBackend.charge`).
     Current grows linearly with the mass carried (``current_offset_a + current_per_g_a * m``),
     so a payload multiplies a segment's energy by :meth:`payload_factor`.
     """
 
     capacity_mah: float
-    full_charge_s: float
+    charging: ChargingSettings
+    on_pad_load_a: float
     airframe_mass_g: float
     max_payload_g: float
     current_per_g_a: float
@@ -60,7 +63,12 @@ class DroneSpec:
 
     @property
     def recharge_rate_mah_per_s(self) -> float:
-        return self.capacity_mah / self.full_charge_s
+        return self.charging.recharge_rate_mah_per_s(self.on_pad_load_a)
+
+    @property
+    def full_charge_s(self) -> float:
+        """T_c of the paper: a whole 0 % to 100 % charge at the recharge rate."""
+        return self.capacity_mah / self.recharge_rate_mah_per_s
 
     def recharge_s(self, energy_mah: float) -> float:
         """Time to put ``energy_mah`` back on a pad (the battery is refilled completely)."""

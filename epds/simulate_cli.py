@@ -4,7 +4,7 @@
 
     epds simulate --network cbd7|cbd36|full:N|random:N[:SEED] --drones N
                   --approach epds|astar|dijkstra|bellman-ford|brute-force
-                  [--speed 0.06] [--recharge-s 150] [--seed S] [--share 0.2]
+                  [--speed 0.06] [--charge-time-scale 1] [--seed S] [--share 0.2]
                   [--dataset DIR] [--model MODEL] [--config FILE] [--json]
 
 Defaults come from ``configs/simulation.toml`` (the cruise speed from ``assets/flight/plan.toml``,
@@ -38,9 +38,9 @@ def register(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--approach", choices=sorted(APPROACHES), default="epds")
     p.add_argument("--speed", type=number(0.0, exclusive_minimum=True, unit="m/s"), default=None,
                    help="cruise speed, m/s (paper: 0.02-0.10; limits in assets/flight/plan.toml)")
-    p.add_argument("--recharge-s", type=number(1.0, unit="s"), default=None,
-                   help="the pads' full charge time, s (paper: 50-150; default: assets/charging.toml); "
-                        "a stop's recharge takes energy/capacity of it")
+    p.add_argument("--charge-time-scale", type=number(0.0, 1000.0, exclusive_minimum=True), default=None,
+                   help="speed the pads' chargers up by this factor (default 1.0, real time: "
+                        "assets/charging.toml)")
     p.add_argument("--seed", type=whole(0, MAX_SEED), default=None,
                    help="seed of the requests and of the replayed flights")
     p.add_argument("--share", type=number(0.0, 0.95, exclusive_minimum=True), default=None,
@@ -64,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
     from epds.simulation import load_settings, run_simulation
 
     settings = load_settings(args.config)
-    overrides = {"drones": args.drones, "speed_mps": args.speed, "full_charge_s": args.recharge_s,
+    overrides = {"drones": args.drones, "speed_mps": args.speed, "charge_time_scale": args.charge_time_scale,
                  "seed": args.seed, "prediction_share": args.share}
     settings = settings.with_values(**{k: v for k, v in overrides.items() if v is not None})
     result = run_simulation(network=args.network, approach_name=args.approach, settings=settings,
@@ -72,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
     summary = dict(result.summary)
     header = {"network": result.network, "approach": result.approach, "predictor": result.predictor,
               "backend": result.backend, "dataset": str(args.dataset or settings.dataset),
-              "speed_mps": settings.speed_mps, "full_charge_s": settings.full_charge_s,
+              "speed_mps": settings.speed_mps, "charge_time_scale": settings.charge_time_scale,
               "prediction_share": settings.prediction_share, "seed": settings.seed}
     if args.json:
         failures = [{"request": o.request.id, "source": o.request.source, "destination": o.request.destination,

@@ -67,9 +67,15 @@ def _parser() -> Parser:
     fit.add_argument("--data", type=Path, required=True,
                      help="folder with cf21-hover-steps/ (and optionally cf20-battery-flights/)")
     fit.add_argument("--out", type=Path, required=True, help="parameter file to write (.json)")
+    fit.add_argument("--cf20-out", type=Path, default=None,
+                     help="also write the Crazyflie 2.0 cell fitted to cf20-battery-flights/ (.json)")
 
     replay = sub.add_parser("replay-log", help="fly a logged real trajectory, compare vbat")
-    replay.add_argument("--log", type=Path, required=True, help="CSV with x, y, z (and vbat)")
+    replay.add_argument("log", type=Path, nargs="?", default=None, help="CSV with x, y, z (and vbat)")
+    replay.add_argument("--log", type=Path, dest="log_option", default=None, help="the log, as an option")
+    replay.add_argument("--airframe", default=None,
+                        help="the logged drone's build: cf20, cf21 or a build of assets/drones/builds.toml "
+                             "(default: the default build)")
     replay.add_argument("--payload-g", type=PAYLOAD_G, default=0.0, help="package mass, grams")
     replay.add_argument("--dt", type=DT_S, default=None,
                         help="sampling interval (s) of a log without a time column")
@@ -77,6 +83,15 @@ def _parser() -> Parser:
     replay.add_argument("--out", type=Path, default=None,
                         help="CSV of simulated beside logged vbat")
     replay.add_argument("--json", action="store_true")
+
+    check = sub.add_parser("validate", help="replay every real battery log of a folder, compare vbat with the logs")
+    check.add_argument("--data", type=Path, required=True,
+                       help="folder searched recursively for CF2.1 hover tests, CF2.0 Real_path_N.csv flights and "
+                            "t,x,y,z,vbat mission logs")
+    check.add_argument("--out", type=Path, default=None,
+                       help="folder for report.md, metrics.json and a PNG per log (default: none written)")
+    check.add_argument("--jobs", type=whole(1, 64), default=None, help="parallel replays (default: CPU count)")
+    check.add_argument("--json", action="store_true", help="print the metrics as JSON")
 
     plot = sub.add_parser("plot-current", help="current draw profile of a flight as PNG")
     plot.add_argument("--telemetry", type=Path, required=True, help=".parquet or .csv")
@@ -92,6 +107,16 @@ def _parser() -> Parser:
     energy.add_argument("--speed", type=SPEED, default=None, help="cruise speed, m/s")
     energy.add_argument("--payload-g", type=PAYLOAD_G, default=0.0, help="package mass, grams")
     energy.add_argument("--seed", type=SEED, default=0, help="seed of the gusts and the sensor noise")
+    energy.add_argument("--all", action="store_true",
+                        help="every directed segment the campaign flies, as one table (energy "
+                             "per segment and wind, and its change from still air)")
+    energy.add_argument("--campaign", type=Path, default=None,
+                        help="with --all: campaign TOML (default configs/campaign.toml); its "
+                             "city, speed, payload, start voltage and winds are used")
+    energy.add_argument("--workers", type=whole(1, 64), default=None,
+                        help="with --all: processes in parallel (default: one per CPU)")
+    energy.add_argument("--detail", action="store_true",
+                        help="with --all: also one line per flight with the air it met")
     energy.add_argument("--json", action="store_true")
 
     endurance = sub.add_parser("endurance", help="hover until the battery is empty")
@@ -99,6 +124,12 @@ def _parser() -> Parser:
     endurance.add_argument("--cutoff-v", type=number(2.5, 4.1, unit="V"), default=3.0,
                            help="loaded voltage that ends the hover, V (firmware critical 3.0 V)")
     endurance.add_argument("--seed", type=SEED, default=0, help="seed of the sensor noise")
+
+    fidelity = sub.add_parser("fidelity", help="measure the drone's energy in wind, downdraft, ground effect "
+                              "and downwash, beside the expected ranges")
+    fidelity.add_argument("--seed", type=SEED, default=0,
+                          help="seed of the sensor noise (the drone and its cell are nominal)")
+    fidelity.add_argument("--json", action="store_true")
 
     bench = sub.add_parser("bench", help="real-time factor of the flight stack")
     bench.add_argument("--drones", default="1,10,50",
@@ -192,7 +223,11 @@ def _fit_battery(args) -> int:
     if args.out.suffix.lower() != ".json":
         raise ConfigError(f"--out {args.out}: the cell parameters are written as a .json file")
     check_writable(args.out)
-    result = fit_battery(args.data, args.out)
+    if args.cf20_out is not None:
+        if args.cf20_out.suffix.lower() != ".json":
+            raise ConfigError(f"--cf20-out {args.cf20_out}: the cell parameters are written as a .json file")
+        check_writable(args.cf20_out)
+    result = fit_battery(args.data, args.out, args.cf20_out)
     print(json_text(result))
     return 0
 
@@ -200,16 +235,38 @@ def _fit_battery(args) -> int:
 def _replay_log(args) -> int:
     from skysim.campaign.log_replay import replay_log
 
+    if (args.log is None) == (args.log_option is None):
+        raise ConfigError("replay-log needs one log: give it as FILE or as --log FILE")
     if args.out is not None:
         check_writable(args.out)
-    result = replay_log(args.log, payload_g=args.payload_g, dt=args.dt, seed=args.seed,
-                        out=args.out)
+    result = replay_log(args.log or args.log_option, airframe=args.airframe, payload_g=args.payload_g,
+                        dt=args.dt, seed=args.seed, out=args.out)
     if args.json:
         print(json_text(result, indent=None))
     else:
         for key, value in result.items():
             print(f"{key:>20}: {value}")
     return 0 if result["outcome"] == "ok" else 1
+
+
+def _validate(args) -> int:
+    from skysim.campaign.validate import validate
+
+    if args.out is not None and args.out.exists() and not args.out.is_dir():
+        raise ConfigError(f"--out {args.out} is a file; name a folder for the report")
+    report = validate(args.data, args.out, jobs=args.jobs)
+    if args.json:
+        print(json_text(report, indent=None, sort_keys=False))
+        return 0
+    for target in report["targets"]:
+        value = "-" if target["value"] is None else f"{target['value']:.4g}"
+        print(f"{target['figure']:<66} {value:>9}  target {target['target']:<14} {target['status']}")
+    for kind, summary in report["summary"].items():
+        print(f"{kind}: {summary['logs']} logs, {summary['ok']} flown, {summary['crash']} crashed, "
+              f"median vbat RMSE {summary['median_vbat_rmse_v']} V")
+    if "report" in report:
+        print(f"report: {report['report']}")
+    return 0
 
 
 def _plot_current(args) -> int:
@@ -225,32 +282,89 @@ def _plot_current(args) -> int:
 
 
 def _segment_energy(args) -> int:
-    from skysim.campaign.studies import PAPER_WIND_CONDITIONS, segment_energy_table
+    from skysim.campaign.studies import PAPER_WIND_CONDITIONS, campaign_segment_energy, segment_energy_table
 
+    winds = None if args.wind is None else tuple(w.strip() for w in args.wind.split(","))
+    if winds is not None and (not all(winds) or len(set(winds)) != len(winds)):
+        raise ConfigError(f"--wind {args.wind!r}: give each wind condition once, separated by commas")
+    if args.all:
+        if args.speed is not None or args.payload_g:
+            raise ConfigError("--all flies at the campaign's speed and payload; set them in "
+                              "the campaign file (--campaign), not with --speed / --payload-g")
+        result = campaign_segment_energy(args.campaign, winds=winds, seed=args.seed,
+                                         workers=args.workers)
+        if args.json:
+            print(json_text(result, indent=None))
+        else:
+            _print_segment_energy_grid(result, args.detail)
+        return 0
+    if args.campaign is not None or args.workers is not None or args.detail:
+        raise ConfigError("--campaign, --workers and --detail go with --all")
     nodes = [n.strip() for n in args.segment.split(",")]
     if len(nodes) != 2 or not all(nodes):
         raise ConfigError(f"--segment needs two node ids, got {args.segment!r}")
-    winds = PAPER_WIND_CONDITIONS if args.wind is None else tuple(w.strip() for w in args.wind.split(","))
-    if not all(winds) or len(set(winds)) != len(winds):
-        raise ConfigError(f"--wind {args.wind!r}: give each wind condition once, separated by commas")
-    rows = segment_energy_table(*nodes, winds=winds, seed=args.seed, speed=args.speed,
-                                payload_g=args.payload_g)
+    rows = segment_energy_table(*nodes, winds=winds or PAPER_WIND_CONDITIONS, seed=args.seed,
+                                speed=args.speed, payload_g=args.payload_g)
     if args.json:
         print(json_text(rows, indent=None))
         return 0
-    print(f"{'segment':<8}{'length m':>9}{'wind':>7}{'wind km/h':>10}{'flight s':>9}"
-          f"{'energy mAh':>11}{'mean A':>8}  outcome")
-    for r in rows:
-        print(f"{r['segment']:<8}{r['length_m']:>9.3f}{r['wind']:>7}{r['mean_wind_kmh']:>10.2f}"
-              f"{r['flight_s']:>9.1f}{r['energy_mah']:>11.3f}{r['mean_current_a']:>8.3f}"
-              f"  {r['outcome']}")
+    _print_segment_energy_rows(rows)
     return 0
+
+
+def _print_segment_energy_rows(rows: list[dict]) -> None:
+    print(f"{'segment':<8}{'length m':>9}{'wind':>7}{'wind km/h':>10}{'head km/h':>10}"
+          f"{'flight s':>9}{'energy mAh':>11}{'vs calm':>8}{'mean A':>8}{'up@src':>8}"
+          f"{'up@dst':>8}{'shelter':>8}  building  outcome")
+    for r in rows:
+        change = "" if r["vs_calm_pct"] is None else f"{r['vs_calm_pct']:+.2f}%"
+        print(f"{r['segment']:<8}{r['length_m']:>9.3f}{r['wind']:>7}{r['mean_wind_kmh']:>10.2f}"
+              f"{r['head_kmh']:>10.2f}{r['flight_s']:>9.1f}{r['energy_mah']:>11.3f}{change:>8}"
+              f"{r['mean_current_a']:>8.3f}{r['up_start_ms']:>8.3f}{r['up_end_ms']:>8.3f}"
+              f"{r['shelter_pct']:>7.1f}%  {r['building'] or '-':<9} {r['outcome']}")
+
+
+def _print_segment_energy_grid(result: dict, detail: bool) -> None:
+    winds, rows = result["winds"], result["rows"]
+    cell = {(r["segment"], r["wind"]): r for r in rows}
+    print(f"energy per segment (mAh) on {result['layout']}, seed {result['seed']}; "
+          "in brackets the change from still air")
+    print(f"{'segment':<8}{'m':>6}" + "".join(f"{w:>16}" for w in winds))
+    for seg in result["segments"]:
+        line = f"{seg:<8}{cell[(seg, winds[0])]['length_m']:>6.2f}"
+        for w in winds:
+            r = cell[(seg, w)]
+            text = f"{r['energy_mah']:.2f}" + ("" if r["outcome"] == "landed" else "!")
+            if r["vs_calm_pct"] is not None and r["wind"] != "none":
+                text += f" ({r['vs_calm_pct']:+.1f}%)"
+            line += f"{text:>16}"
+        print(line)
+    means = [sum(cell[(seg, w)]["energy_mah"] for seg in result["segments"]) / len(result["segments"])
+             for w in winds]
+    print(f"{'mean':<14}" + "".join(f"{m:>16.3f}" for m in means))
+    if any(r["outcome"] != "landed" for r in rows):
+        print("! the flight did not land: " + ", ".join(
+            f"{r['segment']} {r['wind']} {r['outcome']}" for r in rows if r["outcome"] != "landed"))
+    if detail:
+        print()
+        _print_segment_energy_rows(rows)
 
 
 def _endurance(args) -> int:
     from skysim.campaign.studies import hover_endurance
 
     print(json_text(hover_endurance(payload_g=args.payload_g, cutoff_v=args.cutoff_v, seed=args.seed)))
+    return 0
+
+
+def _fidelity(args) -> int:
+    from skysim.campaign.fidelity import format_table, measure_fidelity
+
+    result = measure_fidelity(seed=args.seed)
+    if args.json:
+        print(json_text(result, indent=None))
+        return 0
+    print("\n".join(format_table(result)))
     return 0
 
 
@@ -328,8 +442,10 @@ def _bench(args) -> int:
 
 
 HANDLERS = {"dataset": _dataset, "fly": _fly, "demo": _demo, "run": _run, "bench": _bench,
-            "fit-battery": _fit_battery, "replay-log": _replay_log, "plot-current": _plot_current,
-            "segment-energy": _segment_energy, "endurance": _endurance}
+            "fit-battery": _fit_battery, "replay-log": _replay_log, "validate": _validate,
+            "plot-current": _plot_current,
+            "segment-energy": _segment_energy, "endurance": _endurance,
+            "fidelity": _fidelity}
 """Command name -> its handler, one entry per command."""
 
 if __name__ == "__main__":

@@ -93,6 +93,9 @@ def test_motors_off_jump_then_slow_recovery(cell, power):
     currents, voltages = fly(bank, power, hover_thrust(power, 0.027), 60.0)
     loaded = voltages[-1, 0]
     idle = power.current(np.zeros((1, 4)), loaded)
+    polarised = bank.state.v_rc[0].copy()
+    ocv_at_stop = bank.ocv()[0]
+    taus = np.array([cell.tau1_s, cell.tau2_s])
     rested = []
     for _ in range(int(10.0 / DT)):
         rested.append(bank.terminal_voltage(idle)[0])
@@ -100,7 +103,14 @@ def test_motors_off_jump_then_slow_recovery(cell, power):
     rested = np.array(rested)
     assert 0.2 <= rested[0] - loaded <= 0.3
     assert rested[10] > rested[0] and rested[50] > rested[10] and rested[-1] > rested[50]
-    assert 0.005 < rested[-1] - rested[0] < 0.1
+    # After the jump each RC pair relaxes towards the small idle load's polarisation R I_idle:
+    # over 10 s it gives back (v - R I_idle)(1 - exp(-10 / tau)), while the idle draw lowers
+    # the open-circuit voltage a little.
+    idle_rc = np.array([cell.r1_ohm, cell.r2_ohm]) * idle[0]
+    relaxed = float(np.sum((polarised - idle_rc) * (1.0 - np.exp(-(len(rested) - 1) * DT / taus))))
+    relaxed -= ocv_at_stop - bank.ocv()[0]
+    assert rested[-1] - rested[0] == pytest.approx(relaxed, rel=0.1)
+    assert rested[-1] - rested[0] > 0.0
 
 
 def test_payload_draws_more_current_and_drains_faster(cell, power):
@@ -135,15 +145,47 @@ def test_soc_and_terminal_voltage_stay_in_range(cell):
 
 
 def test_same_seed_gives_the_same_cells_with_a_realistic_spread(cell):
-    first = CellBank(cell, 400, np.random.default_rng(42))
-    second = CellBank(cell, 400, np.random.default_rng(42))
-    other = CellBank(cell, 400, np.random.default_rng(43))
+    first = CellBank(cell, 400, np.random.default_rng(42), cycles=0.0)
+    second = CellBank(cell, 400, np.random.default_rng(42), cycles=0.0)
+    other = CellBank(cell, 400, np.random.default_rng(43), cycles=0.0)
     assert np.array_equal(first.capacity_c, second.capacity_c)
     assert np.array_equal(first.r0_ohm, second.r0_ohm)
     assert not np.array_equal(first.r0_ohm, other.r0_ohm)
     nominal_c = cell.capacity_mah * 3.6
     assert abs(np.std(first.capacity_c / nominal_c) - cell.capacity_rel_std) < 0.3 * cell.capacity_rel_std
     assert abs(np.std(first.r0_ohm / cell.r0_ohm) - cell.r0_rel_std) < 0.3 * cell.r0_rel_std
+
+
+def test_a_fleet_flies_packs_of_every_age_drawn_with_the_seed(cell):
+    """Packs age uniformly between new and the fleet's retirement age: older packs hold less
+    charge and have more resistance, at the cell file's per-cycle rates."""
+    assert cell.fleet_cycles_max > 0 and cell.cycle_capacity_fade > 0 and cell.cycle_resistance_growth > 0
+    first = CellBank(cell, 400, np.random.default_rng(7))
+    again = CellBank(cell, 400, np.random.default_rng(7))
+    assert np.array_equal(first.cycles, again.cycles) and np.array_equal(first.capacity_c, again.capacity_c)
+    assert first.cycles.min() >= 0.0 and first.cycles.max() <= cell.fleet_cycles_max
+    assert np.mean(first.cycles) == pytest.approx(cell.fleet_cycles_max / 2, rel=0.1)
+    young, old = first.cycles < cell.fleet_cycles_max / 3, first.cycles > 2 * cell.fleet_cycles_max / 3
+    assert np.mean(first.capacity_c[old]) < np.mean(first.capacity_c[young])
+    assert np.mean(first.r0_ohm[old]) > np.mean(first.r0_ohm[young])
+    # one pack at its retirement age, without production spread
+    nominal = cell.without_spread()
+    new = CellBank(nominal, 1, np.random.default_rng(0), cycles=0.0)
+    aged = CellBank(nominal, 1, np.random.default_rng(0), cycles=cell.fleet_cycles_max)
+    fade = 1.0 - aged.capacity_c[0] / new.capacity_c[0]
+    assert fade == pytest.approx(cell.cycle_capacity_fade * cell.fleet_cycles_max)
+    assert 0.1 <= fade <= 0.3  # LiPo packs are retired at about 80 % of their capacity
+    assert aged.r0_ohm[0] / new.r0_ohm[0] == pytest.approx(1 + cell.cycle_resistance_growth * cell.fleet_cycles_max)
+    # an aged pack sags more under the same current
+    assert aged.terminal_voltage(np.array([2.0]))[0] < new.terminal_voltage(np.array([2.0]))[0]
+    with pytest.raises(ValueError):
+        CellBank(cell, 2, np.random.default_rng(0), cycles=-1.0)
+
+
+def test_without_spread_draws_the_nominal_new_cell(cell):
+    bank = CellBank(cell.without_spread(), 50, np.random.default_rng(3))
+    assert np.all(bank.cycles == 0.0)
+    assert np.allclose(bank.capacity_c, cell.capacity_mah * 3.6) and np.allclose(bank.r0_ohm, cell.r0_ohm)
 
 
 def test_rest_voltage_sets_the_open_circuit_voltage(cell):
@@ -185,7 +227,7 @@ def test_charger_constant_current_then_constant_voltage_reaches_4_15(cell):
 
 def test_time_scale_makes_a_3v_cell_recharge_in_150_s(cell):
     real = Charger()
-    scale = real.time_scale_for(150.0, cell)
+    scale = real.real_charge_seconds(cell) / 150.0
     fast = Charger(time_scale=scale)
     bank = CellBank(cell.without_spread(), 1, np.random.default_rng(0))
     bank.set_rest_voltage([0], 3.0)

@@ -10,6 +10,7 @@ import pytest
 
 from epds.core.paths import shipped
 from epds.core.cell import DEFAULT_CELL_PARAMS, load_cell_params, voltage_trace
+from epds.core.drone import load_build
 from skysim.energy.bank import CellBank
 from skysim.energy.fit import HOVER_CSV, fit_battery, hover_trace, read_hover_logs
 from skysim.energy.power import load_power_model
@@ -17,6 +18,8 @@ from skysim.energy.power import load_power_model
 SAMPLE = Path(__file__).resolve().parents[1] / "data" / "battery" / "sample"
 RMSE_BOUND_V = 0.05
 """Measured on the sample: about 0.023 V (training tests) and 0.019 V (held-out tests)."""
+CF20_FLIGHT_RMSE_BOUND_V = 0.1
+"""Median over the held-out CF2.0 flights of each flight's RMSE: measured about 0.04 V."""
 
 
 @pytest.fixture(scope="module")
@@ -36,6 +39,10 @@ def test_fit_on_the_sample_matches_the_logged_voltages(sample_fit):
     cell = load_cell_params(out)
     assert 0.08 <= cell.r0_ohm <= 0.2
     assert 1.0 <= cell.tau1_s <= 20.0
+    # two RC pairs: a fast one of seconds and a slow one of tens of seconds or more
+    assert metrics["rc_pairs"] == 2 and cell.r2_ohm is not None
+    assert cell.tau2_s > 20.0 > cell.tau1_s
+    assert cell.fleet_cycles_max > 0 and cell.cycle_capacity_fade > 0
     assert cell.adc_step_v == pytest.approx(0.00528, rel=0.01)
 
 
@@ -68,9 +75,35 @@ def test_shipped_parameters_come_from_the_fit_on_real_logs():
     document = json.loads(shipped(*DEFAULT_CELL_PARAMS).read_text())
     fit = document["fit"]
     assert fit["rmse_hover_train_v"] < RMSE_BOUND_V and fit["rmse_hover_test_v"] < RMSE_BOUND_V
-    assert fit["rmse_cf20_v"] < 0.1 and fit["n_cf20_test"] >= 10
-    assert not set(fit["hover_train_files"]) & set(fit["hover_test_files"])
+    assert fit["median_flight_rmse_cf20_v"] < CF20_FLIGHT_RMSE_BOUND_V and fit["n_cf20_test"] >= 10
+    train = {name for session in fit["hover_train_sessions"] for name in session}
+    test = {name for session in fit["hover_test_sessions"] for name in session}
+    assert train and test and not train & test
     assert not set(fit["cf20_fit_files"]) & set(fit["cf20_test_files"])
     assert fit["parameters_at_search_bound"] == []
     cell = load_cell_params()
     assert cell.ocv_volts[-1] == cell.v_full and np.all(np.diff(cell.ocv_volts) > 0)
+    assert cell.tau2_s > 20.0 > cell.tau1_s
+    assert "TODO" not in json.dumps(document["sources"])
+
+
+def test_the_cf20_build_flies_its_own_cell_at_its_pack_capacity():
+    """The CF2.0 flights' cell: fitted beside the CF2.1's, its capacity held at the 240 mAh of its pack."""
+    build = load_build("cf20_battery_flights")
+    assert build.cell_path().name != shipped(*DEFAULT_CELL_PARAMS).name
+    document = json.loads(build.cell_path().read_text())
+    priors = json.loads(shipped("data", "battery", "fit_priors.json").read_text())
+    cf20 = load_cell_params(build.cell_path())
+    assert cf20.capacity_mah == priors["cf20"]["capacity_mah"] == 240.0
+    assert cf20.capacity_rel_std == 0.0 and cf20.fleet_cycles_max == 0.0  # one measured pack
+    assert document["fit"]["build"] == "cf20_battery_flights"
+    assert document["fit"]["median_flight_rmse_cf20_v"] < CF20_FLIGHT_RMSE_BOUND_V
+    cf21 = load_cell_params()
+    assert cf20.ocv_volts == cf21.ocv_volts and cf20.tau2_s == cf21.tau2_s  # same chemistry and size
+
+
+def test_priors_record_their_sources():
+    priors = json.loads(shipped("data", "battery", "fit_priors.json").read_text())
+    text = json.dumps(priors)
+    assert "TODO" not in text
+    assert priors["rc_pairs"] == 2 and "recover" in priors["rc_pairs_source"]

@@ -71,8 +71,9 @@ def test_a_history_at_rest_does_not_calibrate_the_resistance(params):
 def test_steady_state_inverts_a_long_constant_draw(params):
     cells = Cells(params, 1)
     volts, end = cells.simulate(rest(params, [0.9]), np.full((1, 400), 2.0), 0.1)
-    guess = cells.steady_state(volts[:, -1], np.array([2.0]))
+    guess = cells.steady_state(volts[:, -1], np.array([2.0]), 40.0)
     assert guess.soc[0] == pytest.approx(end.soc[0], abs=0.01)
+    assert np.allclose(guess.v_rc, end.v_rc, rtol=1e-6)
 
 
 def test_paper_conversion_is_the_linear_regression():

@@ -5,12 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from epds.core.drone import load_build
 from epds.core.events import EventKind
 from epds.core.layout import load_layout
 from skysim.campaign.bench import lanes_layout
 from skysim.campaign.log_replay import read_log, replay_log
 from skysim.campaign.routes import RouteOrder, fly_routes
 from skysim.flight.fleet import Fleet
+from skysim.vehicle.build import build_airframe, build_power
 from skysim.world.wind import ConstantWind, wind_from_spec
 
 KMH = 1.0 / 3.6
@@ -40,13 +42,18 @@ def along(u, speed_kmh):
     return ConstantWind((u[0] * speed_kmh * KMH, u[1] * speed_kmh * KMH, 0.0))
 
 
-def test_head_wind_costs_energy_and_tail_wind_costs_less(layout):
+def test_wind_along_the_course_gives_translational_lift_that_outweighs_its_drag(layout):
+    """At 6 cm/s in a 6-8 km/h wind the airspeed is nearly the wind's whichever way it blows:
+    the rotors' induced power falls (translational lift, v/v_h about 0.4-0.5) by more than
+    the drag adds, so a head and a tail wind both cost less than calm air, a stronger wind
+    less again, and which way it blows matters far less than how strongly."""
     u = course(layout, "N1", "N2")
     calm = segment_energy(layout, "N1", "N2", along(u, 0.0))
     head = [segment_energy(layout, "N1", "N2", along(u, -s)) for s in (6.1, 7.6)]
     tail = segment_energy(layout, "N1", "N2", along(u, 7.6))
-    assert calm < head[0] < head[1]
-    assert tail < head[1]
+    assert head[1] < head[0] < calm
+    assert tail < calm
+    assert abs(head[1] - tail) < 0.5 * (calm - max(head[1], tail))
 
 
 def test_calm_air_costs_the_same_both_ways():
@@ -62,8 +69,12 @@ def test_calm_air_costs_the_same_both_ways():
 
 def test_payload_draws_more_current_and_energy(layout):
     light = segment_energy(layout, "N4", "N5", ConstantWind((0.0, 0.0, 0.0)))
-    heavy = segment_energy(layout, "N4", "N5", ConstantWind((0.0, 0.0, 0.0)), payload_g=15.0)
-    assert heavy > light * 1.3
+    heavy = segment_energy(layout, "N4", "N5", ConstantWind((0.0, 0.0, 0.0)), payload_g=9.0)
+    power = build_power(load_build())
+    airframe = build_airframe(load_build())
+    hover_n = np.array([[airframe.mass_kg * 9.81 / 4] * 4, [(airframe.mass_kg + 0.009) * 9.81 / 4] * 4])
+    expected = power.current(hover_n, 3.9)
+    assert heavy / light == pytest.approx(expected[1] / expected[0], rel=0.05)
 
 
 def test_fan_preset_blows_in_the_named_direction_in_telemetry(layout):
@@ -82,10 +93,11 @@ def test_route_recharges_on_the_intermediate_pad_to_full(layout):
     with Fleet(layout, 1) as fleet:
         results = fly_routes(fleet, [RouteOrder(0, ("N1", "N4", "N7"))])
         table = fleet.telemetry()
-        full_charge_s = fleet.full_charge_s
+        top_up_current_a = fleet.energy.charger.cc_current_a[0]
     assert results[0].outcome == "delivered"
     first = results[0].segments[0]
-    assert 0.0 < first.charge_s < full_charge_s
+    # A top-up after one segment stays in the constant-current phase: charge over current.
+    assert first.charge_s == pytest.approx(first.energy_mah * 3.6 / top_up_current_a, rel=0.1)
     charging = (table["phase"] == "charging") & (table["location"] == "N4")
     assert charging.sum() > 10
     assert np.all(table["current_a"][charging] < 0)

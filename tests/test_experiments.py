@@ -86,7 +86,7 @@ timing_network = "cbd36"
 network = "cbd7"
 drones = 8
 speed_mps = [0.04, 0.08]
-full_charge_s = [50.0, 150.0]
+stop_recharge_s = [50.0, 150.0]
 
 [network_size]
 nodes = [7, 9]
@@ -107,7 +107,7 @@ DATA_FILES = {
                                             "reduction_vs_dijkstra_pct")),
     "length_delivery": ("length_delivery.csv", ("len_in", "len_pred", "variant", "delivery_s",
                                                 "failed_prediction_share", "lower_bound_s")),
-    "speed_recharge": ("speed_recharge.csv", ("speed_mps", "full_charge_s", "variant", "delivery_s",
+    "speed_recharge": ("speed_recharge.csv", ("speed_mps", "stop_recharge_s", "variant", "delivery_s",
                                               "reduction_vs_astar_pct", "lower_bound_s")),
     "network_size": ("network_size.csv", ("nodes", "variant", "delivery_s", "execution_ms", "lower_bound_s")),
 }
@@ -301,7 +301,7 @@ def test_quick_replaces_only_what_it_names_and_the_shipped_ranges_are_the_papers
     assert (min(full["drones"]["drones"]), max(full["drones"]["drones"])) == (10, 50)
     assert (min(full["network_size"]["nodes"]), max(full["network_size"]["nodes"])) == (7, 36)
     assert (min(full["speed_recharge"]["speed_mps"]), max(full["speed_recharge"]["speed_mps"])) == (0.02, 0.10)
-    assert (min(full["speed_recharge"]["full_charge_s"]), max(full["speed_recharge"]["full_charge_s"])) == \
+    assert (min(full["speed_recharge"]["stop_recharge_s"]), max(full["speed_recharge"]["stop_recharge_s"])) == \
         (50.0, 150.0)
     assert (min(full["length_sweep"]["len_in"]), max(full["length_sweep"]["len_in"])) == (10, 125)
     assert (min(full["length_sweep"]["len_pred"]), max(full["length_sweep"]["len_pred"])) == (10, 150)
@@ -312,7 +312,7 @@ def test_unit_keys_are_stable_and_unique():
     units = plan_units(load_config(), tuple(EXPERIMENTS))
     keys = [u.key for u in units]
     assert len(set(keys)) == len(keys)
-    assert "speed_recharge/speed_mps=0.02,full_charge_s=50,seed=0" in keys
+    assert "speed_recharge/speed_mps=0.02,stop_recharge_s=50,seed=0" in keys
     assert "length/len_in=125,len_pred=150,seed=9" in keys
     assert units[0].key == "scheduler/model"
 

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from epds.backend import FlightBackend
+from epds.core.drone import load_build
 from epds.core.errors import ConfigError
 from epds.core.events import EventKind, Outcome
 from epds.core.flight_plan import load_plan_settings
@@ -34,6 +35,10 @@ def test_urdf_inertia_is_taken_from_the_file(layout):
     try:
         info = p.getDynamicsInfo(world.bodies[0], -1, physicsClientId=world.client)
         assert info[0] == pytest.approx(airframe.mass_kg)
+        assert info[2] == pytest.approx(airframe.inertia_diag, rel=1e-6)
+        world.set_mass(0, airframe.mass_kg + 0.009)
+        info = p.getDynamicsInfo(world.bodies[0], -1, physicsClientId=world.client)
+        assert info[0] == pytest.approx(airframe.mass_kg + 0.009)
         assert info[2] == pytest.approx(airframe.inertia_diag, rel=1e-6)
     finally:
         world.close()
@@ -71,9 +76,12 @@ def test_hover_rpm_and_altitude_hold(layout):
             rpms.append(fleet.motors.rpm[0].mean())
             heights.append(fleet.pos[0, 2])
         assert fleet.mode[0] == Mode.FLYING
-    expected = math.sqrt(airframe.mass_kg * settings.gravity_mps2 / (4 * airframe.kf))
+        mass_kg, kf = fleet.mass[0], airframe.kf * fleet.motors.kf_factor[0]
+    assert mass_kg == pytest.approx(airframe.mass_kg + load_build().deck_mass_g / 1000.0)
+    expected = math.sqrt(mass_kg * settings.gravity_mps2 / (4 * kf))
     assert np.mean(rpms) == pytest.approx(expected, rel=0.01)
-    assert expected == pytest.approx(airframe.hover_rpm(settings.gravity_mps2), rel=1e-12)
+    bare = math.sqrt(airframe.mass_kg * settings.gravity_mps2 / (4 * airframe.kf))
+    assert bare == pytest.approx(airframe.hover_rpm(settings.gravity_mps2), rel=1e-12)
     heights = np.array(heights)
     assert np.max(np.abs(heights - segment.cruise_altitude)) < 0.01
 
@@ -184,23 +192,24 @@ def test_the_pad_charger_ends_the_stay_when_the_backend_said_it_would(layout):
         assert charged.kind == EventKind.CHARGED and charged.dst == "N5"
         assert charged.time_s == pytest.approx(landed.time_s + stay, abs=1e-9)
         assert stay == pytest.approx(estimate, rel=0.05)
-        assert 0.0 < stay < fleet.full_charge_s
+        assert stay == pytest.approx(landed.energy_mah * 3.6 / fleet.energy.charger.cc_current_a[0], rel=0.1)
         assert fleet.energy.bank.ocv()[0] >= fleet.energy.charger.params.full_voltage_v
 
 
 def test_a_wind_that_pushes_the_drone_off_its_pad_fails_the_landing():
-    # N4 -> N5 in a fan wind from the North: at 12 km/h the drone still lands within the pad's
-    # 4 cm radius; at 15 km/h it comes down on N5's roof beside the pad; at 20 km/h it is blown
-    # off the 24 cm roof. None of these is a delivery.
+    # N4 -> N5 in a fan wind from the North. The paper's drone (33 g) settles into the roof's
+    # sheltered layer as it descends: at 12 km/h it lands within the pad's 4 cm radius; at
+    # 25 km/h it comes down on N5's roof beside the pad; at 37 km/h it is blown off the 24 cm
+    # roof. None of the last two is a delivery.
     from skysim.campaign.studies import fly_route
 
     radius_cm = load_layout().pad_radius * 100
     calm = fly_route(["N4", "N5"], wind="N12")
     assert calm["outcome"] == "delivered" and calm["segments"][0]["outcome"] == Outcome.OK
-    beside = fly_route(["N4", "N5"], wind="N15")
+    beside = fly_route(["N4", "N5"], wind="N25")
     assert beside["outcome"] == Outcome.OFF_PAD and beside["segments"][0]["outcome"] == Outcome.OFF_PAD
     missed_cm = float(beside["detail"].split(" cm ")[0].split()[-1])
     assert missed_cm > radius_cm and "on N5's roof" in beside["detail"]
-    away = fly_route(["N4", "N5"], wind="N20")
+    away = fly_route(["N4", "N5"], wind="N37")
     assert away["outcome"] == Outcome.BLOWN_AWAY and "off N5's roof" in away["detail"]
     assert float(away["detail"].split(" cm ")[0].split()[-1]) > missed_cm

@@ -35,7 +35,7 @@ city = "cbd7"
 wind = "{wind}"
 seed = 3
 approaches = {json.dumps(list(approaches))}
-full_charge_s = 150.0
+charge_time_scale = 10.0
 prediction_share = 0.2
 recharge_at_destination = true
 dataset = "data/sample_dataset"
@@ -159,9 +159,10 @@ def test_replay_and_physics_agree_on_an_uncongested_scenario(tmp_path):
 
 
 def test_a_failed_landing_fails_that_delivery_and_the_rest_goes_on(tmp_path):
-    # A 16 km/h fan from the North pushes the drones landing near it off their pads (the pad
-    # radius is 4 cm); the drones farther from the fan still deliver.
-    path = scenario_file(tmp_path, count=4, wind="N16", model="", approaches=("astar",))
+    # A 25 km/h fan from the North pushes the drones landing near it off their pads (the pad
+    # radius is 4 cm; the roofs' sheltered layer holds the paper's 33 g drone on its pad up to
+    # about 20 km/h); the drones farther from the fan still deliver.
+    path = scenario_file(tmp_path, count=4, wind="N25", model="", approaches=("astar",))
     flown = fly_approach(load_scenario(path), "astar")
     summary = flown.result.summary
     assert summary["failed"] >= 1 and summary["delivered"] >= 1

@@ -71,7 +71,7 @@ def _standard_run() -> dict:
                         _delivery(3, 130.0)]
     return {
         "scenario": {"name": "cbd-calm", "city": "cbd36", "wind": "N6.1", "drones": 4, "speed_mps": 2.0,
-                     "full_charge_s": 1800.0, "seed": 7, "approaches": ["epds", "astar", "dijkstra"]},
+                     "charge_time_scale": 12.0, "seed": 7, "approaches": ["epds", "astar", "dijkstra"]},
         "approaches": {
             "astar": _approach(_summary(3, 125.0, failures={"crash": 1}), astar_deliveries, astar_pads),
             "epds": _approach(_summary(4, 100.0, predictions=6, error_pct=3.25, planning_s=0.0125),
@@ -137,7 +137,7 @@ def test_markdown_shows_scenario_table_failures_prediction_error_and_plots(run):
     plots = {"Delivery time per request": "delivery_times.png", "Pads of epds": "pads_epds.png"}
     text = markdown_report(run, plots)
     assert text.startswith("# Delivery scenario report: cbd-calm\n")
-    assert "city cbd36, wind N6.1, 4 drones, 2 m/s, full recharge 1800 s, seed 7" in text
+    assert "city cbd36, wind N6.1, 4 drones, 2 m/s, pads at 12x real time, seed 7" in text
     assert "| approach | delivered | delivery s |" in text
     assert "| epds gain % |" in text
     table = [line for line in text.splitlines() if line.startswith("| ")]

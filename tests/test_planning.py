@@ -43,7 +43,7 @@ def run(name, network, src, dst, payload=0.0, speed=0.06, **extra):
 
 pairs = st.tuples(st.integers(0, 10_000), st.integers(0, 10_000))
 speeds = st.sampled_from([0.02, 0.06, 0.10])
-payloads = st.sampled_from([0.0, 5.0, 15.0])
+payloads = st.sampled_from([0.0, 5.0, 9.0])
 
 
 def pick(network, pair):
@@ -177,7 +177,7 @@ def test_bad_input_fails_with_a_clear_error(networks, name):
         run(name, net, "N99", "N1")
     with pytest.raises(RouteError, match="source and destination are both N3"):
         run(name, net, "N3", "N3")
-    with pytest.raises(PayloadError, match="over the drone's maximum of 15 g"):
+    with pytest.raises(PayloadError, match=f"over the drone's maximum of {net.drone.max_payload_g:g} g"):
         run(name, net, "N1", "N2", payload=40.0)
     with pytest.raises(NoFeasiblePath, match="within one battery charge"):
         run(name, net, "N1", "N6", capacity_mah=1.0)

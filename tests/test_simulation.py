@@ -103,12 +103,12 @@ def check_invariants(result, requests, network, settings):
 
 @hyp_settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(name=st.sampled_from(["cbd7", "cbd36"]), drones=st.integers(1, 40), approach=st.sampled_from(sorted(APPROACHES)),
-       seed=st.integers(0, 1000), recharge=st.sampled_from([50.0, 150.0]), speed=st.sampled_from([0.02, 0.06, 0.1]),
-       release=st.sampled_from([0.0, 4.0]), payload=st.sampled_from([0.0, 10.0]),
+       seed=st.integers(0, 1000), time_scale=st.sampled_from([1.0, 20.0]), speed=st.sampled_from([0.02, 0.06, 0.1]),
+       release=st.sampled_from([0.0, 4.0]), payload=st.sampled_from([0.0, 8.0]),
        at_destination=st.booleans())
-def test_schedules_keep_every_invariant(settings, networks, name, drones, approach, seed, recharge, speed, release,
+def test_schedules_keep_every_invariant(settings, networks, name, drones, approach, seed, time_scale, speed, release,
                                         payload, at_destination):
-    run_settings = replace(settings.with_values(seed=seed, full_charge_s=recharge, speed_mps=speed,
+    run_settings = replace(settings.with_values(seed=seed, charge_time_scale=time_scale, speed_mps=speed,
                                                 release_interval_s=release, payload_max_g=payload),
                            recharge_at_destination=at_destination)
     network = networks[name]
@@ -148,12 +148,24 @@ def test_a_failed_prediction_falls_back_to_the_no_prediction_schedule(settings, 
     assert [o.legs for o in predicted.outcomes] == [o.legs for o in plain.outcomes]
 
 
-def test_prediction_shortens_waiting_at_busy_stations(settings, networks):
+def test_prediction_shortens_waiting_only_where_a_recharge_is_shorter_than_a_flight(settings, networks):
+    """A waiting drone told of a pad's free time during the occupant's flight, rather than at
+    its landing, gains only where the occupant's recharge is shorter than the waiting drone's
+    own flight: with the pads in real time (a stop recharges about ten times as long as it
+    flew) the landing report always comes early enough, and prediction changes nothing."""
     network = networks["cbd7"]
     requests = dispatch_requests(network, 30, seed=2)
     with_prediction = simulate(network, requests, approach_name="epds", settings=settings)
     without = simulate(network, requests, approach_name="epds", settings=settings, predictive=False)
     assert with_prediction.summary["predictions"] > 0
+    assert with_prediction.summary["average_ground_wait_s"] == pytest.approx(
+        without.summary["average_ground_wait_s"], rel=1e-9)
+    fast = settings.with_values(charge_time_scale=50.0)
+    fast_network = build_network("cbd7", fast.drone, load_measurements(DATASET, fast.drone), fast.network)
+    energies = [r.energy_mah for records in fast_network.measurements.by_segment.values() for r in records]
+    assert fast.drone.recharge_s(max(energies)) < 15.0
+    with_prediction = simulate(fast_network, requests, approach_name="epds", settings=fast)
+    without = simulate(fast_network, requests, approach_name="epds", settings=fast, predictive=False)
     assert with_prediction.summary["average_ground_wait_s"] < without.summary["average_ground_wait_s"]
 
 
@@ -193,7 +205,8 @@ def test_bad_requests_fail_clearly_and_the_rest_of_the_run_goes_on(settings, net
     by_id = {o.request.id: o for o in result.outcomes}
     assert by_id[100].reason == "invalid request" and "unknown node 'N9'" in by_id[100].message
     assert by_id[101].reason == "invalid request" and "both N2" in by_id[101].message
-    assert by_id[102].reason == "payload too heavy" and "15 g" in by_id[102].message
+    assert by_id[102].reason == "payload too heavy"
+    assert f"maximum of {settings.drone.max_payload_g:g} g" in by_id[102].message
     assert all(by_id[r.id].status == DELIVERED for r in good)
     assert result.summary["failures"] == {"invalid request": 2, "payload too heavy": 1}
 
@@ -279,7 +292,7 @@ def test_simulate_command_prints_a_summary_or_json(capsys):
     text = capsys.readouterr().out
     assert "average delivery time" in text and "makespan" in text and "planning time" in text
     assert simulate_main(["simulate", "--network", "cbd36", "--drones", "10", "--approach", "epds", "--seed", "3",
-                          "--speed", "0.05", "--recharge-s", "100", "--json"]) == 0
+                          "--speed", "0.05", "--charge-time-scale", "2", "--json"]) == 0
     printed = capsys.readouterr().out
     data = json.loads(printed)
     assert data["network"] == "cbd36" and data["requests"] == 10 and data["speed_mps"] == 0.05
@@ -288,7 +301,7 @@ def test_simulate_command_prints_a_summary_or_json(capsys):
         assert key in data
     assert "planning_s" not in data, "wall-clock timings only with --timings"
     same = ["simulate", "--network", "cbd36", "--drones", "10", "--approach", "epds", "--seed", "3",
-            "--speed", "0.05", "--recharge-s", "100", "--json"]
+            "--speed", "0.05", "--charge-time-scale", "2", "--json"]
     assert simulate_main(same) == 0 and capsys.readouterr().out == printed, "same seed, same bytes"
     assert simulate_main(same + ["--timings"]) == 0
     timed = json.loads(capsys.readouterr().out)

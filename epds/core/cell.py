@@ -33,10 +33,17 @@ from epds.core.units import COULOMB_PER_MAH
 SPREAD_CLIP_SIGMA = 3.0
 """Per-drone draws are clipped at this many standard deviations so every cell stays physical."""
 
+MAX_FLEET_CYCLES = 2000.0
+"""No LiPo pack flies this many full cycles: well past any pack's end of life."""
+
+MIN_AGED_CAPACITY = 0.5
+"""An aged pack keeps at least this fraction of its capacity (packs are retired long before)."""
+
 _REQUIRED_FIELDS = ("source", "capacity_mah", "r0_ohm", "r1_ohm", "tau1_s", "ocv_soc", "ocv_volts", "v_full",
                     "capacity_rel_std", "r0_rel_std", "adc_step_v", "sensor_noise_std_v")
-_OPTIONAL_FIELDS = ("r2_ohm", "tau2_s", "r0_low_soc_gain", "r0_low_soc_scale")
-_METADATA_FIELDS = ("fit",)
+_OPTIONAL_FIELDS = ("r2_ohm", "tau2_s", "r0_low_soc_gain", "r0_low_soc_scale", "cycle_capacity_fade",
+                    "cycle_resistance_growth", "fleet_cycles_max")
+_METADATA_FIELDS = ("fit", "sources")
 """Keys a parameter file may carry for provenance; the loader reads none of their content."""
 
 _SPREAD_LIMIT = 1.0 / SPREAD_CLIP_SIGMA
@@ -54,6 +61,9 @@ _NUMBERS = {
     "tau2_s": Field(float, minimum=0.0, exclusive_minimum=True, unit="s"),
     "r0_low_soc_gain": Field(float, minimum=0.0),
     "r0_low_soc_scale": Field(float, minimum=0.0, exclusive_minimum=True, unit="(state of charge)"),
+    "cycle_capacity_fade": Field(float, minimum=0.0, maximum=0.01, unit="(fraction of capacity per cycle)"),
+    "cycle_resistance_growth": Field(float, minimum=0.0, maximum=0.05, unit="(fraction of R0 per cycle)"),
+    "fleet_cycles_max": Field(float, minimum=0.0, maximum=MAX_FLEET_CYCLES, unit="cycles"),
 }
 
 
@@ -126,6 +136,9 @@ class CellParams:
     tau2_s: float | None = None
     r0_low_soc_gain: float = 0.0
     r0_low_soc_scale: float = 0.1
+    cycle_capacity_fade: float = 0.0
+    cycle_resistance_growth: float = 0.0
+    fleet_cycles_max: float = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "ocv_soc", tuple(float(x) for x in self.ocv_soc))
@@ -165,8 +178,18 @@ class CellParams:
         return 1.0 + self.r0_low_soc_gain * np.exp(-np.asarray(soc, dtype=float) / self.r0_low_soc_scale)
 
     def without_spread(self) -> CellParams:
-        """The same cell with no per-drone variation: every drawn cell is the nominal one."""
-        return replace(self, capacity_rel_std=0.0, r0_rel_std=0.0)
+        """The same cell with no per-drone variation (nor ageing): every drawn cell is the nominal one."""
+        return replace(self, capacity_rel_std=0.0, r0_rel_std=0.0, fleet_cycles_max=0.0)
+
+    def aged(self, cycles) -> tuple[np.ndarray, np.ndarray]:
+        """(capacity factor, resistance factor) of packs after ``cycles`` full cycles.
+
+        Both change linearly with the cycle count, the per-cycle averages of cycle-ageing
+        tests; the capacity is floored at ``MIN_AGED_CAPACITY``.
+        """
+        cycles = np.asarray(cycles, dtype=float)
+        capacity = np.maximum(1.0 - self.cycle_capacity_fade * cycles, MIN_AGED_CAPACITY)
+        return capacity, 1.0 + self.cycle_resistance_growth * cycles
 
     def to_json_dict(self) -> dict[str, Any]:
         """Plain dict in the parameter-file layout (second RC pair omitted when absent)."""
@@ -307,19 +330,26 @@ class Cells:
             current[:, k] = i
         return current, state
 
-    def steady_state(self, vbat, current_a) -> CellState:
-        """The state of cells that read ``vbat`` after drawing ``current_a`` for a long time.
+    def steady_state(self, vbat, current_a, loaded_s=np.inf) -> CellState:
+        """The state of cells that read ``vbat`` after drawing ``current_a`` for ``loaded_s``
+        seconds (scalar or per cell; default: long enough for every RC pair to settle).
 
-        Solves OCV(SOC) = V + I (R0(SOC) + sum R_rc) for SOC (R0 depends on SOC, hence the
-        fixed-point iterations); the RC pairs sit at I R each.
+        Each RC pair, charged from rest, sits at I R (1 - exp(-t / tau)); then
+        OCV(SOC) = V + I R0(SOC) + sum of the pairs is solved for SOC (R0 depends on SOC,
+        hence the fixed-point iterations). A slow pair (minutes) is far from settled a few
+        seconds into a flight, which is why the time under load matters.
         """
         vbat = _per_cell(vbat, self.n)
         current = _per_cell(current_a, self.n)
-        rc_total = self.rc_r_ohm.sum(axis=1)
-        soc = self.rest_soc(vbat + current * (self.r0_ohm + rc_total))
+        loaded = _per_cell(loaded_s, self.n)
+        with np.errstate(over="ignore"):
+            settled = 1.0 - np.exp(-loaded[:, None] / self.rc_tau_s)
+        v_rc = current[:, None] * self.rc_r_ohm * settled
+        rc_total = v_rc.sum(axis=1)
+        soc = self.rest_soc(vbat + current * self.r0_ohm + rc_total)
         for _ in range(5):
-            soc = self.rest_soc(vbat + current * (self.ohmic_resistance(soc) + rc_total))
-        return CellState(soc, current[:, None] * self.rc_r_ohm)
+            soc = self.rest_soc(vbat + current * self.ohmic_resistance(soc) + rc_total)
+        return CellState(soc, v_rc)
 
 
 def rc_response(current_a: np.ndarray, rc_r_ohm, rc_tau_s, dt_s: float) -> np.ndarray:

@@ -1,8 +1,14 @@
 """The stations' charging pads as both sides know them: the charger's parameters and the
-testbed's time scale, read from one file (``assets/charging.toml``).
+pads' time scale, read from one file (``assets/charging.toml``).
 
 The simulator's chargers (:mod:`skysim.energy.charger`) run the CC-CV charge these
-parameters describe; the planner's estimate of a stop's recharge uses ``full_charge_s``.
+parameters describe on each drone's simulated cell; the planner and the replay estimate a
+stop's recharge from the same constant current (:meth:`ChargerParams.battery_current_a`): a
+drone that left its last pad full tops up within the constant-current phase.
+
+The Crazyflie's charger feeds the electronics first and the cell with what is left of its
+input limit, so a drone that stays powered on its pad (as the paper's do) charges more
+slowly than one switched off.
 """
 
 from __future__ import annotations
@@ -13,21 +19,28 @@ from pathlib import Path
 from epds.core.config import Field, check_section, read_toml
 from epds.core.errors import ConfigError
 from epds.core.paths import shipped
+from epds.core.units import MAH_PER_AMP_SECOND
 
 _CHARGER_SPEC = {
     "source": Field(str),
     "cc_current_a": Field(float, minimum=0.0, exclusive_minimum=True, unit="A"),
+    "powered_on_pad": Field(bool),
     "cv_voltage_v": Field(float, minimum=0.0, exclusive_minimum=True, unit="V"),
     "termination_current_a": Field(float, minimum=0.0, exclusive_minimum=True, unit="A"),
     "full_voltage_v": Field(float, minimum=0.0, exclusive_minimum=True, unit="V"),
     "empty_rest_voltage_v": Field(float, minimum=0.0, exclusive_minimum=True, unit="V"),
 }
-_SPEC = {"full_charge_s": Field(float, minimum=1.0, unit="s"), "charger": Field(dict)}
+_SPEC = {"charge_time_scale": Field(float, minimum=0.0, maximum=1000.0, exclusive_minimum=True),
+         "charger": Field(dict)}
 
 
 @dataclass(frozen=True)
 class ChargerParams:
-    """A CC-CV charger: constant current up to the regulation voltage, then a taper."""
+    """A CC-CV charger: constant current up to the regulation voltage, then a taper.
+
+    ``cc_current_a`` is what the charger delivers with nothing else on its input; a drone
+    powered on its pad (``powered_on_pad``) takes its electronics' current out of it first.
+    """
 
     source: str
     cc_current_a: float
@@ -35,15 +48,35 @@ class ChargerParams:
     termination_current_a: float
     full_voltage_v: float
     empty_rest_voltage_v: float
+    powered_on_pad: bool = False
+
+    def battery_current_a(self, on_pad_load_a: float = 0.0) -> float:
+        """The constant current into the cell of a drone whose electronics draw ``on_pad_load_a``
+        while it sits on the pad (ignored when drones are switched off on their pads)."""
+        current = self.cc_current_a - (on_pad_load_a if self.powered_on_pad else 0.0)
+        if current <= self.termination_current_a:
+            raise ConfigError(f"a drone drawing {on_pad_load_a:.3f} A on its pad leaves {current:.3f} A of the "
+                              f"charger's {self.cc_current_a} A for its cell, no more than the termination current "
+                              f"{self.termination_current_a} A: it would never charge; check assets/charging.toml "
+                              "and the build's decks (assets/drones/builds.toml)")
+        return current
 
 
 @dataclass(frozen=True)
 class ChargingSettings:
-    """The validated ``assets/charging.toml``."""
+    """The validated ``assets/charging.toml``.
 
-    full_charge_s: float
+    ``charge_time_scale`` speeds the pads up: a simulated second on a pad stands for that
+    many real seconds (1.0, the default, is real time). Nothing else changes a charge's length.
+    """
+
+    charge_time_scale: float
     charger: ChargerParams
     source: str
+
+    def recharge_rate_mah_per_s(self, on_pad_load_a: float) -> float:
+        """Charge put back per simulated second during the constant-current phase."""
+        return self.charger.battery_current_a(on_pad_load_a) * MAH_PER_AMP_SECOND * self.charge_time_scale
 
 
 def load_charging(path: str | Path | None = None) -> ChargingSettings:
@@ -60,4 +93,4 @@ def load_charging(path: str | Path | None = None) -> ChargingSettings:
     if charger["full_voltage_v"] > charger["cv_voltage_v"]:
         raise ConfigError(f"{where} [charger]: field 'full_voltage_v' must not exceed cv_voltage_v; the charger "
                           "never goes above its regulation voltage")
-    return ChargingSettings(values["full_charge_s"], ChargerParams(**charger), where)
+    return ChargingSettings(values["charge_time_scale"], ChargerParams(**charger), where)

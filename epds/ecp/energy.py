@@ -110,8 +110,9 @@ class EnergyModel:
                                 [h.column("current_a") for h in histories], [h.vbat for h in histories],
                                 self.period_s, self.factor_bounds, self.calibration_min_current_a)
         anchor = np.array([float(np.mean(h.vbat[-k:])) for h in histories])
+        loaded_s = np.array([len(h.vbat) * self.period_s for h in histories])
         cells = Cells(self.cell, len(histories))
-        return Calibrated(cells, cells.steady_state(anchor, nominal_current_a))
+        return Calibrated(cells, cells.steady_state(anchor, nominal_current_a, loaded_s))
 
     def _logged(self, histories: Sequence) -> bool:
         return self.state_source == "auto" and all(h.has("soc") and h.has("current_a") for h in histories)

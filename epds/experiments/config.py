@@ -79,7 +79,7 @@ _SPECS: dict[str, dict[str, Field]] = {
         "network": Field(str),
         "drones": _DRONES,
         "speed_mps": Field(list),
-        "full_charge_s": Field(list),
+        "stop_recharge_s": Field(list),
     },
     "network_size": {
         "nodes": Field(list),
@@ -95,7 +95,7 @@ _LISTS: dict[tuple[str, str], Field] = {
     ("drones", "networks"): Field(str),
     ("drones", "drones"): _DRONES,
     ("speed_recharge", "speed_mps"): Field(float, minimum=0.0, exclusive_minimum=True, maximum=1.0),
-    ("speed_recharge", "full_charge_s"): Field(float, minimum=0.0, exclusive_minimum=True),
+    ("speed_recharge", "stop_recharge_s"): Field(float, minimum=0.0, exclusive_minimum=True),
     ("network_size", "nodes"): Field(int, minimum=7, maximum=36),
     ("rmse_table", "models"): Field(str, choices=MODEL_NAMES),
 }

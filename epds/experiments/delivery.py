@@ -40,8 +40,16 @@ def settings():
 def network(context: dict, spec: str, run_settings):
     from epds.simulation import load_network
 
-    return cached(("network", context["dataset"], spec, run_settings.full_charge_s),
+    return cached(("network", context["dataset"], spec, run_settings.charge_time_scale),
                   lambda: load_network(spec, run_settings, context["dataset"]))
+
+
+def time_scale_for_stop(net, run_settings, stop_recharge_s: float) -> float:
+    """The pads' time scale at which a stop after the network's mean recorded segment
+    recharges in ``stop_recharge_s`` (the paper's axis: the average recharge per stop)."""
+    energies = [r.energy_mah for records in net.measurements.by_segment.values() for r in records]
+    real_time_s = net.drone.recharge_s(statistics.fmean(energies)) * run_settings.charge_time_scale
+    return real_time_s / stop_recharge_s
 
 
 def scheduler_predictor(context: dict):
@@ -51,7 +59,7 @@ def scheduler_predictor(context: dict):
 
 
 def compare(context: dict, spec: str, drones: int, seed: int, variants: Sequence[str], *, predictor,
-            speed_mps: float | None = None, full_charge_s: float | None = None) -> tuple[dict, dict]:
+            speed_mps: float | None = None, stop_recharge_s: float | None = None) -> tuple[dict, dict]:
     """Fly one seed's requests once per variant; the summaries, the lower bound and the timings."""
     from epds.replay import ReplayBackend
     from epds.composition import RecordedEnergyPredictor, SegmentMeanPredictor
@@ -60,10 +68,12 @@ def compare(context: dict, spec: str, drones: int, seed: int, variants: Sequence
     values = {"seed": seed}
     if speed_mps is not None:
         values["speed_mps"] = speed_mps
-    if full_charge_s is not None:
-        values["full_charge_s"] = full_charge_s
     run_settings = settings().with_values(**values)
     net = network(context, spec, run_settings)
+    if stop_recharge_s is not None:
+        run_settings = run_settings.with_values(charge_time_scale=time_scale_for_stop(net, run_settings,
+                                                                                     stop_recharge_s))
+        net = network(context, spec, run_settings)
     requests = dispatch_requests(net, drones, seed=seed, payload_min_g=run_settings.payload_min_g,
                                  payload_max_g=run_settings.payload_max_g,
                                  release_interval_s=run_settings.release_interval_s)
@@ -154,7 +164,7 @@ def speed_recharge_unit(unit: dict, context: dict) -> tuple[dict, dict]:
     p, grid = unit["params"], context["config"]["speed_recharge"]
     return compare(context, grid["network"], grid["drones"], unit["seed"], COMPARED,
                    predictor=scheduler_predictor(context), speed_mps=p["speed_mps"],
-                   full_charge_s=p["full_charge_s"])
+                   stop_recharge_s=p["stop_recharge_s"])
 
 
 def network_size_unit(unit: dict, context: dict) -> tuple[dict, dict]:

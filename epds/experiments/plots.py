@@ -195,20 +195,20 @@ def speed_recharge(rows: Sequence[dict], fixed_speed: float, fixed_recharge: flo
     plt = _pyplot()
     fig, (by_speed, by_recharge, gain) = plt.subplots(1, 3, figsize=(18, 4.8))
     for ax, x, scale, match, xlabel, title in (
-            (by_speed, "speed_mps", 100.0, {"full_charge_s": fixed_recharge}, "drone speed (cm/s)",
-             f"full recharge {fixed_recharge:g} s"),
-            (by_recharge, "full_charge_s", 1.0, {"speed_mps": fixed_speed}, "full recharging time (s)",
+            (by_speed, "speed_mps", 100.0, {"stop_recharge_s": fixed_recharge}, "drone speed (cm/s)",
+             f"recharge per stop {fixed_recharge:g} s"),
+            (by_recharge, "stop_recharge_s", 1.0, {"speed_mps": fixed_speed}, "recharge per stop (s)",
              f"speed {100 * fixed_speed:g} cm/s")):
         _variant_lines(ax, rows, x, COMPARED_STYLES, scale=scale, **match)
         _bound(ax, rows, x, scale=scale, **match)
         _finish(ax, xlabel, "average delivery time (s)", f"{title}: mean and 95 % band over seeds")
-    recharges = sorted({r["full_charge_s"] for r in rows})
+    recharges = sorted({r["stop_recharge_s"] for r in rows})
     cmap = plt.get_cmap("plasma")
     for k, recharge in enumerate(recharges):
         xs, mean, low, high = _series(rows, "speed_mps", "reduction_vs_astar_pct", variant="epds",
-                                      full_charge_s=recharge)
+                                      stop_recharge_s=recharge)
         _line(gain, xs, mean, low, high, scale=100.0, color=cmap(k / max(len(recharges), 1)),
-              label=f"full recharge {recharge:g} s")
+              label=f"recharge per stop {recharge:g} s")
     gain.axhline(0.0, color="black", linewidth=0.8)
     _finish(gain, "drone speed (cm/s)", "EPDS's reduction of delivery time vs A* (%)",
             "paired by seed: mean and 95 % band")

@@ -186,7 +186,8 @@ def _run_section(config: dict, scheduler: dict | None, run: dict, history: list[
         f"`{config['run']['campaign']}`"
     lines.append(f"- Dataset: {source}.")
     lines.append(f"- Simulation defaults (`configs/simulation.toml`): "
-                 f"speed {100 * settings['speed_mps']:g} cm/s, full recharge {settings['full_charge_s']:g} s, "
+                 f"speed {100 * settings['speed_mps']:g} cm/s, pads charging at {settings['charge_time_scale']:g}x real time "
+                 "(experiment 6 speeds them up to its recharge times per stop), "
                  f"prediction after {100 * settings['prediction_share']:g} % of a segment, all drones released "
                  "together; flights replayed from the dataset.")
     lines.append(f"- Models (experiments 1, 2, 5 and EPDS's predictor): hidden {m['hidden']}, {m['layers']} "
@@ -651,7 +652,7 @@ def _prediction_error(epds: Sequence[dict], high_at_short: str) -> str:
 def _speed_recharge_section(config: dict, built: dict, settings: dict) -> list[str]:
     rows = built["rows"]
     grid = config["speed_recharge"]
-    speeds, recharges = sorted(grid["speed_mps"]), sorted(grid["full_charge_s"])
+    speeds, recharges = sorted(grid["speed_mps"]), sorted(grid["stop_recharge_s"])
     fixed_speed, fixed_recharge, corner = built["fixed_speed"], built["fixed_recharge"], built["corner"]
     paper = config["paper"]["long_distance_fast_recharge_reduction_pct"]
     lines = _figure("speed_recharge", "Speed and recharging time", (
@@ -660,27 +661,27 @@ def _speed_recharge_section(config: dict, built: dict, settings: dict) -> list[s
         "by seed):"))
 
     def at(variant: str, speed: float, recharge: float) -> dict:
-        return _find(rows, speed_mps=speed, full_charge_s=recharge, variant=variant)
+        return _find(rows, speed_mps=speed, stop_recharge_s=recharge, variant=variant)
 
     def speed_name(speed: float) -> str:
         return f"{100 * speed:g} cm/s"
 
-    lines += _grid("speed \\ full recharge", speeds, recharges, speed_name, lambda r: f"{r:g} s",
+    lines += _grid("speed \\ recharge per stop", speeds, recharges, speed_name, lambda r: f"{r:g} s",
                    lambda s, r: _col(at("epds", s, r), "reduction_vs_astar_pct"))
     slow, fast = (_mean_of(rows, "reduction_vs_astar_pct", variant="epds", speed_mps=s)
                   for s in (speeds[0], speeds[-1]))
-    quick_charge, slow_charge = (_mean_of(rows, "reduction_vs_astar_pct", variant="epds", full_charge_s=r)
+    quick_charge, slow_charge = (_mean_of(rows, "reduction_vs_astar_pct", variant="epds", stop_recharge_s=r)
                                  for r in (recharges[0], recharges[-1]))
     epds, astar = at("epds", *corner), at("astar", *corner)
     cuts = {"along the speeds": ((speeds[0], fixed_recharge), (speeds[-1], fixed_recharge)),
             "along the recharging times": ((fixed_speed, recharges[0]), (fixed_speed, recharges[-1]))}
     along_speeds, along_recharges = cuts.values()
     claims = [
-        Claim(f"Slower drones gain more (at a {fixed_recharge:g} s full recharge)",
+        Claim(f"Slower drones gain more (at a {fixed_recharge:g} s recharge per stop)",
               _reduction(f"the reduction at {speed_name(speeds[0])}", at("epds", *along_speeds[0])), ">",
               _reduction(f"that at {speed_name(speeds[-1])}", at("epds", *along_speeds[1]))),
         Claim(f"Faster recharging gains more (at {speed_name(fixed_speed)})",
-              _reduction(f"the reduction with a {recharges[0]:g} s full recharge", at("epds", *along_recharges[0])),
+              _reduction(f"the reduction with a {recharges[0]:g} s recharge per stop", at("epds", *along_recharges[0])),
               ">", _reduction(f"that with {recharges[-1]:g} s", at("epds", *along_recharges[1]))),
         *_gain_claims("At the slowest speed with the fastest recharge EPDS is below A*",
                       _reduction("EPDS's reduction against A* there", epds), paper)]
@@ -689,7 +690,7 @@ def _speed_recharge_section(config: dict, built: dict, settings: dict) -> list[s
         f"faster; for long distances and fast recharging it is about {paper:g} % below A*.",
         [f"averaged over the recharging times, EPDS is {_pct(slow)} below A* at {speed_name(speeds[0])} and "
          f"{_pct(fast)} at {speed_name(speeds[-1])}; averaged over the speeds, {_pct(quick_charge)} with a "
-         f"{recharges[0]:g} s full recharge and {_pct(slow_charge)} with {recharges[-1]:g} s. At the slowest speed "
+         f"{recharges[0]:g} s recharge per stop and {_pct(slow_charge)} with {recharges[-1]:g} s. At the slowest speed "
          f"with the fastest recharge: EPDS {_col(epds, 'delivery_s')} s, A* {_col(astar, 'delivery_s')} s, a "
          f"reduction of {_col(epds, 'reduction_vs_astar_pct')} % (paper: about {paper:g} %)."], claims)
 
@@ -716,8 +717,8 @@ def _speed_recharge_section(config: dict, built: dict, settings: dict) -> list[s
         "Without prediction, a drone waiting for a pad is cleared only when the drone ahead lands, then flies its "
         "whole segment while the pad stands free; EPDS clears it during the flight ahead, so it removes up to one "
         f"segment's flight time from each such wait. On the ground, at {speed_name(speeds[0])} and "
-        f"{speed_name(speeds[-1])} (full recharge {fixed_recharge:g} s), {waits_text(along_speeds)}; with a "
-        f"{recharges[0]:g} s and a {recharges[-1]:g} s full recharge at {speed_name(fixed_speed)}, "
+        f"{speed_name(speeds[-1])} (recharge per stop {fixed_recharge:g} s), {waits_text(along_speeds)}; with a "
+        f"{recharges[0]:g} s and a {recharges[-1]:g} s recharge per stop at {speed_name(fixed_speed)}, "
         f"{waits_text(along_recharges)}. {trends[0].upper()}{trends[1:]}.",
         f"The paper does not state the number of drones or the network behind its {paper:g} %; here "
         f"{grid['drones']} drones share {grid['network']} (experiment 4 shows how the reduction changes with the "

@@ -256,7 +256,7 @@ def _simulation_defaults() -> dict:
     from epds.simulation import load_settings
 
     s = load_settings()
-    return {"speed_mps": s.speed_mps, "full_charge_s": s.full_charge_s, "prediction_share": s.prediction_share}
+    return {"speed_mps": s.speed_mps, "charge_time_scale": s.charge_time_scale, "prediction_share": s.prediction_share}
 
 
 def write_csv(path: Path, rows: Sequence[dict]) -> Path:
@@ -336,12 +336,12 @@ def _speed_recharge(out: Path, config: dict, records: list[dict], store: Store) 
     grid = config["speed_recharge"]
     defaults = load_settings()
     speed = min(grid["speed_mps"], key=lambda v: abs(v - defaults.speed_mps))
-    recharge = min(grid["full_charge_s"], key=lambda v: abs(v - defaults.full_charge_s))
-    rows = delivery.delivery_rows(records, ("speed_mps", "full_charge_s"), delivery.COMPARED)
+    recharge = max(grid["stop_recharge_s"])
+    rows = delivery.delivery_rows(records, ("speed_mps", "stop_recharge_s"), delivery.COMPARED)
     files = {"speed_recharge.csv": str(write_csv(out / "speed_recharge.csv", rows)),
              "speed_recharge.png": str(plots.speed_recharge(rows, speed, recharge, out / "speed_recharge.png"))}
-    corner = (min(grid["speed_mps"]), min(grid["full_charge_s"]))
-    names = ("speed_mps", "full_charge_s")
+    corner = (min(grid["speed_mps"]), min(grid["stop_recharge_s"]))
+    names = ("speed_mps", "stop_recharge_s")
     return {"rows": rows, "files": files, "fixed_speed": speed, "fixed_recharge": recharge, "corner": corner,
             "headline": delivery.headline(records, names),
             "corner_headline": delivery.headline(records, names, select=lambda p: p == corner)}

@@ -84,8 +84,8 @@ def plan_units(config: ExperimentsConfig, experiments: tuple[str, ...]) -> list[
     if "speed_recharge" in families:
         grid = config["speed_recharge"]
         for speed in grid["speed_mps"]:
-            for recharge in grid["full_charge_s"]:
-                units += [Unit("speed_recharge", (("speed_mps", speed), ("full_charge_s", recharge)), s)
+            for recharge in grid["stop_recharge_s"]:
+                units += [Unit("speed_recharge", (("speed_mps", speed), ("stop_recharge_s", recharge)), s)
                           for s in seeds]
     if "network_size" in families:
         for nodes in sorted(config["network_size"]["nodes"], reverse=True):

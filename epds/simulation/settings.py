@@ -1,8 +1,9 @@
 """The delivery simulation's settings: ``configs/simulation.toml``, validated on load.
 
-The cruise speed's default and limits come from the flight plan (``assets/flight/plan.toml``)
-and the pads' charge time from ``assets/charging.toml``, each read from its one home; the
-simulation file may override either for a run.
+The cruise speed's default and limits come from the flight plan (``assets/flight/plan.toml``),
+the pads' charger and time scale from ``assets/charging.toml`` and the drone's decks and
+cell from its build (``assets/drones/builds.toml``), each read from its one home; the
+simulation file may override the speed and the time scale for a run.
 """
 
 from __future__ import annotations
@@ -13,10 +14,12 @@ from pathlib import Path
 from epds.core.cell import load_cell_params
 from epds.core.charging import load_charging
 from epds.core.config import Field, check_section, check_sections, check_value, read_toml
+from epds.core.drone import load_build
 from epds.core.errors import ConfigError
 from epds.core.flight_plan import load_plan_settings
 from epds.core.limits import MAX_DRONES, MAX_SEED
-from epds.core.paths import resolve, shipped
+from epds.core.paths import shipped
+from epds.core.power_file import electronics_current_a
 from epds.model import DroneSpec
 from epds.network import (
     NetworkSettings,
@@ -27,7 +30,7 @@ from epds.network import (
 )
 
 _DRONE_SPEC = {
-    "battery_params": Field(str),
+    "build": Field(str),
     "airframe_mass_g": Field(float, minimum=0.0, exclusive_minimum=True),
     "max_payload_g": Field(float, minimum=0.0),
     "current_per_g_a": Field(float, minimum=0.0),
@@ -42,7 +45,8 @@ def simulation_spec() -> dict[str, Field]:
     return {
         "drones": Field(int, minimum=1, maximum=MAX_DRONES),
         "speed_mps": plan.speed_field(required=False),
-        "full_charge_s": Field(float, minimum=1.0, required=False, default=load_charging().full_charge_s, unit="s"),
+        "charge_time_scale": Field(float, minimum=0.0, exclusive_minimum=True, maximum=1000.0, required=False,
+                                   default=load_charging().charge_time_scale),
         "prediction_share": Field(float, minimum=0.0, exclusive_minimum=True, maximum=0.95),
         "seed": Field(int, minimum=0, maximum=MAX_SEED),
         "release_interval_s": Field(float, minimum=0.0),
@@ -59,7 +63,7 @@ class SimulationSettings:
 
     drones: int
     speed_mps: float
-    full_charge_s: float
+    charge_time_scale: float
     prediction_share: float
     seed: int
     release_interval_s: float
@@ -80,7 +84,8 @@ class SimulationSettings:
             values[name] = check_value(value, spec[name], f"setting '{name}'")
         merged = replace(self, **values)
         _check_payload_range(merged.payload_min_g, merged.payload_max_g, merged.drone, "settings")
-        return replace(merged, drone=replace(merged.drone, full_charge_s=merged.full_charge_s))
+        charging = replace(merged.drone.charging, charge_time_scale=merged.charge_time_scale)
+        return replace(merged, drone=replace(merged.drone, charging=charging))
 
 
 def _check_payload_range(low: float, high: float, drone: DroneSpec, where: str) -> None:
@@ -97,12 +102,23 @@ def load_settings(path: str | Path | None = None) -> SimulationSettings:
     where = str(path)
     check_sections(raw, _SECTIONS, where)
     simulation = check_section(raw["simulation"], simulation_spec(), f"{where} [simulation]")
-    drone_values = check_section(raw["drone"], _DRONE_SPEC, f"{where} [drone]")
-    capacity = load_cell_params(resolve(drone_values.pop("battery_params"))).capacity_mah
-    drone = DroneSpec(capacity_mah=capacity, full_charge_s=simulation["full_charge_s"], **drone_values)
+    drone = _drone(check_section(raw["drone"], _DRONE_SPEC, f"{where} [drone]"), simulation["charge_time_scale"])
     _check_payload_range(simulation["payload_min_g"], simulation["payload_max_g"], drone, f"{where} [simulation]")
     network = network_settings(raw["network"], raw["flight"], where)
     return SimulationSettings(drone=drone, network=network, source=where, **simulation)
+
+
+def _drone(values: dict, charge_time_scale: float) -> DroneSpec:
+    """The planner's drone: the bare airframe's mass and current line from the file, plus the
+    build's decks (their mass off the payload, their current on the electronics and on the pad)."""
+    build = load_build(values["build"])
+    charging = replace(load_charging(), charge_time_scale=charge_time_scale)
+    return DroneSpec(capacity_mah=load_cell_params(build.cell_path()).capacity_mah, charging=charging,
+                     on_pad_load_a=electronics_current_a() + build.deck_current_a,
+                     airframe_mass_g=values["airframe_mass_g"] + build.deck_mass_g,
+                     max_payload_g=max(values["max_payload_g"] - build.deck_mass_g, 0.0),
+                     current_per_g_a=values["current_per_g_a"],
+                     current_offset_a=values["current_offset_a"] + build.deck_current_a)
 
 
 def load_network(spec: str, settings: SimulationSettings, dataset: str | Path | None = None) -> SkywayNetwork:

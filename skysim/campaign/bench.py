@@ -54,7 +54,7 @@ def measure(n_drones: int, seconds: float, wind: str = "const:0,-1.694,0", seed:
     """Fly ``n_drones`` at once; return the real-time factor over ``seconds`` of cruise."""
     layout = lanes_layout(n_drones, seconds)
     with Fleet(layout, n_drones, seed=seed,
-               wind=wind_from_spec(wind, layout.bounds(), seed)) as fleet:
+               wind=wind_from_spec(wind, layout.bounds(), seed, buildings=layout.buildings.values())) as fleet:
         for i in range(n_drones):
             fleet.place(i, f"A{i}")
             fleet.schedule(i, f"B{i}", 0.0, speed=BENCH_SPEED_MPS, flight_id=i)

@@ -140,7 +140,7 @@ def _check_against_world(config: CampaignConfig, where: str) -> None:
             raise ConfigError(f"{where}: field 'start_nodes' puts more drones on {node} "
                               f"than it has pads")
     for wind in config.winds:
-        wind_from_spec(wind, layout.bounds(), 0)
+        wind_from_spec(wind, layout.bounds(), 0, buildings=layout.buildings.values())
     try:
         load_airframe().check_payload(config.payload_g)
     except ConfigError as exc:
@@ -199,7 +199,7 @@ def run_session(config: CampaignConfig, session: Session, progress=None) -> dict
 
     layout = config.load_layout()
     wind_seed = int(np.random.SeedSequence([config.seed, session.index, 1]).generate_state(1)[0])
-    field = wind_from_spec(session.wind, layout.bounds(), wind_seed)
+    field = wind_from_spec(session.wind, layout.bounds(), wind_seed, buildings=layout.buildings.values())
     with Fleet(layout, config.drones, seed=wind_seed, cell_seed=config.seed, wind=field,
                initial_voltage=config.initial_voltage_v) as fleet:
         results = fly_routes(fleet, list(session.orders), on_route_done=progress)

@@ -4,12 +4,15 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from epds.core.atomic import check_writable, write_json
 from epds.core.events import EventKind
 from epds.core.layout import CityLayout, load_layout
 from epds.core.telemetry import check_table_path, write_table
 from skysim.campaign.routes import RouteOrder, RouteResult, fly_routes
 from skysim.flight.fleet import Fleet, FleetEvent
+from skysim.world.city_flow import CityFlow
 from skysim.world.wind import wind_from_spec
 
 DEMO_ROUTES = (("N1", "N2", "N3"), ("N7", "N5", "N6"), ("N3", "N5", "N4"))
@@ -61,7 +64,7 @@ def run_demo(out_dir: Path, seed: int = 0, wind: str = "N6.1") -> dict:
 
 
 def _fly(layout: CityLayout, orders: list[RouteOrder], wind: str, seed: int):
-    field = wind_from_spec(wind, layout.bounds(), seed)
+    field = wind_from_spec(wind, layout.bounds(), seed, buildings=layout.buildings.values())
     with Fleet(layout, len(orders), seed=seed, wind=field) as fleet:
         results = fly_routes(fleet, orders)
         telemetry = fleet.telemetry()
@@ -101,47 +104,168 @@ def _record(path: Path, layout: CityLayout, telemetry: dict, events: list[FleetE
 PAPER_WIND_CONDITIONS = ("none", "N6.1", "S6.1", "E6.1", "N7.6", "S7.6", "E7.6")
 """The paper's conditions: no wind, and 6.1 or 7.6 km/h from North, South or East."""
 
+_AIRBORNE = ("takeoff", "hover", "cruise", "descend")
+
+
+def _fly_segment(layout: CityLayout, src: str, dst: str, wind: str, seed: int,
+                 speed: float | None, payload_g: float, initial_voltage: float) -> dict:
+    """Fly ``src`` to ``dst`` once in ``wind``; the energy and what the air did on the way."""
+    edge = layout.edge(src, dst)
+    field = wind_from_spec(wind, layout.bounds(), seed, buildings=layout.buildings.values())
+    with Fleet(layout, 1, seed=seed, wind=field, initial_voltage=initial_voltage) as fleet:
+        fleet.place(0, src)
+        fleet.set_payload(0, payload_g)
+        fleet.schedule(0, dst, 0.0, speed=speed)
+        events = fleet.run(stop_on=frozenset({EventKind.LANDED, EventKind.CRASHED}))
+        table = fleet.telemetry()
+        energy = fleet.segment_energy_mah(0)
+    row = {"segment": f"{src}-{dst}", "src": src, "dst": dst, "length_m": round(edge.length, 3),
+           "wind": wind, "outcome": events[-1].kind,
+           "flight_s": round(events[-1].time_s - events[0].time_s, 2),
+           "energy_mah": round(energy, 4)}
+    row.update(_air_on_the_way(layout, field, table))
+    return row
+
+
+def _air_on_the_way(layout: CityLayout, field, table: dict) -> dict:
+    """Why the wind changed a flight: the air the drone met, from its logged track.
+
+    ``head_kmh`` is the mean head-wind component in cruise (negative: tail wind);
+    ``up_start_ms`` / ``up_end_ms`` the mean vertical air speed of the gust-free flow while
+    taking off and hovering at the source and while hovering and descending onto the
+    destination (positive: upwash); ``shelter_pct`` how much the buildings cut the horizontal
+    wind along the whole flight; ``building`` the one whose flow changed the drone's air most
+    (``up`` or ``shelter`` for which effect dominates it), empty where no building mattered.
+    """
+    cruise = table["phase"] == "cruise"
+    airborne = np.isin(table["phase"], _AIRBORNE)
+    head = table["wind_speed_kmh"] * np.cos(np.radians(table["wind_rel_deg"]))
+    out = {"mean_wind_kmh": round(float(table["wind_speed_kmh"][cruise].mean()), 2),
+           "head_kmh": round(float(head[cruise].mean()), 2),
+           "mean_current_a": round(float(table["current_a"][airborne].mean()), 4),
+           "up_start_ms": 0.0, "up_end_ms": 0.0, "shelter_pct": 0.0, "building": ""}
+    if not isinstance(field, CityFlow):
+        return out
+    pts = np.column_stack([table["x"], table["y"], table["z"]])[airborne]
+    role = table["loc_role"][airborne]
+    air = field.mean_velocity(pts)
+    base = field.base.mean_velocity(pts)
+    for key, where in (("up_start_ms", role == "start"), ("up_end_ms", role == "destination")):
+        out[key] = round(float(air[where, 2].mean()), 3) if where.any() else 0.0
+    open_speed = float(np.hypot(base[:, 0], base[:, 1]).mean())
+    if open_speed > 0:
+        out["shelter_pct"] = round(100.0 * (1.0 - float(np.hypot(air[:, 0], air[:, 1]).mean())
+                                            / open_speed), 1)
+    change = {}
+    for tower in layout.buildings.values():
+        alone = CityFlow(field.base, [tower], field.settings).meet(base, pts) - base
+        change[tower.id] = (float(np.abs(alone[:, 2]).mean()),
+                            float(np.hypot(alone[:, 0], alone[:, 1]).mean()))
+    top = max(change, key=lambda b: sum(change[b]))
+    if sum(change[top]) > 1e-3:
+        out["building"] = f"{top} {'up' if change[top][0] >= change[top][1] else 'shelter'}"
+    return out
+
 
 def segment_energy_table(src: str, dst: str, *, winds=PAPER_WIND_CONDITIONS, seed: int = 0,
                          speed: float | None = None, payload_g: float = 0.0,
                          layout_path: Path | None = None) -> list[dict]:
     """Energy (mAh) and flight time of one segment flown under each wind condition."""
     layout = load_layout(layout_path)
-    edge = layout.edge(src, dst)
-    rows = []
-    for wind in winds:
-        field = wind_from_spec(wind, layout.bounds(), seed)
-        with Fleet(layout, 1, seed=seed, wind=field) as fleet:
-            fleet.place(0, src)
-            fleet.set_payload(0, payload_g)
-            fleet.schedule(0, dst, 0.0, speed=speed)
-            events = fleet.run(stop_on=frozenset({EventKind.LANDED, EventKind.CRASHED}))
-            table = fleet.telemetry()
-            cruise = table["phase"] == "cruise"
-            rows.append({
-                "segment": f"{src}-{dst}", "length_m": round(edge.length, 3), "wind": wind,
-                "outcome": events[-1].kind,
-                "flight_s": round(events[-1].time_s - events[0].time_s, 2),
-                "energy_mah": round(fleet.segment_energy_mah(0), 4),
-                "mean_wind_kmh": round(float(table["wind_speed_kmh"][cruise].mean()), 2),
-                "mean_current_a": round(float(table["current_a"][table["phase"] != "landed"]
-                                              .mean()), 4),
-            })
+    layout.edge(src, dst)
+    rows = [_fly_segment(layout, src, dst, wind, seed, speed, payload_g, 4.15) for wind in winds]
+    return _relative_to_calm(rows)
+
+
+def _relative_to_calm(rows: list[dict]) -> list[dict]:
+    """Add each row's energy change from the same segment in still air (where it was flown)."""
+    calm = {r["segment"]: r["energy_mah"] for r in rows if r["wind"] == "none"}
+    for r in rows:
+        base = calm.get(r["segment"])
+        r["vs_calm_pct"] = (None if not base else round(100.0 * (r["energy_mah"] / base - 1.0), 2))
     return rows
 
 
+def campaign_segments(config_path: Path | str | None = None) -> tuple[object, list[tuple[str, str]]]:
+    """The campaign (default ``configs/campaign.toml``) and every directed segment its routes
+    fly, ordered by source then destination."""
+    from epds.core.paths import shipped
+    from skysim.campaign.dataset import load_campaign, plan_sessions
+
+    config = load_campaign(config_path if config_path is not None else shipped("configs", "campaign.toml"))
+    layout = config.load_layout()
+    flown = {(a, b) for s in plan_sessions(config, layout) for o in s.orders
+             for a, b in zip(o.route, o.route[1:])}
+    return config, sorted(flown)
+
+
+_job_layout: CityLayout | None = None
+
+
+def _start_segment_worker(layout_path: str, parent_pid: int) -> None:
+    from epds.core.processes import die_with_parent
+
+    global _job_layout
+    die_with_parent(parent_pid)
+    _job_layout = load_layout(Path(layout_path))
+
+
+def _segment_job(args) -> dict:
+    return _fly_segment(_job_layout, *args)
+
+
+def campaign_segment_energy(config_path: Path | str | None = None, *, winds=None, seed: int = 0,
+                            workers: int | None = None) -> dict:
+    """Every directed segment of a campaign flown once per wind condition (default: the
+    campaign's), one drone from a rested cell, with the campaign's speed and payload."""
+    import multiprocessing
+    import os
+
+    from skysim.campaign.dataset import resolve_layout
+
+    config, segments = campaign_segments(config_path)
+    winds = tuple(config.winds) if winds is None else tuple(winds)
+    layout_path = resolve_layout(config.layout)
+    jobs = [(src, dst, wind, seed, config.speed_mps, config.payload_g, config.initial_voltage_v)
+            for src, dst in segments for wind in winds]
+    workers = max(1, min(workers or os.cpu_count() or 1, len(jobs)))
+    if workers == 1:
+        layout = load_layout(layout_path)
+        rows = [_fly_segment(layout, *job) for job in jobs]
+    else:
+        ctx = multiprocessing.get_context("spawn")
+        with ctx.Pool(workers, initializer=_start_segment_worker,
+                      initargs=(str(layout_path), os.getpid())) as pool:
+            rows = pool.map(_segment_job, jobs)
+    return {"layout": config.layout, "seed": seed, "winds": list(winds),
+            "segments": [f"{a}-{b}" for a, b in segments], "rows": _relative_to_calm(rows)}
+
+
 def hover_endurance(*, payload_g: float = 0.0, initial_voltage: float = 4.15,
-                    cutoff_v: float = 3.0, seed: int = 0, max_s: float = 1800.0) -> dict:
-    """Take off and hover until the loaded terminal voltage falls to ``cutoff_v``."""
+                    cutoff_v: float = 3.0, seed: int = 0, max_s: float = 1800.0,
+                    build: str | None = None, nominal: bool = False) -> dict:
+    """Take off and hover until the loaded terminal voltage falls to ``cutoff_v``.
+
+    ``build`` names the drone (``assets/drones/builds.toml``; default: its default build).
+    ``nominal`` flies the nominal drone instead of the one ``seed`` draws: no motor spread and
+    a new cell of the build's nominal capacity and resistance."""
     import dataclasses
 
+    from epds.core.cell import load_cell_params
+    from epds.core.drone import load_build
     from epds.core.flight_plan import load_plan_settings
+    from skysim.vehicle.motors import MotorSpread
 
     layout = load_layout()
     plan = dataclasses.replace(load_plan_settings(), hover_s=max_s)
     src = layout.edges[0].a
-    with Fleet(layout, 1, seed=seed, plan_settings=plan,
-               initial_voltage=initial_voltage) as fleet:
+    drone = load_build(build)
+    exact = {}
+    if nominal:
+        exact = {"motor_spread": MotorSpread.none(),
+                 "cell_params": load_cell_params(drone.cell_path()).without_spread()}
+    with Fleet(layout, 1, seed=seed, plan_settings=plan, initial_voltage=initial_voltage,
+               build=drone, **exact) as fleet:
         fleet.place(0, src)
         fleet.set_payload(0, payload_g)
         fleet.schedule(0, layout.edges[0].b, 0.0)

@@ -1,11 +1,16 @@
 """The fleet's cells: one :class:`~epds.core.cell.Cells` drawn around the shipped parameters,
 with their state, stepped in place.
 
-Capacity and ohmic resistance vary per drone (relative spreads in the parameters), drawn
-from a seeded generator in a fixed order, so the same seed gives the same fleet. The
-equations are the foundation's (:mod:`epds.core.cell`); this class only keeps the state of
-the cells the simulator flies. All state is held in numpy arrays of length N (one entry per
-drone), so a fleet costs the same number of Python calls as one drone.
+No two packs of a fleet are alike. Each drone's pack differs from the nominal cell by a
+production spread (relative standard deviations of capacity and resistance) and by its age:
+a number of full cycles drawn uniformly between new and ``fleet_cycles_max``, as in a fleet
+that retires its packs at the end of their life and so flies every age at once. Ageing takes
+capacity away and adds resistance at the cell file's per-cycle rates (:meth:`CellParams.aged`).
+The draws come from a seeded generator in a fixed order (capacity, resistance, cycles), so the
+same seed gives the same fleet. The equations are the foundation's (:mod:`epds.core.cell`);
+this class only keeps the state of the cells the simulator flies. All state is held in numpy
+arrays of length N (one entry per drone), so a fleet costs the same number of Python calls as
+one drone.
 """
 
 from __future__ import annotations
@@ -18,13 +23,22 @@ from epds.core.cell import SPREAD_CLIP_SIGMA, CellParams, Cells, CellState
 class CellBank:
     """N cells drawn from one CellParams; positive current discharges."""
 
-    def __init__(self, params: CellParams, n: int, rng: np.random.Generator, soc0: float | np.ndarray = 1.0):
+    def __init__(self, params: CellParams, n: int, rng: np.random.Generator, soc0: float | np.ndarray = 1.0,
+                 cycles: float | np.ndarray | None = None):
+        """``cycles`` gives each pack's age in full cycles; by default it is drawn (see the module)."""
         if n < 1:
             raise ValueError("a CellBank needs at least one cell")
         capacity_z = np.clip(rng.standard_normal(n), -SPREAD_CLIP_SIGMA, SPREAD_CLIP_SIGMA)
         resistance_z = np.clip(rng.standard_normal(n), -SPREAD_CLIP_SIGMA, SPREAD_CLIP_SIGMA)
-        self.cells = Cells(params, n, capacity_as=params.capacity_as * (1.0 + params.capacity_rel_std * capacity_z),
-                           resistance_factor=1.0 + params.r0_rel_std * resistance_z)
+        drawn_cycles = rng.uniform(0.0, params.fleet_cycles_max, n)
+        ages = np.broadcast_to(np.asarray(drawn_cycles if cycles is None else cycles, dtype=float), (n,))
+        if not np.all(np.isfinite(ages)) or np.any(ages < 0.0):
+            raise ValueError("cycles must be finite and not negative")
+        self.cycles = ages.copy()
+        capacity_left, resistance_gain = params.aged(self.cycles)
+        self.cells = Cells(params, n,
+                           capacity_as=params.capacity_as * (1.0 + params.capacity_rel_std * capacity_z) * capacity_left,
+                           resistance_factor=(1.0 + params.r0_rel_std * resistance_z) * resistance_gain)
         soc = np.broadcast_to(np.asarray(soc0, dtype=float), (n,))
         if not np.all(np.isfinite(soc)) or np.any((soc < 0.0) | (soc > 1.0)):
             raise ValueError("soc0 must lie in [0, 1]")

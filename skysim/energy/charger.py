@@ -1,17 +1,17 @@
 """The Crazyflie's onboard CC-CV charger on the stations' pads, vectorised over a fleet.
 
-Constant current (500 mA) until the terminal reaches the 4.2 V regulation voltage, then
-constant voltage with a tapering current until it falls to the termination current. A stop's
-charge ends when the cell's rested voltage reaches the paper's "fully recharged" 4.15 V (read
-under the charge current the terminal voltage would pass 4.15 V long before, and the drone
-would leave with less charge than it arrived with the first time).
+Constant current until the terminal reaches the 4.2 V regulation voltage, then constant
+voltage with a tapering current until it falls to the termination current. The constant
+current is the charger's 500 mA less what the drone's electronics draw on the pad (a
+power-path charger feeds the system first; :meth:`epds.core.charging.ChargerParams.battery_current_a`).
+A stop's charge ends when the cell's rested voltage reaches the paper's "fully recharged"
+4.15 V (read under the charge current the terminal voltage would pass 4.15 V long before,
+and the drone would leave with less charge than it arrived with the first time).
 
-The paper scales recharging down to 50-150 s. ``time_scale`` does that: each simulated second
-on a pad stands for ``time_scale`` real seconds, so the cell moves ``time_scale`` times the
-charge a real second would, while its voltage drops are those of the real current.
-:meth:`Charger.time_scale_for` finds the scale that makes a 3.0 V -> 4.15 V charge last the
-configured ``full_charge_s`` (``assets/charging.toml``). The parameters and that time live in
-one file, read by :func:`epds.core.charging.load_charging`.
+``time_scale`` (``charge_time_scale`` in ``assets/charging.toml``, 1.0 by default: real
+time) may speed the pads up: each simulated second on a pad stands for ``time_scale`` real
+seconds, so the cell moves ``time_scale`` times the charge a real second would, while its
+voltage drops are those of the real current.
 """
 
 from __future__ import annotations
@@ -23,22 +23,32 @@ from epds.core.charging import ChargerParams, load_charging
 
 
 class Charger:
-    """CC-CV charging for the drones selected by a mask, with a testbed time scale."""
+    """CC-CV charging for the drones selected by a mask, with the pads' time scale.
 
-    def __init__(self, params: ChargerParams | None = None, time_scale: float = 1.0):
+    ``on_pad_load_a`` (one value, or one per drone) is what each drone's electronics draw
+    while it sits on its pad.
+    """
+
+    def __init__(self, params: ChargerParams | None = None, time_scale: float = 1.0, on_pad_load_a=0.0):
         if not time_scale > 0.0:
             raise ValueError("time_scale must be positive")
         self.params = params if params is not None else load_charging().charger
         self.time_scale = float(time_scale)
+        loads = np.atleast_1d(np.asarray(on_pad_load_a, dtype=float))
+        self.cc_current_a = np.array([self.params.battery_current_a(load) for load in loads])
 
     @classmethod
-    def for_testbed(cls, full_charge_s: float | None = None, cell_params: CellParams | None = None) -> Charger:
-        """The shipped charger, scaled so a 3.0 V -> 4.15 V charge lasts ``full_charge_s``
-        (default: the configured one)."""
+    def for_pads(cls, on_pad_load_a=0.0, time_scale: float | None = None) -> Charger:
+        """The shipped charger at the configured time scale (or ``time_scale``)."""
         settings = load_charging()
-        nominal = cls(settings.charger)
-        scale = nominal.time_scale_for(full_charge_s or settings.full_charge_s, cell_params, on_rest_voltage=True)
-        return cls(settings.charger, time_scale=scale)
+        return cls(settings.charger, settings.charge_time_scale if time_scale is None else time_scale,
+                   on_pad_load_a)
+
+    def select(self, index) -> Charger:
+        """The chargers of the drones at ``index``, as :meth:`epds.core.cell.Cells.select` picks cells."""
+        chosen = Charger(self.params, self.time_scale)
+        chosen.cc_current_a = self.cc_current_a if self.cc_current_a.size == 1 else self.cc_current_a[index]
+        return chosen
 
     def charge_current(self, cells: Cells, state: CellState, mask) -> np.ndarray:
         """Negative current (A) for masked cells, zero for the others.
@@ -47,11 +57,14 @@ class Charger:
         above the regulation voltage (the CV phase), and zero once the taper has fallen below
         the termination current.
         """
+        return self._charge_current(cells, state, mask, self.cc_current_a)
+
+    def _charge_current(self, cells: Cells, state: CellState, mask, cc_current_a: np.ndarray) -> np.ndarray:
         charging = np.broadcast_to(np.asarray(mask, dtype=bool), (cells.n,))
         cv_headroom_v = self.params.cv_voltage_v - cells.ocv(state) + state.polarisation_v
         with np.errstate(divide="ignore", invalid="ignore"):
             cv_current = np.where(cv_headroom_v > 0.0, cv_headroom_v / cells.ohmic_resistance(state.soc), 0.0)
-        real_current = np.minimum(self.params.cc_current_a, cv_current)
+        real_current = np.minimum(np.broadcast_to(cc_current_a, cv_current.shape), cv_current)
         real_current = np.where(real_current < self.params.termination_current_a, 0.0, real_current)
         return np.where(charging, -real_current, 0.0)
 
@@ -100,9 +113,10 @@ class Charger:
         """(steps, state, full) of the run of steps every active cell takes at the constant
         charge current, up to the first that ends full or leaves it; None when a cell is not
         at the constant current now, or the run is a single step."""
-        if not np.all(current[active] == -self.params.cc_current_a):
+        cc = np.broadcast_to(self.cc_current_a, current.shape)
+        if not np.all(current[active] == -cc[active]):
             return None
-        room = (1.0 - state.soc[active]) * cells.capacity_as[active] / (self.params.cc_current_a * real_dt)
+        room = (1.0 - state.soc[active]) * cells.capacity_as[active] / (cc[active] * real_dt)
         horizon = int(min(np.max(room) + 2, 100_000))
         if horizon < 2:
             return None
@@ -113,28 +127,44 @@ class Charger:
         currents = np.tile(current, horizon)
         volts = along.ocv(states) if on_rest_voltage else along.terminal_voltage(states, currents)
         full = self.is_full(volts).reshape(horizon, n)
-        still_cc = (self.charge_current(along, states, np.tile(active, horizon)) == currents).reshape(horizon, n)
+        along_cc = np.tile(cc, horizon)
+        still_cc = (self._charge_current(along, states, np.tile(active, horizon), along_cc) == currents
+                    ).reshape(horizon, n)
         ends = (full | ~still_cc) & active[None, :]
         hit = ends.any(axis=1)
         run = int(np.argmax(hit)) + 1 if hit.any() else horizon
         return run, CellState(soc[run - 1].copy(), v_rc[run - 1].copy()), full[run - 1]
 
     def real_charge_seconds(self, cell_params: CellParams | None = None, dt: float = 1.0,
-                            on_rest_voltage: bool = False) -> float:
-        """Real-time duration of a charge from the empty rest voltage until full, for a nominal cell."""
+                            on_rest_voltage: bool = False, on_pad_load_a: float = 0.0) -> float:
+        """Real-time duration of a charge from the empty rest voltage until full, for a nominal
+        cell of a drone drawing ``on_pad_load_a`` on its pad."""
         params = (cell_params if cell_params is not None else load_cell_params()).without_spread()
         cells = Cells(params, 1)
         start = cells.at_rest(cells.rest_soc(self.params.empty_rest_voltage_v))
-        real_time = Charger(self.params, time_scale=1.0)
+        real_time = Charger(self.params, time_scale=1.0, on_pad_load_a=on_pad_load_a)
         seconds = float(real_time.charge_duration_s(cells, start, dt, on_rest_voltage=on_rest_voltage)[0])
         if not np.isfinite(seconds):
             raise ValueError("the charger never reaches full_voltage_v with these cell parameters; "
                              "lower full_voltage_v")
         return seconds
 
-    def time_scale_for(self, full_charge_s: float, cell_params: CellParams | None = None, dt: float = 1.0,
-                       on_rest_voltage: bool = False) -> float:
-        """Scale that makes a charge from the empty rest voltage (3.0 V) to full last ``full_charge_s``."""
-        if not full_charge_s > 0.0:
-            raise ValueError("full_charge_s must be positive")
-        return self.real_charge_seconds(cell_params, dt, on_rest_voltage) / full_charge_s
+    def termination_seconds(self, cell_params: CellParams | None = None, dt: float = 1.0,
+                            on_pad_load_a: float = 0.0, limit_s: float = 4.0 * 3600.0) -> float:
+        """Real-time duration of a charge from the empty rest voltage until the charger itself
+        stops (its constant-voltage taper below the termination current), for a nominal cell
+        of a drone drawing ``on_pad_load_a``: what a datasheet calls a full charge. A stop on a
+        pad ends earlier, at the rested full voltage (:meth:`real_charge_seconds`)."""
+        params = (cell_params if cell_params is not None else load_cell_params()).without_spread()
+        cells = Cells(params, 1)
+        state = cells.at_rest(cells.rest_soc(self.params.empty_rest_voltage_v))
+        real_time = Charger(self.params, time_scale=1.0, on_pad_load_a=on_pad_load_a)
+        on_pad = np.ones(1, dtype=bool)
+        elapsed = 0.0
+        while elapsed < limit_s:
+            current = real_time.charge_current(cells, state, on_pad)
+            if current[0] == 0.0:
+                return elapsed
+            state = cells.step(state, current, dt)
+            elapsed += dt
+        raise ValueError(f"the charger does not terminate within {limit_s:g} s; check termination_current_a")

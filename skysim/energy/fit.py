@@ -1,28 +1,34 @@
-"""Fit the Crazyflie 2.1 cell parameters (OCV curve, R0, RC pairs) to real battery logs.
+"""Fit the Crazyflie cells (OCV curve, R0, RC pairs) to real battery logs.
 
 Expected layout of ``data_dir`` (that of the shared data folder):
 
 - ``cf21-hover-steps/combined_data.csv``: a Crazyflie 2.1 on its own 250 mAh cell, tests at fixed
   thrust commands, vbat every 100 ms. The current comes from the command through the firmware's
   battery-compensated mapping (command -> grams) and the power model (grams -> watts -> amps).
+  Tests logged one after another without a restart of the drone form a *session*: the logger's
+  clock runs on between them, and the cell rests in the gaps, so the motors-off tests after a
+  motor test show the slow recovery over tens of seconds that one test alone cannot.
 - ``cf20-battery-flights/Real_path_N.csv`` (optional): a Crazyflie 2.0 with three decks, Kalman z
-  and vbat every 10 ms. The current comes from the hover-equivalent thrust m (g + a_z).
+  and vbat every 10 ms. The current comes from the hover-equivalent thrust m (g + a_z), with the
+  mass and the decks' current of its build (``assets/drones/builds.toml``).
 
-The CF2.0 flies another, older cell: it shares the OCV curve and the RC time constants (same
-chemistry and size) but gets its own resistances and capacity. The shipped parameters are the
-CF2.1 ones.
+The CF2.0 flies another, older cell: it shares the OCV curve, the time constants and the
+low-charge resistance rise (same chemistry and size) but gets its own resistances
+(:data:`CF20_OWN`); its capacity is held at its pack's (a prior). The
+CF2.1 parameters are written to ``out``, the CF2.0's to ``cf20_out`` when given.
 
 Fit: ``scipy.optimize.least_squares`` on a training subset, robust (soft-L1) voltage residuals,
 each data set weighted equally, the OCV steps pulled towards the firmware's table. Unknown
-initial charges of the training hover tests are fitted too. Held-out hover tests start from the
-charge that reproduces their final rested reading; CF2.0 flights from their pre-flight rest voltage.
+initial charges of the training sessions are fitted too. A held-out session starts from its
+first rested reading (or, without one, from the charge that reproduces its final reading);
+CF2.0 flights from their pre-flight rest voltage.
 """
 
 from __future__ import annotations
 
-import csv
 import re
 from dataclasses import dataclass, replace
+from datetime import datetime
 from pathlib import Path
 from typing import Any
 
@@ -32,17 +38,22 @@ from scipy.signal import savgol_filter
 
 from epds.core.atomic import write_json
 from epds.core.cell import CellParams, voltage_trace
-from epds.core.config import read_json_object
+from epds.core.config import Field, check_section, read_json_object
+from epds.core.drone import load_build
 from epds.core.errors import ConfigError
+from epds.core.logs import read_columns, standardise_columns
 from epds.core.paths import shipped
 from epds.core.units import GRAMS_PER_KG
-from skysim.energy.power import PowerModel, load_power_model
+from skysim.energy.power import PowerModel
+from skysim.vehicle.build import build_airframe, build_power
 
 HOVER_CSV = Path("cf21-hover-steps") / "combined_data.csv"
 CF20_DIR = Path("cf20-battery-flights")
 CF20_PATTERN = re.compile(r"Real_path_(\d+)\.csv")
 HOVER_COLUMNS = ("timestamp (s)", "battery_voltage (V)", "thrust", "source_file")
-CF20_COLUMNS = ("x_estimate", "y_estimate", "z_estimate", "battery_voltage")
+HOVER_FILE_CLOCK = re.compile(r"_(\d{8}_\d{6})\.csv$")
+"""A hover test's file name ends with the wall-clock date and time its logging started."""
+PRIORS_FILE = ("data", "battery", "fit_priors.json")
 
 ROBUST_SCALE_V = 0.03
 """Residuals beyond about this size (spikes, bumps of the airframe) count linearly, not squared."""
@@ -53,35 +64,97 @@ MIN_LOG_SAMPLES = 10
 SIGNIFICANT_DIGITS = 6
 """Digits written to the parameter file; metrics are computed with the rounded parameters."""
 
+FAST_PAIR_MAX_TAU_S = 20.0
+"""With two RC pairs, the fast one (charge transfer, seconds) stays below this time constant
+and the slow one (diffusion, tens to hundreds of seconds) above it."""
+
+CF20_OWN_EXTRA: tuple[str, ...] = ()
+"""Further parameters the CF2.0's cell may fit on its own (names of :data:`_START`)."""
+CF20_OWN = ("r0_ohm", "r1_ohm", "r2_ohm", *CF20_OWN_EXTRA)
+"""What the CF2.0's older cell fits on its own: its resistances, the slow pair's among them in
+place of the capacity, which is held at its pack's. The rest (OCV curve, time constants, the
+low-charge resistance rise) it shares with the CF2.1's. Fitting its own low-charge rise as well
+was tried: it gives the CF2.1 cell a fast pair of 17 mohm (the 0.05 V recovery its hover tests
+show, against 4 mohm here) but a 0.17 V take-off sag in the simulator against 0.22 V here, and
+0.047 V against 0.027 V RMSE on the held-out hover sessions."""
+
+ABSENT_AT_ZERO = ("r1_ohm", "r2_ohm", "r0_low_soc_gain")
+"""Parameters whose lower bound, zero, is a physical limit: a fitted zero says the logs show no
+such effect (reported as ``parameters_at_zero``), not that the search range was too narrow. The
+time constant of a pair without resistance means nothing and is not reported at its bound."""
+
 _BOUNDS = {
     "r0_ohm": (0.0, 0.5),
     "r1_ohm": (0.0, 0.2),
     "tau1_s": (0.1, 100.0),
     "r2_ohm": (0.0, 0.2),
-    "tau2_s": (3.0, 100.0),
+    "tau2_s": (FAST_PAIR_MAX_TAU_S, 2000.0),
     "r0_low_soc_gain": (0.0, 20.0),
     "r0_low_soc_scale": (0.02, 0.3),
     "ocv_step_log": (-3.0, 3.0),
-    "cf20_capacity_mah": (100.0, 600.0),
+    "current_factor": (0.5, 1.5),
 }
-"""Search ranges that keep the optimiser physical (the CF2.0's resistances share the CF2.1's);
-with two RC pairs the first stays below FAST_PAIR_MAX_TAU_S."""
+"""Search ranges that keep the optimiser physical (the CF2.0's resistances share the CF2.1's)."""
 
-FAST_PAIR_MAX_TAU_S = 3.0
 _START = {
     "r0_ohm": 0.1,
     "r1_ohm": 0.01,
     "tau1_s": 0.5,
     "r2_ohm": 0.01,
-    "tau2_s": 10.0,
+    "tau2_s": 60.0,
     "r0_low_soc_gain": 1.0,
     "r0_low_soc_scale": 0.1,
+    "current_factor": 1.0,
+}
+"""The optimiser's first start."""
+
+_RESTARTS = ({"tau1_s": 2.0, "r0_low_soc_scale": 0.05},)
+"""Further starts (changes to ``_START``): the voltage residuals are not convex in the time
+constants and the low-charge resistance rise, and a single start can settle in a local
+minimum; the fit keeps the start that ends with the lowest cost."""
+
+_TEXT = Field(str)
+_SPREAD = Field(float, minimum=0.0, maximum=1.0 / 3.0, exclusive_maximum=True)
+_PRIORS_SPEC = {
+    "source": _TEXT,
+    "capacity_mah": Field(float, minimum=0.0, exclusive_minimum=True, unit="mAh"), "capacity_source": _TEXT,
+    "v_full": Field(float, minimum=3.0, maximum=4.5, unit="V"), "v_full_source": _TEXT,
+    "ocv_prior_soc": Field(list), "ocv_prior_volts": Field(list), "ocv_prior_source": _TEXT,
+    "ocv_knots_soc": Field(list), "ocv_knots_source": _TEXT,
+    "ocv_prior_weight_v": Field(float, minimum=0.0, exclusive_minimum=True, unit="V"), "ocv_prior_weight_source": _TEXT,
+    "rc_pairs": Field(int, choices=(1, 2)), "rc_pairs_source": _TEXT,
+    "capacity_rel_std": _SPREAD, "r0_rel_std": _SPREAD, "spread_source": _TEXT,
+    "cycle_capacity_fade": Field(float, minimum=0.0, maximum=0.01), "cycle_resistance_growth": Field(float, minimum=0.0,
+                                                                                                     maximum=0.05),
+    "fleet_cycles_max": Field(float, minimum=0.0, maximum=2000.0, unit="cycles"), "ageing_source": _TEXT,
+    "adc_step_v_nominal": Field(float, minimum=0.0, exclusive_minimum=True, unit="V"), "adc_step_source": _TEXT,
+    "sensor_noise_std_v_default": Field(float, minimum=0.0, unit="V"), "sensor_noise_source": _TEXT,
+    "hover_build": _TEXT, "hover_build_source": _TEXT,
+    "hover_holdout_every": Field(int, minimum=2), "hover_holdout_source": _TEXT,
+    "session_clock_tolerance_s": Field(float, minimum=0.0, unit="s"), "session_source": _TEXT,
+    "unlogged_load_step_v": Field(float, minimum=0.0, exclusive_minimum=True, unit="V"), "unlogged_load_source": _TEXT,
+    "motor_start": Field(dict),
+    "cf20": Field(dict),
+}
+_MOTOR_START_SPEC = {
+    "rest_window_s": Field(float, minimum=0.0, exclusive_minimum=True, unit="s"),
+    "drop_v": Field(float, minimum=0.0, exclusive_minimum=True, unit="V"),
+    "source": _TEXT,
+}
+_CF20_SPEC = {
+    "build": _TEXT, "build_source": _TEXT,
+    "capacity_mah": Field(float, minimum=0.0, exclusive_minimum=True, unit="mAh"), "capacity_source": _TEXT,
+    "log_period_s": Field(float, minimum=0.0, exclusive_minimum=True, unit="s"),
+    "resample_period_s": Field(float, minimum=0.0, exclusive_minimum=True, unit="s"), "log_period_source": _TEXT,
+    "acceleration_window_s": Field(float, minimum=0.0, exclusive_minimum=True, unit="s"), "acceleration_source": _TEXT,
+    "fit_every": Field(int, minimum=2), "fit_every_source": _TEXT,
 }
 
 
 @dataclass(frozen=True)
 class Trace:
-    """One log as the fit sees it: measured vbat, the current drawn, and which samples count."""
+    """One log (or session of logs) as the fit sees it: measured vbat, the current drawn, and
+    which samples count. ``rest_v`` is the first rested reading, NaN when the log has none."""
 
     name: str
     vbat: np.ndarray
@@ -89,14 +162,23 @@ class Trace:
     weight: np.ndarray
     period_s: float
     rest_v: float = float("nan")
+    files: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
 class HoverLog:
+    """One hover test: its readings, thrust commands, logger clock (s) and wall-clock start."""
+
     name: str
     vbat: np.ndarray
     command: np.ndarray
     period_s: float
+    times_s: np.ndarray
+    started: datetime | None = None
+
+    @property
+    def motors_off(self) -> bool:
+        return bool(self.command.max() == 0.0)
 
 
 def _round(value: float) -> float:
@@ -110,34 +192,62 @@ def _rmse(errors: list[np.ndarray]) -> float | None:
     return _round(float(np.sqrt(np.mean(joined**2)))) if joined.size else None
 
 
+def _median_rmse(errors: list[np.ndarray]) -> float | None:
+    """The median over logs of each log's RMSE: a few logs far off (a pack that the rest voltage
+    misjudges) move it less than the pooled RMSE."""
+    values = [float(np.sqrt(np.mean(e**2))) for e in errors if e.size]
+    return _round(float(np.median(values))) if values else None
+
+
 def load_priors(path: Path | None = None) -> dict[str, Any]:
-    """The fit's priors: what the logs cannot tell (``data/battery/fit_priors.json``)."""
-    return read_json_object(path if path is not None else shipped("data", "battery", "fit_priors.json"), "fit priors")
+    """The fit's priors, validated: what the logs cannot tell (``data/battery/fit_priors.json``)."""
+    path = path if path is not None else shipped(*PRIORS_FILE)
+    values = check_section(read_json_object(path, "fit priors"), _PRIORS_SPEC, str(path))
+    values["motor_start"] = check_section(values["motor_start"], _MOTOR_START_SPEC, f"{path}: motor_start")
+    values["cf20"] = check_section(values["cf20"], _CF20_SPEC, f"{path}: cf20")
+    return values
+
+
+def motor_start_index(vbat: np.ndarray, period_s: float, rules: dict[str, Any]) -> int | None:
+    """The first sample at which the motors run, from the voltage alone; None if they never start.
+
+    A real log starts with the drone resting on the ground: the motors are taken as started at
+    the first reading more than ``drop_v`` below the median of the first ``rest_window_s``.
+    """
+    vbat = np.asarray(vbat, dtype=float)
+    rest = max(1, int(round(rules["rest_window_s"] / period_s)))
+    finite = vbat[:rest][np.isfinite(vbat[:rest])]
+    if not finite.size:
+        return None
+    below = np.flatnonzero(vbat < float(np.median(finite)) - rules["drop_v"])
+    return int(below[0]) if below.size else None
 
 
 def read_hover_logs(csv_path: Path) -> list[HoverLog]:
     """Split the combined hover CSV into one log per source file, in file-name order (tiny logs dropped)."""
+    where = str(csv_path)
+    table = read_columns(csv_path)
+    missing = [c for c in HOVER_COLUMNS if c not in table]
+    if missing:
+        raise ConfigError(f"{csv_path}: missing columns {missing}; expected {list(HOVER_COLUMNS)}")
+    columns = standardise_columns(table, where)
+    times, vbat, names = columns["time_s"], columns["vbat"], table["source_file"]
     try:
-        with csv_path.open(newline="", encoding="utf-8") as handle:
-            reader = csv.DictReader(handle)
-            missing = [c for c in HOVER_COLUMNS if c not in (reader.fieldnames or [])]
-            if missing:
-                raise ConfigError(f"{csv_path}: missing columns {missing}; expected {list(HOVER_COLUMNS)}")
-            groups: dict[str, list[tuple[float, float, float]]] = {}
-            for row in reader:
-                groups.setdefault(row["source_file"], []).append(
-                    (float(row["timestamp (s)"]), float(row["battery_voltage (V)"]), float(row["thrust"]))
-                )
-    except OSError as exc:
-        raise ConfigError(f"{csv_path}: cannot read the hover logs ({exc.strerror}); check --data") from exc
-    except ValueError as exc:
-        raise ConfigError(f"{csv_path}: a row holds a non-numeric time, voltage or thrust ({exc}); fix or drop the row") from exc
+        command = np.asarray(table["thrust"], dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{csv_path}: column 'thrust' holds non-numeric values; fix or drop those rows") from exc
+    if not (np.all(np.isfinite(times)) and np.all(np.isfinite(vbat)) and np.all(np.isfinite(command))):
+        raise ConfigError(f"{csv_path}: a row holds an empty time, voltage or thrust; fix or drop the row")
+    names = np.asarray([str(n) for n in names])
     logs = []
-    for name in sorted(groups):
-        rows = np.array(groups[name])
-        if len(rows) < MIN_LOG_SAMPLES:
+    for name in sorted(set(names)):
+        rows = names == name
+        if np.count_nonzero(rows) < MIN_LOG_SAMPLES:
             continue
-        logs.append(HoverLog(name=name, vbat=rows[:, 1], command=rows[:, 2], period_s=float(np.median(np.diff(rows[:, 0])))))
+        clock = HOVER_FILE_CLOCK.search(name)
+        started = datetime.strptime(clock.group(1), "%Y%m%d_%H%M%S") if clock else None
+        logs.append(HoverLog(name=name, vbat=vbat[rows], command=command[rows],
+                             period_s=float(np.median(np.diff(times[rows]))), times_s=times[rows], started=started))
     return logs
 
 
@@ -149,42 +259,110 @@ def has_unlogged_load_change(log: HoverLog, threshold_v: float) -> bool:
     return bool(rises) and max(rises) > threshold_v
 
 
+def follows_on(previous: HoverLog, log: HoverLog, tolerance_s: float) -> bool:
+    """True if ``log`` was recorded after ``previous`` without a restart of the drone: the logger's
+    clock ran on between them by as much as the wall clock of their file names."""
+    if previous.started is None or log.started is None or log.times_s[0] <= previous.times_s[-1]:
+        return False
+    wall_s = (log.started - previous.started).total_seconds()
+    return abs((log.times_s[0] - previous.times_s[0]) - wall_s) <= tolerance_s
+
+
+def hover_sessions(logs: list[HoverLog], tolerance_s: float) -> list[list[HoverLog]]:
+    """Group tests recorded one after another on one power-up, in the order they were recorded."""
+    sessions: list[list[HoverLog]] = []
+    for log in sorted(logs, key=lambda log: (log.started is None, log.started or datetime.min, log.name)):
+        if sessions and follows_on(sessions[-1][-1], log, tolerance_s):
+            sessions[-1].append(log)
+        else:
+            sessions.append([log])
+    return sessions
+
+
+def _spin_up_free(command: np.ndarray) -> np.ndarray:
+    """Weights of a test's samples: the first and every thrust rise (rotor spin-up) carry none."""
+    weight = np.ones_like(command)
+    weight[0] = 0.0
+    weight[1:][np.diff(command) > 0] = 0.0
+    return weight
+
+
+def _hover_current(command: np.ndarray, vbat: np.ndarray, power: PowerModel) -> np.ndarray:
+    grams = power.thrust_g_from_command(command)
+    per_motor_n = np.repeat((grams / GRAMS_PER_KG * power.gravity_m_s2 / power.motor_count)[:, None],
+                            power.motor_count, axis=1)
+    return power.current(per_motor_n, vbat)
+
+
 def hover_trace(log: HoverLog, power: PowerModel) -> Trace:
     """Current from the thrust command; the first sample and every thrust rise (rotor spin-up) carry no weight."""
-    grams = power.thrust_g_from_command(log.command)
-    per_motor_n = np.repeat((grams / GRAMS_PER_KG * power.gravity_m_s2 / power.motor_count)[:, None], power.motor_count, axis=1)
-    current = power.current(per_motor_n, log.vbat)
-    weight = np.ones_like(log.vbat)
-    weight[0] = 0.0
-    weight[1:][np.diff(log.command) > 0] = 0.0
-    return Trace(log.name, log.vbat, current, weight, log.period_s)
+    return Trace(log.name, log.vbat, _hover_current(log.command, log.vbat, power), _spin_up_free(log.command),
+                 log.period_s, files=(log.name,))
 
 
-def read_cf20_flight(path: Path, power: PowerModel, settings: dict[str, Any]) -> Trace:
+def session_trace(session: list[HoverLog], power: PowerModel) -> Trace:
+    """A session as one trace on a common 100 ms grid: logged samples where there are logs, the
+    cell resting under the electronics' idle current (no readings, no weight) in the gaps.
+
+    Named after its first motor test; ``rest_v`` is the first reading when the session opens with
+    the motors off (the cell rested before the first test)."""
+    period = float(np.median([log.period_s for log in session]))
+    vbat, current, weight = [], [], []
+    for k, log in enumerate(session):
+        if k:
+            gap = int(round((log.times_s[0] - session[k - 1].times_s[-1]) / period)) - 1
+            vbat.append(np.full(max(gap, 0), np.nan))
+            current.append(np.full(max(gap, 0), power.electronics_current_a))
+            weight.append(np.zeros(max(gap, 0)))
+        vbat.append(log.vbat)
+        current.append(_hover_current(log.command, log.vbat, power))
+        weight.append(np.ones_like(log.vbat) if log.motors_off else _spin_up_free(log.command))
+    motor = next((log.name for log in session if not log.motors_off), session[0].name)
+    rest_v = float(np.median(session[0].vbat)) if session[0].motors_off else float("nan")
+    return Trace(motor, np.concatenate(vbat), np.concatenate(current), np.concatenate(weight), period, rest_v,
+                 tuple(log.name for log in session))
+
+
+def cf20_mass_and_power(priors: dict[str, Any], power: PowerModel | None = None) -> tuple[float, PowerModel]:
+    """The CF2.0 flights' take-off mass (kg) and power model, from their build's airframe and decks."""
+    build = load_build(priors["cf20"]["build"])
+    return build_airframe(build).mass_kg, build_power(build, power)
+
+
+def read_cf20_flight(path: Path, power: PowerModel, mass_kg: float, settings: dict[str, Any],
+                     motor_rules: dict[str, Any]) -> Trace:
     """Resample a CF2.0 flight to 100 ms and derive its current from m (g + a_z) once the motors start."""
-    with path.open(encoding="utf-8") as handle:
-        header = handle.readline().strip().split(",")
-    if tuple(header) != CF20_COLUMNS:
-        raise ConfigError(f"{path}: columns {header}, expected {list(CF20_COLUMNS)}")
-    raw = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    columns = standardise_columns(read_columns(path), f"CF2.0 flight {path}", dt=settings["log_period_s"],
+                                  required=("z", "vbat"))
+    raw = np.column_stack([columns["z"], columns["vbat"]])
+    if not np.all(np.isfinite(raw)):
+        raise ConfigError(f"{path}: empty or non-numeric z or vbat readings; fix or drop those rows")
     block = int(round(settings["resample_period_s"] / settings["log_period_s"]))
-    rest_samples = max(1, int(round(settings["rest_window_s"] / settings["log_period_s"])))
     usable = len(raw) // block * block
+    if usable < 2 * block:
+        raise ConfigError(f"{path}: fewer than {2 * block} readings; a flight log needs at least two resampled periods")
     resampled = raw[:usable].reshape(-1, block, raw.shape[1]).mean(axis=1)
-    z = resampled[:, 2]
-    vbat = resampled[:, 3]
+    z, vbat = resampled[:, 0], resampled[:, 1]
     period = settings["resample_period_s"]
     window = int(round(settings["acceleration_window_s"] / period)) | 1
     accel_z = savgol_filter(z, window, 2, deriv=2, delta=period) if len(z) >= window else np.zeros_like(z)
-    rest_v = float(np.median(raw[:rest_samples, 3]))
-    below = np.nonzero(vbat < rest_v - settings["motor_start_drop_v"])[0]
-    start = int(below[0]) if below.size else len(vbat)
+    rest = max(1, int(round(motor_rules["rest_window_s"] / period)))
+    rest_v = float(np.median(vbat[:rest]))
+    start = motor_start_index(vbat, period, motor_rules)
+    start = len(vbat) if start is None else start
     motors_on = np.arange(len(vbat)) >= start
-    thrust_n = np.where(motors_on, settings["mass_kg"] * np.clip(power.gravity_m_s2 + accel_z, 0.0, None), 0.0)
+    thrust_n = np.where(motors_on, mass_kg * np.clip(power.gravity_m_s2 + accel_z, 0.0, None), 0.0)
     per_motor_n = np.repeat((thrust_n / power.motor_count)[:, None], power.motor_count, axis=1)
     current = power.current(per_motor_n, vbat)
     weight = (np.arange(len(vbat)) > start).astype(float)
-    return Trace(path.name, vbat, current, weight, period, rest_v)
+    return Trace(path.name, vbat, current, weight, period, rest_v, (path.name,))
+
+
+def cf20_flight_paths(folder: Path) -> list[Path]:
+    """The CF2.0 flights in a folder, in flight-number order."""
+    numbered = sorted((int(match.group(1)), path) for path in folder.glob("Real_path_*.csv")
+                      if (match := CF20_PATTERN.fullmatch(path.name)))
+    return [path for _, path in numbered]
 
 
 def _robust(residual_v: np.ndarray) -> np.ndarray:
@@ -199,7 +377,7 @@ class _Layout:
     def __init__(self, n_rc_pairs: int, n_ocv_steps: int, with_cf20: bool, n_train: int):
         pairs = ["r1_ohm", "tau1_s", "r2_ohm", "tau2_s"][: 2 * n_rc_pairs]
         self.cell_names = ["r0_ohm", *pairs, "r0_low_soc_gain", "r0_low_soc_scale"]
-        self.cf20_names = ["cf20_r0_ohm", *[f"cf20_{n}" for n in pairs if n.startswith("r")], "cf20_capacity_mah"]
+        self.cf20_names = [f"cf20_{n}" for n in CF20_OWN if n in ("r0_ohm", *pairs, *CF20_OWN_EXTRA, "current_factor")]
         self.names = self.cell_names + ["ocv_step_log"] * n_ocv_steps + (self.cf20_names if with_cf20 else [])
         self.n_rc_pairs = n_rc_pairs
         self.n_ocv_steps = n_ocv_steps
@@ -242,10 +420,17 @@ def _cell_from_vector(
     )
 
 
-def _cf20_cell(cell: CellParams, x: np.ndarray, layout: _Layout) -> CellParams:
-    """The CF2.0's cell: the CF2.1 curve and time constants with its own resistances and capacity."""
+def _cf20_cell(cell: CellParams, x: np.ndarray, layout: _Layout, capacity_mah: float) -> CellParams:
+    """The CF2.0's cell: the CF2.1 curve and time constants with its own parameters and pack capacity."""
     own = {name.removeprefix("cf20_"): float(value) for name, value in zip(layout.cf20_names, x[layout.cf20])}
-    return replace(cell, **own)
+    own.pop("current_factor", None)
+    return replace(cell, capacity_mah=capacity_mah, **own)
+
+
+def _cf20_current_factor(x: np.ndarray, layout: _Layout) -> float:
+    """The fitted scale of the CF2.0 flights' modelled current (1 when it is not fitted)."""
+    own = dict(zip(layout.cf20_names, x[layout.cf20]))
+    return float(own.get("cf20_current_factor", 1.0))
 
 
 def _rounded(params: CellParams) -> CellParams:
@@ -281,6 +466,14 @@ def soc_from_final_rest(params: CellParams, trace: Trace) -> float:
     return float(brentq(mismatch, 0.0, 1.0, xtol=1e-9))
 
 
+def held_out_soc0(params: CellParams, trace: Trace, electronics_a: float) -> float:
+    """The initial charge of a trace the fit has not seen: from its first rested reading when it
+    has one, else from its final reading."""
+    if np.isfinite(trace.rest_v):
+        return soc_from_rest(params, trace.rest_v, electronics_a)
+    return soc_from_final_rest(params, trace)
+
+
 def estimate_adc_step(vbat: np.ndarray, nominal_v: float) -> float:
     """Step of the logged readings (they are integer multiples of it), or the nominal one if they are not."""
     counts = np.round(vbat / nominal_v)
@@ -303,7 +496,7 @@ def estimate_sensor_noise(rest_logs: list[HoverLog], adc_step_v: float, default_
 
 
 @dataclass(frozen=True)
-class _Logs:
+class RealLogs:
     """The logs of one data folder, split into what is fitted and what is held out."""
 
     hover: list[HoverLog]
@@ -315,31 +508,47 @@ class _Logs:
     cf20_test: list[Trace]
 
 
-def _load_logs(data_dir: Path, priors: dict[str, Any], power: PowerModel) -> _Logs:
+def load_real_logs(data_dir: Path, priors: dict[str, Any], power: PowerModel,
+                   cf20_power: PowerModel | None = None, cf20_mass_kg: float | None = None) -> RealLogs:
+    """Read a data folder and split it as the fit does: hover sessions (of those with a motor
+    test, every ``hover_holdout_every``-th held out; an excluded test ends its session) and CF2.0 flights (every
+    ``fit_every``-th, from the first, fitted)."""
     hover = read_hover_logs(data_dir / HOVER_CSV)
-    motor = [log for log in hover if log.command.max() > 0.0]
-    rest_only = [log for log in hover if log.command.max() == 0.0]
     excluded = {
         log.name: "unlogged load change under a constant thrust command"
-        for log in motor
-        if has_unlogged_load_change(log, priors["unlogged_load_step_v"])
+        for log in hover
+        if not log.motors_off and has_unlogged_load_change(log, priors["unlogged_load_step_v"])
     }
-    usable = [log for log in motor if log.name not in excluded]
+    rest_only = [log for log in hover if log.motors_off]
+    sessions = []
+    for session in hover_sessions(hover, priors["session_clock_tolerance_s"]):
+        run: list[HoverLog] = []
+        for log in session:
+            if log.name in excluded:
+                sessions.append(run)
+                run = []
+            else:
+                run.append(log)
+        sessions.append(run)
+    with_motors = sorted((s for s in sessions if any(not log.motors_off for log in s)),
+                         key=lambda s: next(log.name for log in s if not log.motors_off))
     every = int(priors["hover_holdout_every"])
-    train = [hover_trace(log, power) for i, log in enumerate(usable) if i % every != every - 1]
-    test = [hover_trace(log, power) for i, log in enumerate(usable) if i % every == every - 1]
+    traces = [session_trace(s, power) for s in with_motors]
+    train = [t for i, t in enumerate(traces) if i % every != every - 1]
+    test = [t for i, t in enumerate(traces) if i % every == every - 1]
     if not train:
         raise ConfigError(
             f"{data_dir / HOVER_CSV}: no usable motor test to fit; the file needs logs with a nonzero thrust command"
         )
-    numbered = sorted(
-        (int(match.group(1)), path)
-        for path in (data_dir / CF20_DIR).glob("Real_path_*.csv")
-        if (match := CF20_PATTERN.fullmatch(path.name))
-    )
-    flights = [read_cf20_flight(path, power, priors["cf20"]) for _, path in numbered]
-    fit_every = int(priors["cf20"]["fit_every"])
-    return _Logs(
+    settings = priors["cf20"]
+    paths = cf20_flight_paths(data_dir / CF20_DIR)
+    flights = []
+    if paths:
+        if cf20_power is None or cf20_mass_kg is None:
+            cf20_mass_kg, cf20_power = cf20_mass_and_power(priors, power)
+        flights = [read_cf20_flight(path, cf20_power, cf20_mass_kg, settings, priors["motor_start"]) for path in paths]
+    fit_every = int(settings["fit_every"])
+    return RealLogs(
         hover=hover,
         rest_only=rest_only,
         excluded=excluded,
@@ -350,52 +559,72 @@ def _load_logs(data_dir: Path, priors: dict[str, Any], power: PowerModel) -> _Lo
     )
 
 
-def fit_battery(data_dir: Path, out: Path) -> dict[str, Any]:
-    """Fit the CF2.1 cell to the logs in ``data_dir``, write the parameter file ``out``, return the metrics.
+def _copied_priors(priors: dict[str, Any]) -> dict[str, Any]:
+    """The parameters a cell file takes from the priors unchanged, and their sources."""
+    names = ("capacity_rel_std", "r0_rel_std", "cycle_capacity_fade", "cycle_resistance_growth", "fleet_cycles_max")
+    sources = {name: priors[key] for name, key in (("capacity_mah", "capacity_source"), ("v_full", "v_full_source"),
+                                                   ("capacity_rel_std", "spread_source"),
+                                                   ("r0_rel_std", "spread_source"),
+                                                   ("cycle_capacity_fade", "ageing_source"),
+                                                   ("cycle_resistance_growth", "ageing_source"),
+                                                   ("fleet_cycles_max", "ageing_source"))}
+    return {name: float(priors[name]) for name in names} | {"sources": sources}
 
-    The metrics are JSON-serialisable: vbat RMSE on the fitted and held-out hover tests and on
-    the held-out CF2.0 flights (None without CF2.0 logs), counts (``n_files``: hover test files
-    plus CF2.0 flight files read) and the fitted cell parameters.
+
+def fit_battery(data_dir: Path, out: Path, cf20_out: Path | None = None, *,
+                priors: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Fit the cells to the logs in ``data_dir``; write the CF2.1 parameter file ``out`` (and the
+    CF2.0's ``cf20_out`` when given and the folder has CF2.0 flights); return the metrics.
+
+    The metrics are JSON-serialisable: vbat RMSE on the fitted and held-out hover sessions and on
+    the fitted and held-out CF2.0 flights (None without CF2.0 logs), counts (``n_files``: hover
+    test files plus CF2.0 flight files read) and the fitted cell parameters.
     """
     data_dir = Path(data_dir)
     out = Path(out)
-    priors = load_priors()
-    power = load_power_model()
+    priors = priors if priors is not None else load_priors()
+    power = build_power(load_build(priors["hover_build"]))
     cf20_settings = priors["cf20"]
-    logs = _load_logs(data_dir, priors, power)
+    cf20_mass_kg, cf20_power = cf20_mass_and_power(priors, power)
+    logs = load_real_logs(data_dir, priors, power, cf20_power, cf20_mass_kg)
     train, test, cf20_fit, cf20_test = logs.train, logs.test, logs.cf20_fit, logs.cf20_test
 
     all_vbat = np.concatenate([log.vbat for log in logs.hover])
     adc_step = estimate_adc_step(all_vbat, priors["adc_step_v_nominal"])
+    copied = _copied_priors(priors)
+    sources = copied.pop("sources")
     base = {
         "source": (
             "Fitted by skysim.energy.fit.fit_battery to real Crazyflie logs (see 'fit'); capacity, v_full, "
-            "per-drone spreads and the OCV prior from data/battery/fit_priors.json; ADC step and reading noise "
-            "measured from the logged vbat values."
+            "per-drone spreads, ageing and the OCV prior from data/battery/fit_priors.json (see 'sources'); ADC step "
+            "and reading noise measured from the logged vbat values."
         ),
         "capacity_mah": float(priors["capacity_mah"]),
         "v_full": float(priors["v_full"]),
-        "capacity_rel_std": float(priors["capacity_rel_std"]),
-        "r0_rel_std": float(priors["r0_rel_std"]),
+        **copied,
         "adc_step_v": adc_step,
         "sensor_noise_std_v": estimate_sensor_noise(logs.rest_only, adc_step, priors["sensor_noise_std_v_default"]),
     }
     knots = np.asarray(priors["ocv_knots_soc"], dtype=float)
     prior_volts = np.interp(knots, priors["ocv_prior_soc"], priors["ocv_prior_volts"])
     layout = _Layout(int(priors["rc_pairs"]), len(knots) - 1, bool(cf20_fit), len(train))
-    x0 = np.zeros(layout.size)
-    x0[layout.cell] = [_START[name] for name in layout.cell_names]
-    prior_cell = _cell_from_vector(x0, layout, base, knots, prior_volts)
-    if layout.with_cf20:
-        resistances = [_START[name.removeprefix("cf20_")] for name in layout.cf20_names[:-1]]
-        x0[layout.cf20] = resistances + [cf20_settings["nominal_capacity_mah"]]
-    x0[layout.soc0] = [soc_from_final_rest(prior_cell, trace) for trace in train]
+    idle_a = power.electronics_current_a
     lower, upper = layout.bounds()
-    x0 = np.clip(x0, lower, upper)
+
+    def start_vector(start: dict[str, float]) -> np.ndarray:
+        x0 = np.zeros(layout.size)
+        x0[layout.cell] = [start[name] for name in layout.cell_names]
+        prior_cell = _cell_from_vector(x0, layout, base, knots, prior_volts)
+        if layout.with_cf20:
+            x0[layout.cf20] = [start[name.removeprefix("cf20_")] for name in layout.cf20_names]
+        x0[layout.soc0] = [held_out_soc0(prior_cell, trace, idle_a) for trace in train]
+        return np.clip(x0, lower, upper)
 
     hover_count = sum(int(t.weight.sum()) for t in train)
     cf20_count = sum(int(t.weight.sum()) for t in cf20_fit)
     prior_weight = priors["ocv_prior_weight_v"] / np.sqrt(layout.n_ocv_steps)
+    cf20_capacity = float(cf20_settings["capacity_mah"])
+    cf20_idle_a = cf20_power.electronics_current_a
 
     def residuals(x: np.ndarray) -> np.ndarray:
         cell = _cell_from_vector(x, layout, base, knots, prior_volts)
@@ -404,15 +633,18 @@ def fit_battery(data_dir: Path, out: Path) -> dict[str, Any]:
             error = voltage_trace(cell, trace.current_a, trace.period_s, soc0) - trace.vbat
             parts.append(_robust(error[trace.weight > 0]) / np.sqrt(hover_count))
         if layout.with_cf20:
-            cf20 = _cf20_cell(cell, x, layout)
+            cf20 = _cf20_cell(cell, x, layout, cf20_capacity)
+            scale = _cf20_current_factor(x, layout)
             for trace in cf20_fit:
-                soc0 = soc_from_rest(cf20, trace.rest_v, power.electronics_current_a)
-                error = voltage_trace(cf20, trace.current_a, trace.period_s, soc0) - trace.vbat
+                soc0 = soc_from_rest(cf20, trace.rest_v, cf20_idle_a * scale)
+                error = voltage_trace(cf20, trace.current_a * scale, trace.period_s, soc0) - trace.vbat
                 parts.append(_robust(error[trace.weight > 0]) / np.sqrt(cf20_count))
         parts.append(prior_weight * x[layout.ocv])
         return np.concatenate(parts)
 
-    solution = least_squares(residuals, x0, bounds=(lower, upper), x_scale="jac")
+    solutions = [least_squares(residuals, start_vector(_START | change), bounds=(lower, upper), x_scale="jac")
+                 for change in ({}, *_RESTARTS)]
+    solution = min(solutions, key=lambda found: found.cost)
     cell = _rounded(_cell_from_vector(solution.x, layout, base, knots, prior_volts))
     train_soc0 = solution.x[layout.soc0]
 
@@ -421,30 +653,28 @@ def fit_battery(data_dir: Path, out: Path) -> dict[str, Any]:
         return (simulated - trace.vbat)[trace.weight > 0]
 
     train_errors = [errors(cell, t, s) for t, s in zip(train, train_soc0)]
-    test_errors = [errors(cell, t, soc_from_final_rest(cell, t)) for t in test]
-    cf20_cell: dict[str, Any] | None = None
+    test_errors = [errors(cell, t, held_out_soc0(cell, t, idle_a)) for t in test]
+    cf20: CellParams | None = None
     cf20_fit_errors: list[np.ndarray] = []
     cf20_test_errors: list[np.ndarray] = []
     if layout.with_cf20:
-        cf20 = _rounded(_cf20_cell(cell, solution.x, layout))
+        cf20 = _rounded(_cf20_cell(cell, solution.x, layout, cf20_capacity))
+        cf20_scale = _round(_cf20_current_factor(solution.x, layout))
         for group, sink in ((cf20_fit, cf20_fit_errors), (cf20_test, cf20_test_errors)):
             for trace in group:
-                sink.append(errors(cf20, trace, soc_from_rest(cf20, trace.rest_v, power.electronics_current_a)))
-        cf20_cell = {
-            **{name.removeprefix("cf20_"): getattr(cf20, name.removeprefix("cf20_")) for name in layout.cf20_names},
-            "mass_kg": cf20_settings["mass_kg"],
-            "note": (
-                "the CF2.0's own (older) cell, fitted alongside: same OCV curve and time constants, its own "
-                "resistances and an effective capacity that also absorbs errors of the assumed mass and power model"
-            ),
-        }
+                scaled = replace(trace, current_a=trace.current_a * cf20_scale)
+                sink.append(errors(cf20, scaled, soc_from_rest(cf20, trace.rest_v, cf20_idle_a * cf20_scale)))
 
     near = 1e-4 * (upper - lower)
+    at_zero = sorted({name for name, value, lo, tol in zip(layout.names, solution.x, lower, near)
+                      if name.removeprefix("cf20_") in ABSENT_AT_ZERO and value - lo < tol})
+    slow_pair_absent = "r2_ohm" in at_zero and (not layout.with_cf20 or "cf20_r2_ohm" in at_zero)
+    undefined = {"tau2_s"} if slow_pair_absent else set()
     at_bound = sorted(
         {
             name
             for name, value, lo, hi, tol in zip(layout.names, solution.x, lower, upper, near)
-            if value - lo < tol or hi - value < tol
+            if (value - lo < tol or hi - value < tol) and name not in {*at_zero, *undefined}
         }
     )
     metrics: dict[str, Any] = {
@@ -452,11 +682,14 @@ def fit_battery(data_dir: Path, out: Path) -> dict[str, Any]:
         "rmse_hover_test_v": _rmse(test_errors),
         "rmse_cf20_v": _rmse(cf20_test_errors),
         "rmse_cf20_fit_v": _rmse(cf20_fit_errors),
+        "median_flight_rmse_cf20_v": _median_rmse(cf20_test_errors),
+        "median_flight_rmse_cf20_fit_v": _median_rmse(cf20_fit_errors),
         "n_files": len(logs.hover) + len(cf20_fit) + len(cf20_test),
         "n_hover_train": len(train),
         "n_hover_test": len(test),
         "n_cf20_fit": len(cf20_fit),
         "n_cf20_test": len(cf20_test),
+        "rc_pairs": layout.n_rc_pairs,
         "r0_ohm": cell.r0_ohm,
         "r1_ohm": cell.r1_ohm,
         "tau1_s": cell.tau1_s,
@@ -466,24 +699,57 @@ def fit_battery(data_dir: Path, out: Path) -> dict[str, Any]:
         "r0_low_soc_scale": cell.r0_low_soc_scale,
         "adc_step_v": cell.adc_step_v,
         "sensor_noise_std_v": cell.sensor_noise_std_v,
+        "cf20_r0_ohm": None if cf20 is None else cf20.r0_ohm,
+        "cf20_r1_ohm": None if cf20 is None else cf20.r1_ohm,
+        "cf20_r2_ohm": None if cf20 is None else cf20.r2_ohm,
+        "cf20_tau1_s": None if cf20 is None else cf20.tau1_s,
+        "cf20_r0_low_soc_gain": None if cf20 is None else cf20.r0_low_soc_gain,
         "parameters_at_search_bound": at_bound,
+        "parameters_at_zero": at_zero,
     }
+    cf20_file = None if cf20 is None or cf20_out is None else Path(cf20_out)
     fit_record = {
         "method": (
-            "least_squares, soft-L1 voltage residuals (scale %.3g V), hover tests and CF2.0 flights weighted "
-            "equally, OCV steps pulled towards the firmware table; current = power model (data/power/cf21_power.json) "
-            "at the logged vbat" % ROBUST_SCALE_V
+            "least_squares, soft-L1 voltage residuals (scale %.3g V), hover sessions and CF2.0 flights weighted "
+            "equally, OCV steps pulled towards the firmware table; current = power model (data/power/cf21_power.json, "
+            "with each build's deck current) at the logged vbat" % ROBUST_SCALE_V
         ),
         **metrics,
         "hover_csv": HOVER_CSV.as_posix(),
-        "hover_train_files": [t.name for t in train],
-        "hover_test_files": [t.name for t in test],
+        "hover_build": priors["hover_build"],
+        "hover_train_sessions": [list(t.files) for t in train],
+        "hover_test_sessions": [list(t.files) for t in test],
         "hover_train_soc0": [_round(float(s)) for s in train_soc0],
         "hover_excluded_files": logs.excluded,
         "hover_rest_only_files": [log.name for log in logs.rest_only],
         "cf20_fit_files": [t.name for t in cf20_fit],
         "cf20_test_files": [t.name for t in cf20_test],
-        "cf20_cell": cf20_cell,
+        "cf20_cell_file": None if cf20_file is None else cf20_file.name,
     }
-    write_json(out, {**cell.to_json_dict(), "fit": fit_record}, sort_keys=False)
-    return {"out": str(out), **metrics}
+    write_json(out, {**cell.to_json_dict(), "sources": sources, "fit": fit_record}, sort_keys=False)
+    result = {"out": str(out), **metrics}
+    if cf20_file is not None and cf20 is not None:
+        cf20_values = cf20.to_json_dict() | {
+            "source": (
+                "Crazyflie 2.0 cell of the public CF2.0 battery flights, fitted by skysim.energy.fit.fit_battery jointly "
+                f"with the Crazyflie 2.1 cell ({out.name}): the same OCV curve, time constants and low-charge "
+                "resistance rise, its own resistances; capacity held at its pack's (data/battery/fit_priors.json cf20); a single measured pack, so no spread or ageing."
+            ),
+            "capacity_rel_std": 0.0, "r0_rel_std": 0.0, "fleet_cycles_max": 0.0,
+        }
+        cf20_sources = sources | {"capacity_mah": cf20_settings["capacity_source"],
+                                  "mass": f"build {cf20_settings['build']} (assets/drones/builds.toml)"}
+        cf20_fit_record = {
+            "method": f"fitted jointly with the Crazyflie 2.1 cell; the whole fit's record is in {out.name}",
+            "build": cf20_settings["build"],
+            "mass_kg": _round(cf20_mass_kg),
+            "rmse_cf20_fit_v": metrics["rmse_cf20_fit_v"],
+            "rmse_cf20_v": metrics["rmse_cf20_v"],
+            "median_flight_rmse_cf20_fit_v": metrics["median_flight_rmse_cf20_fit_v"],
+            "median_flight_rmse_cf20_v": metrics["median_flight_rmse_cf20_v"],
+            "n_cf20_fit": metrics["n_cf20_fit"],
+            "n_cf20_test": metrics["n_cf20_test"],
+        }
+        write_json(cf20_file, {**cf20_values, "sources": cf20_sources, "fit": cf20_fit_record}, sort_keys=False)
+        result["cf20_out"] = str(cf20_file)
+    return result

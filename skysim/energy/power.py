@@ -3,7 +3,9 @@
 The firmware compensates motor PWM for battery voltage, so a thrust command maps to a thrust,
 and a thrust costs a fixed electrical power. The current is therefore I = I_electronics + P(T)/V:
 it rises as the battery sags. P(T) is fitted to Bitcraze's thrust-stand table; the table and the
-fit live in ``data/power/cf21_power.json``.
+fit live in ``data/power/cf21_power.json``. Away from the stand's still air a rotor needs more
+or less power for the same thrust: the caller gives that ratio per motor
+(:meth:`skysim.vehicle.rotor.RotorAero.power_ratio`).
 """
 
 from __future__ import annotations
@@ -13,9 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from epds.core.config import Field, check_section, read_json_object
 from epds.core.errors import ConfigError
-from epds.core.paths import shipped
+from epds.core.power_file import read_power_file
 from epds.core.units import GRAMS_PER_KG
 
 
@@ -84,24 +85,32 @@ class PowerModel:
     paper_current_intercept_a: float
     table: ThrustTable
 
-    def motor_power_w(self, thrust_n: np.ndarray) -> np.ndarray:
-        """Electrical power of the motors, (N, motors) thrusts in newtons -> (N,) watts."""
+    def motor_power_w(self, thrust_n: np.ndarray, power_ratio: np.ndarray | float = 1.0) -> np.ndarray:
+        """Electrical power of the motors, (N, motors) thrusts in newtons -> (N,) watts.
+
+        ``power_ratio`` (broadcast to the thrusts) scales each motor's thrust-stand power for
+        the flow its rotor meets (1: the stand's still air)."""
         thrust = np.clip(np.asarray(thrust_n, dtype=float), 0.0, None)
         if thrust.ndim != 2:
             raise ValueError("thrust_n must have shape (N, motors)")
         grams = thrust / self.gravity_m_s2 * GRAMS_PER_KG
         spinning_per_motor = self.motors_spinning_power_w / self.motor_count
-        return np.sum(self.motor_power_w_per_g * grams + spinning_per_motor * (grams > 0.0), axis=1)
+        static = self.motor_power_w_per_g * grams + spinning_per_motor * (grams > 0.0)
+        return np.sum(static * power_ratio, axis=1)
 
-    def current(self, thrust_n: np.ndarray, v_terminal: np.ndarray | float) -> np.ndarray:
-        """Total battery current (A): electronics plus motor power over the terminal voltage.
+    def current_for_power(self, motor_power_w: np.ndarray, v_terminal: np.ndarray | float) -> np.ndarray:
+        """Total battery current (A): electronics plus motor power (N,) over the terminal voltage.
 
         Below the firmware's 2 V sanity floor the compensation stops, so the voltage used for
         the division is held there instead of letting the current diverge.
         """
-        power = self.motor_power_w(thrust_n)
+        power = np.asarray(motor_power_w, dtype=float)
         volts = np.maximum(np.broadcast_to(np.asarray(v_terminal, dtype=float), power.shape), self.min_supply_voltage_v)
         return self.electronics_current_a + power / volts
+
+    def current(self, thrust_n: np.ndarray, v_terminal: np.ndarray | float) -> np.ndarray:
+        """Total battery current (A) for per-motor thrusts (N, motors) in the stand's still air."""
+        return self.current_for_power(self.motor_power_w(thrust_n), v_terminal)
 
     def thrust_g_from_command(self, command: np.ndarray | float) -> np.ndarray:
         """Whole-drone thrust (g) the firmware produces for a 16-bit thrust command (battery-compensated)."""
@@ -120,35 +129,12 @@ class PowerModel:
         return self.paper_current_slope_a_per_v * np.asarray(v_terminal, dtype=float) + self.paper_current_intercept_a
 
 
-_POSITIVE = Field(float, minimum=0.0, exclusive_minimum=True)
-_POWER_SPEC = {
-    "source": Field(str),
-    "electronics_current_a": _POSITIVE,
-    "motor_power_w_per_g": _POSITIVE,
-    "motors_spinning_power_w": Field(float, minimum=0.0),
-    "motor_count": Field(int, minimum=1),
-    "min_supply_voltage_v": _POSITIVE,
-    "gravity_m_s2": _POSITIVE,
-    "command_full_scale_g": _POSITIVE,
-    "command_max": _POSITIVE,
-    "paper_voltage_to_current": Field(dict),
-    "bitcraze_table": Field(list),
-}
-_PAPER_SPEC = {"slope_a_per_v": Field(float), "intercept_a": Field(float), "source": Field(str, required=False)}
-_TABLE_ROW_SPEC = {name: Field(float) for name in ("pwm_percent", "thrust_g", "current_a", "voltage_v")}
-
-
 def load_power_model(path: Path | str | None = None) -> PowerModel:
-    """Read the power model (default: the shipped Crazyflie 2.1 fit) and validate it."""
-    path = Path(path) if path is not None else shipped("data", "power", "cf21_power.json")
-    raw = read_json_object(path, "the power model")
-    values = check_section({k: v for k, v in raw.items() if k in _POWER_SPEC}, _POWER_SPEC, str(path))
-    paper = check_section(values["paper_voltage_to_current"], _PAPER_SPEC, f"{path}: paper_voltage_to_current")
+    """The power model of a power file (default: the shipped Crazyflie 2.1 fit), validated by
+    :func:`epds.core.power_file.read_power_file`."""
+    values = read_power_file(path)
+    paper = values["paper_voltage_to_current"]
     rows = values["bitcraze_table"]
-    if len(rows) < 2:
-        raise ConfigError(f"{path}: field 'bitcraze_table' must list at least two rows of {sorted(_TABLE_ROW_SPEC)}")
-    rows = [check_section({k: r.get(k) for k in _TABLE_ROW_SPEC} if isinstance(r, dict) else r, _TABLE_ROW_SPEC,
-                          f"{path}: bitcraze_table row {i + 1}") for i, r in enumerate(rows)]
     return PowerModel(
         electronics_current_a=values["electronics_current_a"],
         motor_power_w_per_g=values["motor_power_w_per_g"],

@@ -1,10 +1,12 @@
 """A fleet's energy: each drone's cell, the current its motors draw, the pads' chargers and
 the vbat sensor, advanced together once per telemetry period.
 
-The fleet reports the motors' thrust of every physics step (:meth:`EnergySystem.run_motors`)
-and asks the energy system to catch up at each telemetry instant (:meth:`EnergySystem.advance`):
-electrical power is affine in thrust, so the current of the mean thrust is the mean current,
-and the cells' time constants (seconds) make one update per 100 ms exact enough.
+The fleet reports, once per controller update, the motors' mean thrust over its physics steps
+and the ratio of their power to the thrust stand's for the flow they meet
+(:meth:`EnergySystem.run_motors`); electrical power is affine in thrust, so the power of the
+mean thrust is the mean power. At each telemetry instant the energy system catches up
+(:meth:`EnergySystem.advance`) with the mean power of the period: current = electronics + P / V.
+The cells' time constants (seconds) make one update per 100 ms exact enough.
 """
 
 from __future__ import annotations
@@ -24,8 +26,10 @@ class EnergySystem:
 
     def __init__(self, n: int, *, cell_params: CellParams, power: PowerModel, charger: Charger,
                  cell_rng: np.random.Generator, sensor_rng: np.random.Generator, initial_voltage: float,
-                 period_s: float):
-        """``period_s`` is the telemetry period, the step :meth:`advance` is called at."""
+                 period_s: float, motor_power_factor: np.ndarray | None = None):
+        """``period_s`` is the telemetry period, the step :meth:`advance` is called at;
+        ``motor_power_factor`` (n,) scales each drone's motor power (default 1: the thrust
+        stand's motors)."""
         self.bank = CellBank(cell_params, n, cell_rng)
         self.bank.set_rest_voltage(np.arange(n), initial_voltage)
         self.sensor = VoltageSensor(cell_params, sensor_rng)
@@ -38,21 +42,32 @@ class EnergySystem:
         self.drawn_mah = np.zeros(n)
         self._takeoff_mah = np.zeros(n)
         self._takeoff_soc = np.ones(n)
-        self._thrust_sum = np.zeros((n, 4))
+        factor = np.ones(n) if motor_power_factor is None else np.asarray(motor_power_factor, dtype=float)
+        if factor.shape != (n,) or not np.all(factor > 0):
+            raise ValueError(f"motor_power_factor must be {n} positive numbers, got shape {factor.shape}")
+        self.motor_power_factor = factor
+        self._power_steps = np.zeros(n)
+        self.motor_power_w = np.zeros(n)
+        """Each drone's motor power (W) at its latest controller update."""
 
     @property
     def soc(self) -> np.ndarray:
         return self.bank.soc
 
-    def run_motors(self, drones: np.ndarray, thrust_sum: np.ndarray) -> None:
-        """Add the per-motor thrusts (k, 4) of the listed drones, summed over physics steps."""
-        self._thrust_sum[drones] += thrust_sum
+    def run_motors(self, drones: np.ndarray, thrust_n: np.ndarray, power_ratio: np.ndarray | float,
+                   steps: int) -> None:
+        """The listed drones' motors made per-motor thrusts ``thrust_n`` (k, 4), on average over
+        ``steps`` physics steps, at ``power_ratio`` (k, 4) of the thrust stand's power."""
+        power = self.power.motor_power_w(thrust_n, power_ratio) * self.motor_power_factor[drones]
+        self.motor_power_w[drones] = power
+        self._power_steps[drones] += power * steps
 
     def advance(self, seconds: float, steps: int, unpowered: np.ndarray) -> np.ndarray:
-        """Advance every cell by ``seconds`` (``steps`` physics steps) under its mean motor thrust
-        or its charger; ``unpowered`` drones (wrecked) draw nothing. Returns the drones whose
+        """Advance every cell by ``seconds`` (``steps`` physics steps) under its mean motor power
+        or its charger; ``unpowered`` drones (wrecked, switched off, fed by their pad) draw nothing
+        from their cells. Returns the drones whose
         charge ended (rested at 4.15 V) at this instant."""
-        current = self.power.current(self._thrust_sum / steps, self.v_terminal)
+        current = self.power.current_for_power(self._power_steps / steps, self.v_terminal)
         real_s: float | np.ndarray = seconds
         if self.charging.any():
             charge = self.charger.charge_current(self.bank.cells, self.bank.state, self.charging)
@@ -63,7 +78,7 @@ class EnergySystem:
         self.drawn_mah += current * (real_s * MAH_PER_AMP_SECOND)
         self.current = current
         self.v_terminal = self.bank.terminal_voltage(current)
-        self._thrust_sum[:] = 0.0
+        self._power_steps[:] = 0.0
         full = np.flatnonzero(self.charging & self.charger.is_full(self.bank.ocv()))
         self.charging[full] = False
         return full
@@ -93,7 +108,7 @@ class EnergySystem:
         else:
             soc = self._takeoff_soc[drone] - below_takeoff_mah * COULOMB_PER_MAH / cells.capacity_as[0]
             start = cells.at_rest(float(np.clip(soc, 0.0, 1.0)))
-        return float(self.charger.charge_duration_s(cells, start, self.period_s)[0])
+        return float(self.charger.select(np.array([drone])).charge_duration_s(cells, start, self.period_s)[0])
 
     def capacity_mah(self, drone: int) -> float:
         """The drone's own cell capacity."""

@@ -17,28 +17,31 @@ from enum import IntEnum
 import numpy as np
 
 from epds.core.cell import CellParams, load_cell_params
-from epds.core.charging import load_charging
+from epds.core.drone import Build, load_build
 from epds.core.events import EventKind, Outcome
 from epds.core.flight_plan import PlanSettings, load_plan_settings
 from epds.core.layout import CityLayout
 from skysim.energy.charger import Charger
-from skysim.energy.power import PowerModel, load_power_model
+from skysim.energy.power import PowerModel
 from skysim.energy.system import EnergySystem
 from skysim.flight.contacts import ContactMonitor
 from skysim.flight.departures import Departure, Departures
 from skysim.flight.plan import Leg, ReferenceTracker, SegmentPlan, plan_segment
 from skysim.flight.telemetry_log import TelemetryLog
 from skysim.vehicle.aero import BodyDrag
-from skysim.vehicle.airframe import Airframe, load_airframe
+from skysim.vehicle.airframe import Airframe
+from skysim.vehicle.build import build_airframe, build_power
 from skysim.vehicle.control import CascadedController, ControlGains, load_control_gains, matrix_to_euler, quat_to_matrix
-from skysim.vehicle.motors import MotorBank
+from skysim.vehicle.motors import MotorBank, MotorSpread, load_motor_spread
+from skysim.vehicle.rotor import RotorAero, SurfaceBelow
 from skysim.world.physics import World
 from skysim.world.settings import PhysicsSettings, load_physics_settings
+from skysim.world.wake import RotorWakes
 from skysim.world.wind import NoWind, WindField
 
 
 class Mode(IntEnum):
-    """Where a drone is: out of the world, flying, on a pad, or wrecked."""
+    """Where a drone is: out of the world (switched off), flying, on a pad, or wrecked."""
 
     PARKED = 0
     FLYING = 1
@@ -63,8 +66,14 @@ class Fleet:
     """``n_drones`` quadrotors in one city; schedule segments, run, read telemetry.
 
     ``seed`` drives sensor noise; ``cell_seed`` (default: derived from ``seed``) draws the
-    drones' cells, so the same physical drones can fly several runs. ``full_charge_s``
-    (default from ``assets/charging.toml``) is the simulated duration of a full pad charge.
+    drones' cells and, from a stream of its own, their motors' spread (``motor_spread``,
+    default ``assets/drones/spread.toml``), so the same physical drones can fly several runs. ``build`` (default: the
+    paper's drone, ``assets/drones/builds.toml``) gives the airframe with its decks, the
+    electronics' current and the cell; ``airframe``, ``power`` and ``cell_params`` override
+    its parts. ``charge_time_scale`` (default from ``assets/charging.toml``: 1.0, real time)
+    speeds the pads' chargers up. Pads are powered chargers (``pads_feed_drones``): a drone
+    resting on one draws nothing from its cell; a replayed log's floor is not, so there the
+    electronics drain the cell as on the real drone.
     """
 
     def __init__(self, layout: CityLayout, n_drones: int, *, seed: int = 0,
@@ -73,32 +82,41 @@ class Fleet:
                  plan_settings: PlanSettings | None = None, cell_params: CellParams | None = None,
                  power: PowerModel | None = None, charger: Charger | None = None,
                  initial_voltage: float = 4.15, cell_seed: int | None = None,
-                 full_charge_s: float | None = None):
+                 charge_time_scale: float | None = None, build: Build | None = None,
+                 motor_spread: MotorSpread | None = None, pads_feed_drones: bool = True):
         if n_drones < 1:
             raise ValueError(f"a fleet needs at least one drone, got {n_drones}")
         self.layout = layout
         self.n = n_drones
-        self.airframe = airframe or load_airframe()
+        self.pads_feed_drones = pads_feed_drones
+        self.build = build or load_build()
+        self.airframe = airframe or build_airframe(self.build)
         self.settings = settings or load_physics_settings()
         self.plan_settings = plan_settings or load_plan_settings()
         self.wind = wind or NoWind()
         cell_seq, sensor_seq = np.random.SeedSequence(seed).spawn(2)
         if cell_seed is not None:
             cell_seq = np.random.SeedSequence(cell_seed)
-        cell_params = cell_params or load_cell_params()
-        self.full_charge_s = full_charge_s or load_charging().full_charge_s
+        motor_rng = np.random.default_rng(cell_seq.spawn(1)[0])
+        kf_factor, motor_power_factor = (motor_spread or load_motor_spread()).draw(n_drones, motor_rng)
+        cell_params = cell_params or load_cell_params(self.build.cell_path())
+        power = power or build_power(self.build)
         s = self.settings
-        self.energy = EnergySystem(n_drones, cell_params=cell_params, power=power or load_power_model(),
-                                   charger=charger or Charger.for_testbed(self.full_charge_s, cell_params),
+        self.energy = EnergySystem(n_drones, cell_params=cell_params, power=power,
+                                   charger=charger or Charger.for_pads(power.electronics_current_a, charge_time_scale),
                                    cell_rng=np.random.default_rng(cell_seq),
                                    sensor_rng=np.random.default_rng(sensor_seq),
                                    initial_voltage=initial_voltage,
-                                   period_s=s.steps_per_telemetry * s.dt)
+                                   period_s=s.steps_per_telemetry * s.dt,
+                                   motor_power_factor=motor_power_factor)
         self.world = World(layout, self.airframe, s, n_drones)
         self.contacts = ContactMonitor(self.world)
         self.log = TelemetryLog()
-        self.motors = MotorBank(self.airframe, n_drones)
+        self.motors = MotorBank(self.airframe, n_drones, kf_factor)
         self.drag = BodyDrag(self.airframe, s.air_density_kgpm3)
+        self.rotor = RotorAero(self.airframe, s.air_density_kgpm3)
+        self.wakes = RotorWakes(self.airframe, self.rotor)
+        self.surfaces = SurfaceBelow(layout)
         self.controller = CascadedController(gains or load_control_gains(), self.airframe,
                                              n_drones, s.control_dt, s.gravity_mps2)
         self.tracker = ReferenceTracker(n_drones)
@@ -267,7 +285,10 @@ class Fleet:
             self._crash(drone, self.now, reason)
 
     def retire(self, drone: int) -> None:
-        """Take a drone that has finished off its pad and out of the world (it leaves)."""
+        """Take a drone off its pad and out of the world (it leaves, or waits in the station's
+        rack). It is switched off there: a Crazyflie has no sleep mode, and its electronics
+        would drain a full pack in under an hour of waiting; it is switched on again when it
+        is placed for its next take-off."""
         if self.mode[drone] == Mode.FLYING:
             raise RuntimeError(f"drone {drone} is flying; it can leave only from a pad")
         self.world.remove_from_play(drone)
@@ -333,12 +354,20 @@ class Fleet:
         """At each telemetry instant: bring the batteries up to date, then log a row."""
         if self._window_steps:
             full = self.energy.advance(self._window_steps * self.settings.dt, self._window_steps,
-                                       self.mode == Mode.WRECKED)
+                                       self._drawing_nothing())
             self._window_steps = 0
             for d in full:
                 self.events.append(FleetEvent(self.now, int(d), EventKind.CHARGED, self.node[d],
                                               f"{self.energy.v_terminal[d]:.3f} V"))
         self._log_sample()
+
+    def _drawing_nothing(self) -> np.ndarray:
+        """Drones whose cells give no current: wrecked, switched off out of the world, or on a
+        powered pad between charges (the charger's power path feeds the electronics)."""
+        off = (self.mode == Mode.WRECKED) | (self.mode == Mode.PARKED)
+        if self.pads_feed_drones:
+            off |= (self.mode == Mode.ON_PAD) & ~self.energy.charging
+        return off
 
     def _flying(self) -> np.ndarray:
         if self._flying_cache is None:
@@ -368,27 +397,42 @@ class Fleet:
                 plan = self.tracker.plans[d]
                 self.events.append(FleetEvent(t, d, EventKind.ARRIVED, plan.dst, f"holding on {plan.src}-{plan.dst}"))
         p_ref, v_ref = self.tracker.reference(flying, t)
+        rpm_now = self.motors.rpm[flying]
         airspeed = vel - self.wind.velocity(t, pos)
-        drag_body = self.drag.force_body(airspeed, rot, self.motors.rpm[flying])
+        rotor_air = self.wakes.rotor_airspeed(pos, rot, airspeed, self.motors.thrust(flying, rpm_now))
+        if rotor_air is not None:
+            airspeed = rotor_air.mean(axis=1)
+        air_body = np.einsum("nji,nj->ni", rot, airspeed)
+        drag_body = self.drag.force_body(air_body, rpm_now)
         pwm = self.controller.compute(flying, pos, vel, rot, omega, p_ref, v_ref,
                                       self.yaw_ref[flying], self.mass[flying])
         landed = self._touchdown(flying, t, pos, vel)
         if landed is not None:
-            flying, pwm, drag_body = flying[~landed], pwm[~landed], drag_body[~landed]
+            keep = ~landed
+            flying, pwm, drag_body, pos, rot, air_body, rpm_now = (
+                a[keep] for a in (flying, pwm, drag_body, pos, rot, air_body, rpm_now))
+            rotor_air = None if rotor_air is None else rotor_air[keep]
         if flying.size == 0:
             self._window_steps += s.control_decimation
             self.step_count += s.control_decimation
             return
+        rotor_air_body = (air_body[:, None, :] if rotor_air is None
+                          else np.einsum("nji,nrj->nri", rot, rotor_air))
+        lift = self.rotor.surface_thrust_ratio(
+            pos[:, 2] + self.rotor.rotor_plane_height_m - self.surfaces.height(pos))
         rpm = self.motors.substep_rpm(flying, pwm, s.dt, s.control_decimation)
-        thrust = self.motors.thrust(rpm)
-        torques = self.motors.body_torque(rpm).tolist()
+        thrust = self.motors.thrust(flying, rpm)
+        torques = self.motors.body_torque(flying, rpm, lift).tolist()
         forces = np.repeat(drag_body[None], s.control_decimation, axis=0)
-        forces[:, :, 2] += thrust.sum(axis=2)
+        forces[:, :, 2] += thrust.sum(axis=2) * lift
         forces = forces.tolist()
         for k in range(s.control_decimation):
             self.world.step(flying, forces[k], torques[k])
         self.step_count += s.control_decimation
-        self.energy.run_motors(flying, thrust.sum(axis=0))
+        rotor_thrust = np.maximum(
+            thrust.mean(axis=0) - self.drag.rotor_axial_loss(rotor_air_body[..., 2], rpm_now), 0.0)
+        ratio = self.rotor.power_ratio(rotor_thrust, rpm.mean(axis=0), rotor_air_body)
+        self.energy.run_motors(flying, rotor_thrust, ratio, s.control_decimation)
         self._window_steps += s.control_decimation
 
     def _start_due_departures(self, t: float) -> None:

@@ -237,7 +237,7 @@ def _prediction_line(name: str, summary: Mapping) -> str:
 
 def _scenario_line(scenario: Mapping) -> str:
     described = [("city", "city {}"), ("wind", "wind {}"), ("drones", "{} drones"),
-                 ("speed_mps", "{:g} m/s"), ("full_charge_s", "full recharge {:g} s"), ("seed", "seed {}")]
+                 ("speed_mps", "{:g} m/s"), ("charge_time_scale", "pads at {:g}x real time"), ("seed", "seed {}")]
     parts = [template.format(scenario[key]) for key, template in described if scenario.get(key) is not None]
     return ", ".join(parts)
 

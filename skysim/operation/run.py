@@ -61,7 +61,7 @@ def scenario_settings(scenario: Scenario) -> SimulationSettings:
     """The scheduler's settings with the scenario's values in place."""
     base = load_settings(resolve(scenario.simulation_config) if scenario.simulation_config else None)
     return base.with_values(drones=scenario.drones, speed_mps=scenario.speed_mps,
-                            full_charge_s=scenario.full_charge_s, seed=scenario.seed,
+                            charge_time_scale=scenario.charge_time_scale, seed=scenario.seed,
                             prediction_share=scenario.prediction_share,
                             recharge_at_destination=scenario.recharge_at_destination,
                             payload_min_g=scenario.payload_min_g, payload_max_g=scenario.payload_max_g,
@@ -83,10 +83,10 @@ def fly_approach(scenario: Scenario, approach_name: str, *, layout: CityLayout |
     layout = layout or load_layout()
     network = network or load_network(scenario.city, settings, scenario.dataset)
     requests = scenario_requests(scenario, network)
-    wind = wind_from_spec(scenario.wind, layout.bounds(), scenario.seed)
+    wind = wind_from_spec(scenario.wind, layout.bounds(), scenario.seed, buildings=layout.buildings.values())
     started = time.perf_counter()
     with Fleet(layout, len(requests), seed=scenario.seed, wind=wind, cell_seed=scenario.cell_seed,
-               full_charge_s=scenario.full_charge_s) as fleet:
+               charge_time_scale=scenario.charge_time_scale) as fleet:
         backend = PhysicsBackend(fleet, {r.id: r.source for r in requests}, speed_mps=scenario.speed_mps)
         result = simulate(network, requests, approach_name=approach_name, settings=settings, backend=backend,
                           predictor=predictor)

@@ -35,7 +35,8 @@ def _scenario_spec() -> dict[str, Field]:
         "wind": Field(str),
         "seed": Field(int, minimum=0),
         "approaches": Field(list),
-        "full_charge_s": Field(float, minimum=1.0, required=False, default=load_charging().full_charge_s, unit="s"),
+        "charge_time_scale": Field(float, minimum=0.0, exclusive_minimum=True, maximum=1000.0, required=False,
+                                   default=load_charging().charge_time_scale),
         "prediction_share": Field(float, minimum=0.0, exclusive_minimum=True, maximum=0.95),
         "recharge_at_destination": Field(bool),
         "dataset": Field(str),
@@ -73,7 +74,7 @@ class Scenario:
     wind: str
     seed: int
     approaches: tuple[str, ...]
-    full_charge_s: float
+    charge_time_scale: float
     prediction_share: float
     recharge_at_destination: bool
     dataset: str
@@ -91,7 +92,7 @@ class Scenario:
     def describe(self) -> dict:
         """The scenario as plain values (for summaries and reports)."""
         return {"name": self.name, "city": self.city, "wind": self.wind, "drones": self.drones,
-                "speed_mps": self.speed_mps, "full_charge_s": self.full_charge_s, "seed": self.seed,
+                "speed_mps": self.speed_mps, "charge_time_scale": self.charge_time_scale, "seed": self.seed,
                 "cell_seed": self.cell_seed, "prediction_share": self.prediction_share,
                 "approaches": list(self.approaches), "dataset": self.dataset, "model": self.model or None,
                 "requests": "listed" if self.requests else "generated", "source": self.source}
@@ -108,7 +109,7 @@ def load_scenario(path: str | Path) -> Scenario:
     drones = check_section(raw["drones"], _drones_spec(), f"{where} [drones]")
     layout = load_layout()
     try:
-        wind_from_spec(scenario["wind"], layout.bounds(), scenario["seed"])
+        wind_from_spec(scenario["wind"], layout.bounds(), scenario["seed"], buildings=layout.buildings.values())
     except ConfigError as exc:
         raise ConfigError(f"{where} [scenario] wind: {exc}") from exc
     requests_raw = dict(raw["requests"])

@@ -19,8 +19,13 @@ from epds.core.paths import shipped
 _PROPERTY_FIELDS = (
     "arm_m", "kf", "km", "prop_radius_m", "thrust_to_weight", "pwm_to_rpm_slope",
     "pwm_to_rpm_offset", "pwm_min", "pwm_max", "motor_tau_s", "rotor_drag_xy", "rotor_drag_z",
-    "parasitic_cd", "parasitic_area_m2", "max_payload_g",
+    "parasitic_cd", "parasitic_area_m2", "max_payload_g", "figure_of_merit", "induced_power_factor",
+    "profile_power_k", "ground_effect_min_height_radii", "wake_spread_half_angle_deg",
+    "wake_core_length_diameters",
 )
+MAX_WAKE_SPREAD_DEG = 45.0
+"""The rotor wake model screens drones with a 45-degree cone around each wake's axis, so
+the jet's own cone must be narrower."""
 
 
 @dataclass(frozen=True)
@@ -46,6 +51,22 @@ class Airframe:
     parasitic_cd: float
     parasitic_area_m2: float
     max_payload_g: float
+    figure_of_merit: float
+    induced_power_factor: float
+    profile_power_k: float
+    ground_effect_min_height_radii: float
+    wake_spread_half_angle_deg: float
+    wake_core_length_diameters: float
+
+    @property
+    def induced_power_share(self) -> float:
+        """Share of a rotor's hover shaft power that is induced power: kappa times FM."""
+        return self.induced_power_factor * self.figure_of_merit
+
+    @property
+    def rotor_plane_height_m(self) -> float:
+        """Height of the rotor discs above the centre of mass: the top of the body box."""
+        return self.body_half_extents[2]
 
     @property
     def rpm_min(self) -> float:
@@ -125,6 +146,7 @@ def load_airframe(path: str | Path | None = None) -> Airframe:
             raise ConfigError(f"{path}: skysim_properties '{name}' must be positive")
     if mass <= 0 or min(inertia_diag) <= 0 or len(size) != 3:
         raise ConfigError(f"{path}: mass, inertia and box size must be positive")
+    _check_rotor_properties(values, path)
     return Airframe(
         urdf_path=path,
         mass_kg=mass,
@@ -132,3 +154,21 @@ def load_airframe(path: str | Path | None = None) -> Airframe:
         body_half_extents=tuple(s / 2.0 for s in size),
         **values,
     )
+
+
+def _check_rotor_properties(values: dict[str, float], path: Path) -> None:
+    """The rotor coefficients must describe a possible rotor."""
+    if values["figure_of_merit"] > 1.0:
+        raise ConfigError(f"{path}: skysim_properties 'figure_of_merit' is {values['figure_of_merit']}; "
+                          "a rotor's figure of merit lies in (0, 1]")
+    if values["induced_power_factor"] < 1.0:
+        raise ConfigError(f"{path}: skysim_properties 'induced_power_factor' is {values['induced_power_factor']}; "
+                          "a real rotor needs at least the ideal induced power, so give a value >= 1")
+    share = values["induced_power_factor"] * values["figure_of_merit"]
+    if share > 1.0:
+        raise ConfigError(f"{path}: induced_power_factor x figure_of_merit is {share:.3f}; induced power cannot "
+                          "exceed the shaft power, so their product must be <= 1")
+    if values["wake_spread_half_angle_deg"] >= MAX_WAKE_SPREAD_DEG:
+        raise ConfigError(f"{path}: skysim_properties 'wake_spread_half_angle_deg' is "
+                          f"{values['wake_spread_half_angle_deg']}; give a jet half-angle below "
+                          f"{MAX_WAKE_SPREAD_DEG:g} degrees (a round jet spreads at about 10)")

@@ -2,21 +2,36 @@
 
 State is one (N, 4) array of rotor speeds for all drones. The lag is integrated exactly over
 each physics substep, so the controller may run slower than the physics.
+
+No two drones' motors and propellers are alike: :class:`MotorSpread` (``assets/drones/spread.toml``)
+draws, once per fleet, a thrust-coefficient factor per drone (its kf relative to the airframe's)
+and an electrical power factor (its motors' power for a thrust relative to the thrust stand's).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from pathlib import Path
+
 import numpy as np
 
+from epds.core.config import Field, check_section, check_sections, read_toml
+from epds.core.paths import shipped
 from skysim.vehicle.airframe import Airframe
 
 
 class MotorBank:
     """Rotor speeds of N drones' four motors."""
 
-    def __init__(self, airframe: Airframe, n_drones: int):
+    def __init__(self, airframe: Airframe, n_drones: int, kf_factor: np.ndarray | None = None):
+        """``kf_factor`` (n_drones,) scales each drone's thrust and rotor torque for a rotor
+        speed (default 1: every drone as the airframe's coefficients)."""
         self.airframe = airframe
         self.rpm = np.zeros((n_drones, 4))
+        factor = np.ones(n_drones) if kf_factor is None else np.asarray(kf_factor, dtype=float)
+        if factor.shape != (n_drones,) or not np.all(factor > 0):
+            raise ValueError(f"kf_factor must be {n_drones} positive numbers, got shape {factor.shape}")
+        self.kf_factor = factor
         self._decay_cache: dict[tuple[float, int], np.ndarray] = {}
         xy = airframe.motor_positions
         self._torque_map = np.column_stack([
@@ -59,10 +74,53 @@ class MotorBank:
     def stop(self, index) -> None:
         self.rpm[index] = 0.0
 
-    def thrust(self, rpm: np.ndarray) -> np.ndarray:
-        """Per-motor thrust (N) along body z."""
-        return self.airframe.kf * rpm**2
+    def thrust(self, index: np.ndarray, rpm: np.ndarray) -> np.ndarray:
+        """Per-motor thrust (N) along body z, out of ground effect, of drones ``index`` at rotor
+        speeds ``rpm`` (..., k, 4)."""
+        return (self.airframe.kf * self.kf_factor[index])[:, None] * (rpm * rpm)
 
-    def body_torque(self, rpm: np.ndarray) -> np.ndarray:
-        """Body-frame torque (..., 3) from the thrust differences and rotor drag torques."""
-        return (rpm * rpm) @ self._torque_map
+    def body_torque(self, index: np.ndarray, rpm: np.ndarray, lift_ratio: np.ndarray) -> np.ndarray:
+        """Body-frame torque (..., k, 3) of drones ``index`` from the thrust differences, scaled
+        by each drone's ``lift_ratio`` (k,) over a surface, and the rotor drag torques."""
+        torque = (rpm * rpm * self.kf_factor[index][:, None]) @ self._torque_map
+        torque[..., :2] *= lift_ratio[:, None]
+        return torque
+
+
+@dataclass(frozen=True)
+class MotorSpread:
+    """How much drones of one type differ: relative standard deviations of the kf factor and
+    the electrical power factor, each drawn as 1 + sd z with z standard normal, clipped at
+    +-``clip_sd``."""
+
+    kf_relative_sd: float
+    power_relative_sd: float
+    clip_sd: float
+
+    @classmethod
+    def none(cls) -> MotorSpread:
+        """No spread: every drone exactly as the airframe's kf and the thrust stand's power."""
+        return cls(kf_relative_sd=0.0, power_relative_sd=0.0, clip_sd=0.0)
+
+    def draw(self, n_drones: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """(kf factor, power factor) of ``n_drones`` drones, each (n_drones,)."""
+        z = np.clip(rng.standard_normal((2, n_drones)), -self.clip_sd, self.clip_sd)
+        return 1.0 + self.kf_relative_sd * z[0], 1.0 + self.power_relative_sd * z[1]
+
+
+_SD = Field(float, minimum=0.0, maximum=0.2)
+_SPREAD_SPEC = {"relative_sd": _SD, "source": Field(str)}
+_DRAW_SPEC = {"clip_sd": Field(float, minimum=0.0, maximum=4.0), "source": Field(str)}
+"""With sd at most 0.2 and clips at most 4 sd, every factor stays above 0.2."""
+
+
+def load_motor_spread(path: str | Path | None = None) -> MotorSpread:
+    """Read and validate the per-drone motor spread (default ``assets/drones/spread.toml``)."""
+    path = Path(path) if path is not None else shipped("assets", "drones", "spread.toml")
+    where = str(path)
+    raw = read_toml(path)
+    check_sections(raw, ("kf", "power", "draw"), where)
+    kf = check_section(raw["kf"], _SPREAD_SPEC, f"{where} [kf]")
+    power = check_section(raw["power"], _SPREAD_SPEC, f"{where} [power]")
+    draw = check_section(raw["draw"], _DRAW_SPEC, f"{where} [draw]")
+    return MotorSpread(kf["relative_sd"], power["relative_sd"], draw["clip_sd"])

@@ -37,7 +37,10 @@ class Contact:
 
 
 class World:
-    """Bullet client holding the city and ``n_drones`` quadrotor bodies."""
+    """Bullet client holding the city and ``n_drones`` quadrotor bodies.
+
+    Each body weighs the airframe's mass (a build's decks included), not the URDF's bare one.
+    """
 
     def __init__(self, layout: CityLayout, airframe: Airframe, settings: PhysicsSettings,
                  n_drones: int):
@@ -53,8 +56,8 @@ class World:
         for i in range(n_drones):
             body = p.loadURDF(str(airframe.urdf_path), basePosition=(0.0, 0.0, -10.0 - i),
                               flags=p.URDF_USE_INERTIA_FROM_FILE, physicsClientId=cid)
-            p.changeDynamics(body, -1, linearDamping=0.0, angularDamping=0.0,
-                             physicsClientId=cid)
+            p.changeDynamics(body, -1, mass=airframe.mass_kg, localInertiaDiagonal=airframe.inertia_diag,
+                             linearDamping=0.0, angularDamping=0.0, physicsClientId=cid)
             self.bodies.append(body)
         self.drone_of_body = {b: i for i, b in enumerate(self.bodies)}
         self.out_of_play: set[int] = set()
@@ -65,8 +68,12 @@ class World:
         self.client = None
 
     def set_mass(self, drone: int, mass_kg: float) -> None:
-        """Carry a payload: the body's mass changes, its inertia is kept (small package)."""
-        p.changeDynamics(self.bodies[drone], -1, mass=mass_kg, physicsClientId=self.client)
+        """Carry a payload: the body's mass changes, its inertia is kept (small package).
+
+        Bullet recomputes a body's inertia from its collision box when only the mass is
+        changed, so the file's inertia is passed again each time."""
+        p.changeDynamics(self.bodies[drone], -1, mass=mass_kg, localInertiaDiagonal=self.airframe.inertia_diag,
+                         physicsClientId=self.client)
 
     def place(self, drone: int, position, yaw: float = 0.0) -> None:
         quat = p.getQuaternionFromEuler((0.0, 0.0, yaw))
@@ -88,7 +95,8 @@ class World:
         1, colliding with everything) and its mass back."""
         body = self.bodies[drone]
         p.setCollisionFilterGroupMask(body, -1, 1, -1, physicsClientId=self.client)
-        p.changeDynamics(body, -1, mass=mass_kg, physicsClientId=self.client)
+        p.changeDynamics(body, -1, mass=mass_kg, localInertiaDiagonal=self.airframe.inertia_diag,
+                         physicsClientId=self.client)
         self.out_of_play.discard(drone)
 
     def read(self, drones) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -20,7 +20,7 @@ import re
 from dataclasses import dataclass
 from itertools import product
 from pathlib import Path
-from typing import Protocol, Sequence, runtime_checkable
+from typing import TYPE_CHECKING, Iterable, Protocol, Sequence, runtime_checkable
 
 import numpy as np
 
@@ -29,6 +29,9 @@ from epds.core.errors import ConfigError
 from epds.core.limits import MAX_WIND_KMH
 from epds.core.paths import shipped
 from epds.core.units import KMH_PER_MPS
+
+if TYPE_CHECKING:
+    from epds.core.layout import Building
 
 COMPASS_DEG = {"N": 0.0, "E": 90.0, "S": 180.0, "W": 270.0}
 """Bearing of each side a fan may stand on, i.e. where its wind comes from."""
@@ -70,6 +73,9 @@ class NoWind(_Summable):
     def velocity(self, t: float, positions: np.ndarray) -> np.ndarray:
         return np.zeros_like(_points(positions))
 
+    def mean_velocity(self, positions: np.ndarray) -> np.ndarray:
+        return self.velocity(0.0, positions)
+
 
 class ConstantWind(_Summable):
     """The same air velocity everywhere and always."""
@@ -84,6 +90,9 @@ class ConstantWind(_Summable):
 
     def velocity(self, t: float, positions: np.ndarray) -> np.ndarray:
         return np.broadcast_to(self.velocity_xyz, _points(positions).shape).copy()
+
+    def mean_velocity(self, positions: np.ndarray) -> np.ndarray:
+        return self.velocity(0.0, positions)
 
 
 class CompositeWind(_Summable):
@@ -101,6 +110,11 @@ class CompositeWind(_Summable):
         for field in self.fields:
             total += field.velocity(t, pts)
         return total
+
+    def mean_velocity(self, positions: np.ndarray) -> np.ndarray:
+        """Sum of the parts' gust-free fields (each part must have ``mean_velocity``)."""
+        pts = _points(positions)
+        return sum((field.mean_velocity(pts) for field in self.fields), np.zeros_like(pts))
 
 
 class Gusts:
@@ -342,15 +356,30 @@ _SIDE_SPEED = re.compile(r"^([A-Za-z])\s*:?\s*([-+]?(?:\d+\.?\d*|\.\d+))$")
 
 
 def wind_from_spec(spec: str, bounds: tuple[float, float, float, float], seed: int, *,
-                   presets_path: Path | str | None = None) -> WindField:
+                   presets_path: Path | str | None = None,
+                   buildings: Iterable[Building] | None = None,
+                   city_flow_path: Path | str | None = None) -> WindField:
     """Build a wind field from a one-word spec for a city spanning ``bounds`` (x/y, metres).
 
     ``none`` is still air; ``N6.1`` (also ``n6.1``, ``N:6.1``) puts the preset fan North of
     the city so the mean wind at the centre (at the fan's height) is 6.1 km/h from North, with
     seeded gusts; the paper's conditions are listed by :meth:`WindPresets.names`, other
     non-negative speeds from N, E, S or W work the same way. ``const:vx,vy,vz`` is a uniform
-    wind in m/s.
+    wind in m/s. With ``buildings`` (a layout's ``buildings.values()``) the wind meets them:
+    a :class:`~skysim.world.city_flow.CityFlow` (coefficients from ``city_flow_path``, default
+    ``assets/wind/city_flow.toml``) adds upwash at windward faces and shelter in wakes.
     """
+    field = _open_field(spec, bounds, seed, presets_path)
+    if buildings is None or isinstance(field, NoWind):
+        return field
+    from skysim.world.city_flow import CityFlow, load_city_flow_settings
+
+    return CityFlow(field, buildings, load_city_flow_settings(city_flow_path))
+
+
+def _open_field(spec: str, bounds: tuple[float, float, float, float], seed: int,
+                presets_path: Path | str | None) -> WindField:
+    """The wind a spec names, as it blows with nothing in its way."""
     text = spec.strip()
     if text.lower() == "none":
         return NoWind()
