@@ -4,7 +4,7 @@
 
     epds simulate --network cbd7|cbd36|full:N|random:N[:SEED] --drones N
                   --approach epds|astar|dijkstra|bellman-ford|brute-force
-                  [--speed 0.06] [--charge-time-scale 1] [--seed S] [--share 0.2]
+                  [--speed 0.06] [--charge-time-scale 1 | --stop-recharge-s 150] [--seed S] [--share 0.2]
                   [--dataset DIR] [--model MODEL] [--config FILE] [--json]
 
 Defaults come from ``configs/simulation.toml`` (the cruise speed from ``assets/flight/plan.toml``,
@@ -23,6 +23,7 @@ from pathlib import Path
 from epds.composition import APPROACHES
 from epds.core.atomic import json_text
 from epds.core.commands import Parser, number, run_command, whole
+from epds.core.errors import ConfigError
 from epds.core.limits import MAX_DRONES, MAX_SEED
 
 EXIT_SOME_FAILED = 1
@@ -41,6 +42,10 @@ def register(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--charge-time-scale", type=number(0.0, 1000.0, exclusive_minimum=True), default=None,
                    help="speed the pads' chargers up by this factor (default 1.0, real time: "
                         "assets/charging.toml)")
+    p.add_argument("--stop-recharge-s", type=number(1.0, 100000.0, unit="s"), default=None,
+                   help="set the pads' pace so that a stop recharges this long on average over the "
+                        "network's segments, in proportion to the energy it puts back (the paper's "
+                        "recharging time: 50-150 s); instead of --charge-time-scale")
     p.add_argument("--seed", type=whole(0, MAX_SEED), default=None,
                    help="seed of the requests and of the replayed flights")
     p.add_argument("--share", type=number(0.0, 0.95, exclusive_minimum=True), default=None,
@@ -61,18 +66,24 @@ TIMING_KEYS = ("planning_s", "scheduling_s", "prediction_s", "wall_s")
 
 def run(args: argparse.Namespace) -> int:
     """Run the simulation the arguments describe and print its summary."""
-    from epds.simulation import load_settings, run_simulation
+    from epds.simulation import load_network, load_settings, mean_stop_recharge_s, run_simulation, with_stop_recharge
 
+    if args.stop_recharge_s is not None and args.charge_time_scale is not None:
+        raise ConfigError("give --stop-recharge-s or --charge-time-scale, not both: each sets the pads' pace")
     settings = load_settings(args.config)
     overrides = {"drones": args.drones, "speed_mps": args.speed, "charge_time_scale": args.charge_time_scale,
                  "seed": args.seed, "prediction_share": args.share}
     settings = settings.with_values(**{k: v for k, v in overrides.items() if v is not None})
+    network = load_network(args.network, settings, args.dataset)
+    if args.stop_recharge_s is not None:
+        settings = with_stop_recharge(settings, network, args.stop_recharge_s)
     result = run_simulation(network=args.network, approach_name=args.approach, settings=settings,
                             dataset=args.dataset, model=args.model)
     summary = dict(result.summary)
     header = {"network": result.network, "approach": result.approach, "predictor": result.predictor,
               "backend": result.backend, "dataset": str(args.dataset or settings.dataset),
               "speed_mps": settings.speed_mps, "charge_time_scale": settings.charge_time_scale,
+              "mean_stop_recharge_s": mean_stop_recharge_s(network, settings),
               "prediction_share": settings.prediction_share, "seed": settings.seed}
     if args.json:
         failures = [{"request": o.request.id, "source": o.request.source, "destination": o.request.destination,
@@ -102,6 +113,8 @@ def format_summary(header: dict, summary: dict) -> list[str]:
         f"  flight               {_seconds(summary['average_flight_s'])}",
         f"  charging             {_seconds(summary['average_charging_s'])}",
         f"makespan               {_seconds(summary['makespan_s'])}",
+        (f"pads                   a stop recharges {header['mean_stop_recharge_s']:.1f} s on average over the "
+         f"network's segments (charge time scale {header['charge_time_scale']:.4g})"),
         f"energy                 {summary['energy_mah']:.1f} mAh",
         f"hovers                 {summary['hovers']}",
         (f"planning time          {1000 * summary['planning_s']:.2f} ms "

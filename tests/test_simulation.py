@@ -27,7 +27,9 @@ from epds.simulation import (
     FAILED,
     dispatch_requests,
     load_settings,
+    mean_stop_recharge_s,
     simulate,
+    with_stop_recharge,
 )
 
 DATASET = "data/sample_dataset"
@@ -326,3 +328,28 @@ def test_simulate_registers_on_an_outside_parser():
     proc = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)["approach"] == "bellman-ford"
+
+
+@pytest.mark.parametrize("name", ["cbd7", "cbd36"])
+def test_recharge_per_stop_averages_the_configured_value_in_proportion_to_energy(settings, networks, name):
+    """The paper's "recharging time" is the average recharge of a stop over the network's
+    segments; each stop still recharges in proportion to the energy it puts back."""
+    network = networks[name]
+    for target in (50.0, 150.0):
+        paced = with_stop_recharge(settings, network, target)
+        assert mean_stop_recharge_s(network, paced) == pytest.approx(target, rel=1e-9)
+        u, v = next(iter(network.graph.edges))
+        energy = network.energy_mah(u, v, paced.speed_mps)
+        assert paced.drone.recharge_s(2 * energy) == pytest.approx(2 * paced.drone.recharge_s(energy), rel=1e-12)
+    slower = with_stop_recharge(settings, network, 50.0).charge_time_scale
+    assert slower == pytest.approx(3 * with_stop_recharge(settings, network, 150.0).charge_time_scale, rel=1e-9)
+
+
+def test_simulate_command_sets_the_pads_from_the_recharge_per_stop(capsys):
+    assert simulate_main(["simulate", "--network", "cbd7", "--drones", "10", "--stop-recharge-s", "100",
+                          "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["mean_stop_recharge_s"] == pytest.approx(100.0, rel=1e-9)
+    assert simulate_main(["simulate", "--stop-recharge-s", "100", "--charge-time-scale", "2"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not both" in err[0]

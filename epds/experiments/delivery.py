@@ -44,14 +44,6 @@ def network(context: dict, spec: str, run_settings):
                   lambda: load_network(spec, run_settings, context["dataset"]))
 
 
-def time_scale_for_stop(net, run_settings, stop_recharge_s: float) -> float:
-    """The pads' time scale at which a stop after the network's mean recorded segment
-    recharges in ``stop_recharge_s`` (the paper's axis: the average recharge per stop)."""
-    energies = [r.energy_mah for records in net.measurements.by_segment.values() for r in records]
-    real_time_s = net.drone.recharge_s(statistics.fmean(energies)) * run_settings.charge_time_scale
-    return real_time_s / stop_recharge_s
-
-
 def scheduler_predictor(context: dict):
     from epds.composition import load_ecp_predictor
 
@@ -71,8 +63,9 @@ def compare(context: dict, spec: str, drones: int, seed: int, variants: Sequence
     run_settings = settings().with_values(**values)
     net = network(context, spec, run_settings)
     if stop_recharge_s is not None:
-        run_settings = run_settings.with_values(charge_time_scale=time_scale_for_stop(net, run_settings,
-                                                                                     stop_recharge_s))
+        from epds.simulation import with_stop_recharge
+
+        run_settings = with_stop_recharge(run_settings, net, stop_recharge_s)
         net = network(context, spec, run_settings)
     requests = dispatch_requests(net, drones, seed=seed, payload_min_g=run_settings.payload_min_g,
                                  payload_max_g=run_settings.payload_max_g,

@@ -50,11 +50,13 @@ from epds.simulation.results import (
     summarise,
 )
 from epds.simulation.scheduler import Scheduler
-from epds.simulation.settings import SimulationSettings, load_network, load_settings
+from epds.simulation.settings import (SimulationSettings, load_network, load_settings, mean_stop_recharge_s,
+                                      with_stop_recharge)
 
 __all__ = [
     "DELIVERED", "FAILED", "Forecast", "LegRecord", "Outcome", "Reservation", "ScheduleEvent", "SimulationResult",
-    "SimulationSettings", "dispatch_requests", "load_network", "load_settings", "run_simulation", "simulate",
+    "SimulationSettings", "dispatch_requests", "load_network", "load_settings", "mean_stop_recharge_s",
+    "run_simulation", "simulate", "with_stop_recharge",
     "summarise",
 ]
 

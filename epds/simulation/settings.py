@@ -125,3 +125,29 @@ def load_network(spec: str, settings: SimulationSettings, dataset: str | Path | 
     """A network by name, with its energies from ``dataset`` (the configured one by default)."""
     measurements = load_measurements(dataset if dataset is not None else settings.dataset, settings.drone)
     return build_network(spec, settings.drone, measurements, settings.network)
+
+
+def mean_stop_recharge_s(network: SkywayNetwork, settings: SimulationSettings) -> float:
+    """A stop's recharge averaged over the network's directed segments, each flown at the run's
+    speed with no package, at the run's pads: the paper's "recharging time" (50-150 s)."""
+    energies = [network.energy_mah(u, v, settings.speed_mps) for u, v in network.graph.edges]
+    if not energies:
+        raise ConfigError(f"network {network.name} has no segments to average a recharge over")
+    return sum(settings.drone.recharge_s(e) for e in energies) / len(energies)
+
+
+def with_stop_recharge(settings: SimulationSettings, network: SkywayNetwork,
+                       stop_recharge_s: float) -> SimulationSettings:
+    """The settings with the pads' time scale at which a stop recharges ``stop_recharge_s`` on
+    average over the network's segments (:func:`mean_stop_recharge_s`). Each stop's recharge
+    stays proportional to the energy it puts back; only the charger's pace changes.
+
+    >>> settings = load_settings()
+    >>> network = load_network("cbd7", settings)
+    >>> round(mean_stop_recharge_s(network, with_stop_recharge(settings, network, 150.0)), 6)
+    150.0
+    """
+    if not stop_recharge_s > 0.0:
+        raise ConfigError(f"the recharge per stop must be positive, got {stop_recharge_s}")
+    real_time_s = mean_stop_recharge_s(network, settings) * settings.charge_time_scale
+    return settings.with_values(charge_time_scale=real_time_s / stop_recharge_s)
