@@ -34,7 +34,7 @@ from epds.core.errors import SkywayError
 from epds.simulation import (
     SimulationSettings,
     dispatch_requests,
-    load_network,
+    load_run,
     load_settings,
     simulate,
 )
@@ -73,19 +73,21 @@ def delivery_comparison(settings: SimulationSettings, dataset: str | Path | None
     """One row per (network, drones, variant): delivery time and its parts over the seeds.
 
     Variants: EPDS predicting from the dataset's per-segment means (``epds``), from the
-    recorded energies themselves (``epds/recorded``, the best any predictor could do), from a
-    trained model when one is given (``epds/model``), and the no-prediction baselines. Each
-    EPDS variant's reduction against A* and Dijkstra is paired by seed.
+    recorded energies themselves (``epds[recorded]``, the best any predictor could do), from a
+    trained model when one is given (``epds[model]``), the no-prediction baselines (the
+    landing report), and A* with the pad-free rule and with the oracle. Each EPDS variant's
+    reduction against A* and Dijkstra is paired by seed. The pads run at the settings'
+    recharge per stop on each network (:func:`epds.simulation.load_run`).
     """
-    variants = [("epds", "epds", "segment-mean"), ("epds/recorded", "epds", "recorded")]
+    variants = [("epds", "epds", "segment-mean"), ("epds[recorded]", "epds", "recorded")]
     if model is not None:
-        variants.append(("epds/model", "epds", "model"))
-    variants += [(name, name, "segment-mean") for name in BASELINES]
+        variants.append(("epds[model]", "epds", "model"))
+    variants += [(name, name, "segment-mean") for name in (*BASELINES, "astar/pad-free", "astar/oracle")]
     rows = []
     for name in networks:
-        network = load_network(name, settings, dataset)
+        net_settings, network = load_run(name, settings, dataset)
         for count in drones:
-            runs = {label: [_run(network, settings, count, seed, approach_name, predictor, model)
+            runs = {label: [_run(network, net_settings, count, seed, approach_name, predictor, model)
                             for seed in range(seeds)]
                     for label, approach_name, predictor in variants}
             for label, summaries in runs.items():
@@ -109,7 +111,7 @@ def delivery_comparison(settings: SimulationSettings, dataset: str | Path | None
 def planning_times(settings: SimulationSettings, dataset: str | Path | None, network_name: str, drones: int,
                    planners: Sequence[str], seeds: int) -> list[dict]:
     """Planning time (paths + initial time plan) of each planner, median and max over seeds."""
-    network = load_network(network_name, settings, dataset)
+    settings, network = load_run(network_name, settings, dataset)
     rows = []
     for approach_name in planners:
         times, scheduling = [], []
@@ -128,8 +130,9 @@ def run_bench(dataset: str | Path | None = None, seeds: int = 10, out: Callable[
     """Run every benchmark, print a table of each, and return the numbers."""
     settings = settings or load_settings()
     source = dataset or settings.dataset
-    out(f"dataset {source}; speed {settings.speed_mps} m/s, pads at {settings.charge_time_scale:g}x real time "
-        f"(full charge {settings.drone.full_charge_s:.0f} s), "
+    pace = (f"a stop recharging {settings.stop_recharge_s:g} s on average over each network's segments"
+            if settings.stop_recharge_s is not None else f"pads at {settings.charge_time_scale:g}x real time")
+    out(f"dataset {source}; speed {settings.speed_mps} m/s, {pace}, "
         f"prediction after {100 * settings.prediction_share:g} % of a segment; {seeds} seeds")
     predictor = load_ecp_predictor(model) if model is not None else None
     delivery = delivery_comparison(settings, dataset, seeds=seeds, model=predictor)

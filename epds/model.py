@@ -220,8 +220,17 @@ class Node:
 
     def available_s(self) -> float | None:
         """T_Available: the earliest time some pad is free after all its reservations."""
-        known = [t for t in (self.pad_free_from(p) for p in range(self.pad_count)) if t is not None]
-        return min(known) if known else None
+        first = self.first_free_pad()
+        return None if first is None else first[1]
+
+    def first_free_pad(self) -> tuple[int, float] | None:
+        """(pad, time) of T_Available: the pad free soonest after all its reservations (the
+        lowest-numbered of a tie); None while every pad is held for an unknown time."""
+        known = [(t, p) for p, t in ((p, self.pad_free_from(p)) for p in range(self.pad_count)) if t is not None]
+        if not known:
+            return None
+        time_s, pad = min(known)
+        return pad, time_s
 
     def earliest_slot(self, after_s: float, duration_s: float) -> tuple[int, float]:
         """(pad, start) of the earliest stay of ``duration_s`` starting at or after ``after_s``.

@@ -221,6 +221,10 @@ class SkywayNetwork:
         self._adjacency: dict[float, dict[str, tuple[tuple[str, float, float], ...]]] = {}
         self._energy_per_m: dict[float, float] = {}
 
+    def with_drone(self, drone: DroneSpec) -> SkywayNetwork:
+        """The same network flown by another drone (its graph and measurements shared)."""
+        return SkywayNetwork(self.name, self.graph, drone, self.measurements)
+
     def __repr__(self) -> str:
         return f"SkywayNetwork({self.name!r}, {self.graph.number_of_nodes()} nodes, " \
                f"{self.graph.number_of_edges()} directed segments)"

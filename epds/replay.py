@@ -81,16 +81,26 @@ class ReplayBackend:
             raise SkywayError(f"drone {drone_id} cannot depart at {depart_s:.3f} s, the replay is at {self.clock_s:.3f} s")
         leg = self._legs.get(drone_id, 0)
         self._legs[drone_id] = leg + 1
+        flight = self._draw(drone_id, leg, src, dst, payload_g, depart_s)
+        self._flights[drone_id] = flight
+        self._push(depart_s + flight.flight_s, drone_id, EventKind.LANDED)
+
+    def foresee(self, drone_id: int, src: str, dst: str, payload_g: float) -> tuple[float, float]:
+        """(flight time, energy) of the segment the drone will fly next, before it is flown:
+        what the ``oracle`` regime knows when it plans (a replay knows its flights in advance)."""
+        flight = self._draw(drone_id, self._legs.get(drone_id, 0), src, dst, payload_g, 0.0)
+        return flight.flight_s, flight.energy_mah
+
+    def _draw(self, drone_id: int, leg: int, src: str, dst: str, payload_g: float, depart_s: float) -> _Flight:
+        """The recorded flight that serves the drone's ``leg``-th segment, scaled to the network."""
         options = self.candidates(src, dst)
         record = options[int(np.random.default_rng([self.seed, drone_id, leg]).integers(len(options)))]
         key = self.network.segment(src, dst)["draw_from"]
         measurements = self.network.measurements
         time_scale = self.network.flight_s(src, dst, self.speed_mps) / measurements.mean_flight_s(key)
         energy_scale = self.network.energy_mah(src, dst, self.speed_mps, payload_g) / measurements.mean_energy_mah(key)
-        flight = _Flight(record, src, dst, payload_g, depart_s, record.flight_s * time_scale,
-                         record.energy_mah * energy_scale)
-        self._flights[drone_id] = flight
-        self._push(depart_s + flight.flight_s, drone_id, EventKind.LANDED)
+        return _Flight(record, src, dst, payload_g, depart_s, record.flight_s * time_scale,
+                       record.energy_mah * energy_scale)
 
     def _push(self, time_s: float, drone_id: int, kind: EventKind) -> None:
         heapq.heappush(self._ends, (time_s, drone_id, next(self._order), kind))

@@ -3,12 +3,15 @@
 ::
 
     epds simulate --network cbd7|cbd36|full:N|random:N[:SEED] --drones N
-                  --approach epds|astar|dijkstra|bellman-ford|brute-force
-                  [--speed 0.06] [--charge-time-scale 1 | --stop-recharge-s 150] [--seed S] [--share 0.2]
+                  --approach epds|astar|dijkstra|bellman-ford|brute-force|PLANNER/REGIME
+                  [--speed 0.06] [--stop-recharge-s 150 | --charge-time-scale 1] [--seed S] [--share 0.2]
                   [--dataset DIR] [--model MODEL] [--config FILE] [--json]
 
-Defaults come from ``configs/simulation.toml`` (the cruise speed from ``assets/flight/plan.toml``,
-the pads' charge time from ``assets/charging.toml``). ``--model`` names a trained energy model
+Defaults come from ``configs/simulation.toml`` (the cruise speed from ``assets/flight/plan.toml``;
+a stop recharges 150 s on average over the network's segments, the paper's recharging
+time). An approach is an alias of the paper's (``epds`` predicts, the others learn a stay
+at the landing report) or ``PLANNER/REGIME`` with a regime of pad-free, landing-report,
+predicted or oracle (:mod:`epds.composition.approaches`). ``--model`` names a trained energy model
 (``epds train``) for EPDS's predictions; without it EPDS predicts each segment's energy from
 the dataset's per-segment means. Exit status: 0 when every request was delivered, 1 when
 some failed (the summary says why), 2 on bad input (one line on stderr).
@@ -20,7 +23,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from epds.composition import APPROACHES
+from epds.composition import ALIASES, APPROACHES, PLANNERS, Regime
 from epds.core.atomic import json_text
 from epds.core.commands import Parser, number, run_command, whole
 from epds.core.errors import ConfigError
@@ -36,16 +39,18 @@ def register(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--network", default="cbd7", help="cbd7, cbd36, full:N (7-36) or random:N[:SEED]")
     p.add_argument("--drones", type=whole(1, MAX_DRONES), default=None,
                    help=f"drones, one request each (paper: 10-50; at most {MAX_DRONES})")
-    p.add_argument("--approach", choices=sorted(APPROACHES), default="epds")
+    p.add_argument("--approach", choices=list(APPROACHES), default="epds", metavar="APPROACH",
+                   help=f"an alias ({', '.join(ALIASES)}) or PLANNER/REGIME, a planner of {', '.join(PLANNERS)} with "
+                        f"a regime of {', '.join(str(r) for r in Regime)}")
     p.add_argument("--speed", type=number(0.0, exclusive_minimum=True, unit="m/s"), default=None,
                    help="cruise speed, m/s (paper: 0.02-0.10; limits in assets/flight/plan.toml)")
     p.add_argument("--charge-time-scale", type=number(0.0, 1000.0, exclusive_minimum=True), default=None,
-                   help="speed the pads' chargers up by this factor (default 1.0, real time: "
-                        "assets/charging.toml)")
+                   help="speed the pads' chargers up by this factor (1.0: real time, assets/charging.toml); "
+                        "instead of --stop-recharge-s")
     p.add_argument("--stop-recharge-s", type=number(1.0, 100000.0, unit="s"), default=None,
                    help="set the pads' pace so that a stop recharges this long on average over the "
                         "network's segments, in proportion to the energy it puts back (the paper's "
-                        "recharging time: 50-150 s); instead of --charge-time-scale")
+                        "recharging time: 50-150 s; default from the config, 150 s)")
     p.add_argument("--seed", type=whole(0, MAX_SEED), default=None,
                    help="seed of the requests and of the replayed flights")
     p.add_argument("--share", type=number(0.0, 0.95, exclusive_minimum=True), default=None,
@@ -66,17 +71,15 @@ TIMING_KEYS = ("planning_s", "scheduling_s", "prediction_s", "wall_s")
 
 def run(args: argparse.Namespace) -> int:
     """Run the simulation the arguments describe and print its summary."""
-    from epds.simulation import load_network, load_settings, mean_stop_recharge_s, run_simulation, with_stop_recharge
+    from epds.simulation import load_run, load_settings, mean_stop_recharge_s, recharge_to_flight_ratio, run_simulation
 
     if args.stop_recharge_s is not None and args.charge_time_scale is not None:
         raise ConfigError("give --stop-recharge-s or --charge-time-scale, not both: each sets the pads' pace")
     settings = load_settings(args.config)
     overrides = {"drones": args.drones, "speed_mps": args.speed, "charge_time_scale": args.charge_time_scale,
-                 "seed": args.seed, "prediction_share": args.share}
+                 "stop_recharge_s": args.stop_recharge_s, "seed": args.seed, "prediction_share": args.share}
     settings = settings.with_values(**{k: v for k, v in overrides.items() if v is not None})
-    network = load_network(args.network, settings, args.dataset)
-    if args.stop_recharge_s is not None:
-        settings = with_stop_recharge(settings, network, args.stop_recharge_s)
+    settings, network = load_run(args.network, settings, args.dataset)
     result = run_simulation(network=args.network, approach_name=args.approach, settings=settings,
                             dataset=args.dataset, model=args.model)
     summary = dict(result.summary)
@@ -84,6 +87,7 @@ def run(args: argparse.Namespace) -> int:
               "backend": result.backend, "dataset": str(args.dataset or settings.dataset),
               "speed_mps": settings.speed_mps, "charge_time_scale": settings.charge_time_scale,
               "mean_stop_recharge_s": mean_stop_recharge_s(network, settings),
+              "recharge_per_flight_s": recharge_to_flight_ratio(network, settings),
               "prediction_share": settings.prediction_share, "seed": settings.seed}
     if args.json:
         failures = [{"request": o.request.id, "source": o.request.source, "destination": o.request.destination,
@@ -114,14 +118,20 @@ def format_summary(header: dict, summary: dict) -> list[str]:
         f"  charging             {_seconds(summary['average_charging_s'])}",
         f"makespan               {_seconds(summary['makespan_s'])}",
         (f"pads                   a stop recharges {header['mean_stop_recharge_s']:.1f} s on average over the "
-         f"network's segments (charge time scale {header['charge_time_scale']:.4g})"),
+         f"network's segments, {header['recharge_per_flight_s']:.2f} s per second flown (charge time scale "
+         f"{header['charge_time_scale']:.4g})"),
+        (f"stops                  {summary['stops']} as flown, {_seconds(summary['flown_stop_recharge_s'])} each on "
+         f"average, {summary['flown_recharge_per_flight_s'] or 0:.2f} s of recharge per second of the flights "
+         "before them"),
         f"energy                 {summary['energy_mah']:.1f} mAh",
         f"hovers                 {summary['hovers']}",
         (f"planning time          {1000 * summary['planning_s']:.2f} ms "
          f"(scheduling {1000 * summary['scheduling_s']:.2f} ms, prediction {1000 * summary['prediction_s']:.2f} ms)"),
     ]
-    if summary["predictions"]:
-        lines.append(f"predictions            {summary['predictions']} ({summary['failed_predictions']} failed)")
+    if summary["predictions"] or summary["missed_predictions"]:
+        lines.append(f"predictions            {summary['predictions']} made ({summary['late_predictions']} late, "
+                     f"{summary['failed_predictions']} failed), {summary['missed_predictions']} missed "
+                     "(the segment landed before its input window was full)")
     for reason, count in summary["failures"].items():
         lines.append(f"failed: {reason:<24} {count}")
     return lines

@@ -92,6 +92,12 @@ stop_recharge_s = [50.0, 150.0]
 nodes = [7, 9]
 drones = 10
 
+[regimes]
+networks = ["cbd7"]
+drones = [8]
+speed_mps = [0.06]
+stop_recharge_s = [50.0, 150.0]
+
 [quick.run]
 seeds = 3
 """
@@ -110,6 +116,9 @@ DATA_FILES = {
     "speed_recharge": ("speed_recharge.csv", ("speed_mps", "stop_recharge_s", "variant", "delivery_s",
                                               "reduction_vs_astar_pct", "lower_bound_s")),
     "network_size": ("network_size.csv", ("nodes", "variant", "delivery_s", "execution_ms", "lower_bound_s")),
+    "regimes": ("regimes.csv", ("network", "drones", "speed_mps", "stop_recharge_s", "variant", "delivery_s",
+                                "reduction_vs_astar/pad-free_pct", "reduction_vs_astar/landing-report_pct",
+                                "late_predictions", "missed_predictions")),
 }
 TIMING_COLUMNS = ("execution_ms", "scheduling_ms", "prediction_ms", "total_ms")
 
@@ -191,7 +200,8 @@ def test_every_point_has_its_seeds_finite_values_and_intervals_around_means(tiny
     out, _ = tiny_run
     expected_points = {"rmse_table.csv": 3 + 3, "length_rmse.csv": 2 * 2, "execution_time.csv": 2 * 2 * 4,
                        "delivery_time.csv": 2 * 2 * 6, "length_delivery.csv": 2 * 2 * 3,
-                       "speed_recharge.csv": 2 * 2 * 3, "network_size.csv": 2 * 4}
+                       "speed_recharge.csv": 2 * 2 * 3, "network_size.csv": 2 * 4, "regimes.csv": 2 * 8,
+                       "regime_effects.csv": 2}
     for name, count in expected_points.items():
         rows = _rows(out / name)
         assert len(rows) == count, name
@@ -207,6 +217,14 @@ def test_every_point_has_its_seeds_finite_values_and_intervals_around_means(tiny
         assert int(row["delivered"]) == int(row["requests"])
     astar = [r for r in _rows(out / "delivery_time.csv") if r["variant"] == "astar"]
     assert all(abs(_number(r["reduction_vs_astar_pct"])) < 1e-9 for r in astar), "A* against itself"
+    for row in _rows(out / "regimes.csv"):
+        assert int(row["delivered"]) == int(row["requests"])
+        if row["variant"] == "astar/landing-report":
+            assert abs(_number(row["reduction_vs_astar/landing-report_pct"])) < 1e-9
+        predictive = row["variant"].endswith("/predicted")
+        assert (int(row["predictions"]) > 0) == predictive, row["variant"]
+    for row in _rows(out / "regime_effects.csv"):
+        assert 0 <= int(row["worse_oracle_than_landing-report"]) <= int(row["runs_per_pair"])
     for row in _rows(out / "rmse_table.csv"):
         assert _number(row["rmse_mv"]) > 0
     physics = next(r for r in _rows(out / "rmse_table.csv") if r["predictor"] == "physics")

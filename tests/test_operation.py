@@ -15,7 +15,7 @@ from epds.core.events import EventKind, Outcome
 from epds.core.telemetry import read_table
 from epds.simulation import load_network, simulate
 from skysim.cli import main
-from skysim.operation.run import fly_approach, scenario_requests, scenario_settings
+from skysim.operation.run import fly_approach, recording_path, scenario_requests, scenario_settings
 from skysim.operation.scenario import load_scenario
 from skysim.output.recording import read_recording_summary
 
@@ -179,6 +179,10 @@ def test_a_failed_landing_fails_that_delivery_and_the_rest_goes_on(tmp_path):
 def test_scenario_files_are_validated_with_clear_messages(tmp_path):
     with pytest.raises(ConfigError, match="approaches"):
         load_scenario(scenario_file(tmp_path, approaches=("epds", "teleport")))
+    with pytest.raises(ConfigError, match="physics cannot give"):
+        load_scenario(scenario_file(tmp_path, approaches=("epds", "astar/oracle")))
+    assert load_scenario(scenario_file(tmp_path, approaches=("epds", "astar/pad-free"))).approaches[1] == \
+        "astar/pad-free"
     with pytest.raises(ConfigError, match="count"):
         load_scenario(scenario_file(tmp_path, count=0))
     with pytest.raises(ConfigError, match="listed requests"):
@@ -219,3 +223,8 @@ def test_drones_sharing_one_lane_queue_behind_each_other(tmp_path):
     assert flown.result.summary["delivered"] == 5, flown.result.summary["failures"]
     assert sum(leg.hover_s > 1.0 for o in flown.result.outcomes for leg in o.legs) >= 2
     assert closest_airborne_gap(flown.telemetry) > BODY_SPAN_M
+
+
+def test_an_approach_with_a_regime_names_its_files_safely():
+    assert recording_path(Path("out/run.rrd"), "astar/pad-free", 2) == Path("out/run_astar_pad-free.rrd")
+    assert recording_path(Path("out/run.rrd"), "astar/pad-free", 1) == Path("out/run.rrd")

@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 
 from epds.backend import FlightBackend
 from epds.replay import ReplayBackend
-from epds.composition import APPROACHES, RecordedEnergyPredictor
+from epds.composition import APPROACHES, RecordedEnergyPredictor, Regime
 from epds.core.errors import ConfigError
 from epds.model import ER
 from epds.network import build_network, load_measurements
@@ -144,7 +144,8 @@ def test_a_failed_prediction_falls_back_to_the_no_prediction_schedule(settings, 
     failing = RecordedEnergyPredictor(backend, failure_rate=1.0)
     predicted = simulate(network, requests, approach_name="epds", settings=settings, backend=backend,
                          predictor=failing)
-    plain = simulate(network, requests, approach_name="epds", settings=settings, predictive=False)
+    plain = simulate(network, requests, approach_name="epds", settings=settings,
+                     regime=Regime.LANDING_REPORT)
     assert predicted.summary["failed_predictions"] == predicted.summary["predictions"] > 0
     assert [o.delivery_s for o in predicted.outcomes] == [o.delivery_s for o in plain.outcomes]
     assert [o.legs for o in predicted.outcomes] == [o.legs for o in plain.outcomes]
@@ -158,7 +159,8 @@ def test_prediction_shortens_waiting_only_where_a_recharge_is_shorter_than_a_fli
     network = networks["cbd7"]
     requests = dispatch_requests(network, 30, seed=2)
     with_prediction = simulate(network, requests, approach_name="epds", settings=settings)
-    without = simulate(network, requests, approach_name="epds", settings=settings, predictive=False)
+    without = simulate(network, requests, approach_name="epds", settings=settings,
+                     regime=Regime.LANDING_REPORT)
     assert with_prediction.summary["predictions"] > 0
     assert with_prediction.summary["average_ground_wait_s"] == pytest.approx(
         without.summary["average_ground_wait_s"], rel=1e-9)
@@ -167,7 +169,8 @@ def test_prediction_shortens_waiting_only_where_a_recharge_is_shorter_than_a_fli
     energies = [r.energy_mah for records in fast_network.measurements.by_segment.values() for r in records]
     assert fast.drone.recharge_s(max(energies)) < 15.0
     with_prediction = simulate(fast_network, requests, approach_name="epds", settings=fast)
-    without = simulate(fast_network, requests, approach_name="epds", settings=fast, predictive=False)
+    without = simulate(fast_network, requests, approach_name="epds", settings=fast,
+                      regime=Regime.LANDING_REPORT)
     assert with_prediction.summary["average_ground_wait_s"] < without.summary["average_ground_wait_s"]
 
 

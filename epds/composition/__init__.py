@@ -1,6 +1,6 @@
 """Composing drone services (the paper's section "EPDS Composite Service Optimization").
 
-- :mod:`~epds.composition.approaches`: the approaches (planner, with or without prediction);
+- :mod:`~epds.composition.approaches`: the approaches (a planner and an information regime);
 - :mod:`~epds.composition.initial`: the initial FCFS composition (Algorithm 2, lines 1-9);
 - :mod:`~epds.composition.control_center`: pad reservations and take-off times as the
   schedule executes (Algorithm 2, lines 10-16);
@@ -8,12 +8,17 @@
 """
 
 from epds.composition.approaches import (
+    ALIASES,
     APPROACHES,
+    PLANNERS,
     REASON_CRASH,
     REASON_INVALID,
     REASON_PAYLOAD,
     REASON_UNREACHABLE,
+    Approach,
+    Regime,
     approach,
+    regime,
 )
 from epds.composition.control_center import Changes, ControlCenter, Grant
 from epds.composition.initial import (
@@ -35,8 +40,9 @@ from epds.composition.predictors import (
 )
 
 __all__ = [
-    "APPROACHES", "REASON_CRASH", "REASON_INVALID", "REASON_PAYLOAD", "REASON_UNREACHABLE", "Changes",
+    "ALIASES", "APPROACHES", "PLANNERS", "Approach", "REASON_CRASH", "REASON_INVALID", "REASON_PAYLOAD",
+    "REASON_UNREACHABLE", "Changes",
     "ControlCenter", "EcpSegmentPredictor", "Failure", "Grant", "InitialComposition", "RecordedEnergyPredictor",
-    "SegmentInfo", "SegmentMeanPredictor", "SegmentPredictor", "approach", "classify", "fcfs_key",
-    "initial_composition", "load_ecp_predictor", "plan_requests", "usable_energy",
+    "Regime", "SegmentInfo", "SegmentMeanPredictor", "SegmentPredictor", "approach", "classify", "fcfs_key",
+    "initial_composition", "load_ecp_predictor", "plan_requests", "regime", "usable_energy",
 ]

@@ -1,19 +1,77 @@
-"""The approaches a delivery can be scheduled with: a planner, and whether the energy
-prediction drives the schedule (the paper's EPDS) or not (its no-prediction baselines)."""
+"""The approaches a delivery can be scheduled with: a planner and an information regime.
+
+The planner chooses each request's path (:mod:`epds.planning`). The *regime* says when the
+control center learns how long a drone will hold the pad it flies to, which is what a drone
+waiting for that pad is timed by:
+
+- ``pad-free``: when the pad is actually free (the occupant is charged to 4.15 V and has
+  left): the paper's testbed, where that recharge "triggered the drone with the highest
+  priority on the waiting list to take off";
+- ``landing-report``: when the occupant lands and reports its battery (the paper's naive,
+  reactive approach);
+- ``predicted``: from the energy prediction made during the occupant's flight (Algorithm 2);
+- ``oracle``: exactly, when the plan is made (every flight's duration and energy known in
+  advance): the bound no predictor can beat.
+
+An approach is named ``planner/regime`` (``astar/pad-free``, ``epds/oracle``). The paper's
+names stay as aliases: ``epds`` is the EPDS heuristic with prediction; ``astar``,
+``dijkstra``, ``bellman-ford`` and ``brute-force`` are those planners with the landing report,
+the no-prediction rule of the paper's baselines (a reactive scheduler that learns of a stay
+when the drone lands, not when the pad empties).
+
+>>> approach("astar")
+Approach(planner='astar', regime=<Regime.LANDING_REPORT: 'landing-report'>)
+>>> approach("epds/pad-free").regime.predictive
+False
+"""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from enum import Enum
+
 from epds.core.errors import ConfigError
 from epds.core.events import Outcome
+from epds.planning import PLANNER_MODULES
 
-APPROACHES: dict[str, tuple[str, bool]] = {
-    "epds": ("epds", True),
-    "astar": ("astar", False),
-    "dijkstra": ("dijkstra", False),
-    "bellman-ford": ("bellman-ford", False),
-    "brute-force": ("brute-force", False),
+
+class Regime(str, Enum):
+    """When a drone's stay on its next pad becomes known to the control center."""
+
+    PAD_FREE = "pad-free"
+    LANDING_REPORT = "landing-report"
+    PREDICTED = "predicted"
+    ORACLE = "oracle"
+
+    def __str__(self) -> str:
+        return self.value
+
+    @property
+    def predictive(self) -> bool:
+        """The energy prediction runs during the flights."""
+        return self is Regime.PREDICTED
+
+
+@dataclass(frozen=True)
+class Approach:
+    planner: str
+    regime: Regime
+
+
+PLANNERS = tuple(PLANNER_MODULES)
+"""The planners an approach can use."""
+
+ALIASES: dict[str, Approach] = {
+    "epds": Approach("epds", Regime.PREDICTED),
+    **{name: Approach(name, Regime.LANDING_REPORT) for name in PLANNERS if name != "epds"},
 }
-"""Approach -> (planner, whether the energy prediction drives the schedule)."""
+"""The paper's approach names."""
+
+APPROACHES: dict[str, Approach] = {
+    **ALIASES,
+    **{f"{planner}/{regime}": Approach(planner, regime) for planner in PLANNERS for regime in Regime},
+}
+"""Every approach by name: the aliases and each planner with each regime."""
 
 REASON_UNREACHABLE = "unreachable within battery range"
 REASON_PAYLOAD = "payload too heavy"
@@ -23,8 +81,17 @@ REASON_CRASH = str(Outcome.CRASH)
 its own outcome, ``off_pad`` or ``blown_away`` (:class:`~epds.core.events.Outcome`)."""
 
 
-def approach(name: str) -> tuple[str, bool]:
+def approach(name: str) -> Approach:
     try:
         return APPROACHES[name]
     except KeyError:
-        raise ConfigError(f"approach '{name}' is unknown; choose one of {sorted(APPROACHES)}") from None
+        raise ConfigError(f"approach '{name}' is unknown; choose an alias ({', '.join(ALIASES)}) or "
+                          f"planner/regime with a planner of {', '.join(PLANNERS)} and a regime of "
+                          f"{', '.join(str(r) for r in Regime)}") from None
+
+
+def regime(name: str) -> Regime:
+    try:
+        return Regime(name)
+    except ValueError:
+        raise ConfigError(f"regime '{name}' is unknown; choose one of {', '.join(str(r) for r in Regime)}") from None

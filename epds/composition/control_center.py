@@ -4,18 +4,22 @@ A drone asks for a pad at its next node when it is ready to leave its source, or
 lands at a station (its priority is that arrival time: FCFS). Requests for one node are
 granted strictly in priority order, each at take-off = the node's available time - flight
 time (Algorithm 2, line 9), but never before the drone is ready. A pad's availability is
-known only as far as the recharge times of the drones holding it are known:
+known only as far as the stays of the drones holding it are known, and when a stay becomes
+known is the approach's information regime (:class:`~epds.composition.approaches.Regime`):
 
-- without prediction (A*, Dijkstra, Bellman-Ford, brute force) a recharge time is learnt when
-  the drone lands and reports its battery, so a drone waiting for that pad is granted then;
-- with prediction (EPDS), after ``prediction_share`` of a segment the energy prediction gives
-  the arrival energy, hence the recharge time; the pad is reserved ``pred_recharging`` up to
-  then, and the drones waiting for it get their take-off times ahead of time.
+- ``pad-free``: when the occupant's charge has ended and it has left the pad;
+- ``landing-report``: when the occupant lands and reports its battery;
+- ``predicted`` (EPDS): after ``prediction_share`` of the occupant's segment the energy
+  prediction gives its arrival energy, hence its recharge time; the pad is reserved
+  ``pred_recharging`` up to then, and the drones waiting for it get their take-off times
+  ahead of time;
+- ``oracle``: when the occupant's own request is granted: its flight time and recharge are
+  given with the request (``stay_s``), exactly.
 
 Fallbacks (paper, before "Experimental Setup"): a drone arriving before its pad is free
 hovers and pays the energy; a stay that runs late pushes back the stays after it on the pad
 (grounded drones take off later, airborne ones hover); a failed prediction (``None``, an
-error, or a non-finite value) leaves that segment to the no-prediction rule. A stay ends
+error, or a non-finite value) leaves that segment to the landing report. A stay ends
 when the pad's charger reports the drone charged (:meth:`ControlCenter.charged`). A
 recharged drone that must wait for its next take-off leaves the pad (the pads are for
 recharging: a node's status holds only recharging intervals), so waiting never holds a pad
@@ -28,8 +32,10 @@ import math
 import time
 from dataclasses import dataclass, field
 
+from epds.composition.approaches import Regime
 from epds.model import PRED_RECHARGING, RECHARGING, Node
 from epds.network import SkywayNetwork
+
 
 @dataclass(frozen=True)
 class Grant:
@@ -52,6 +58,7 @@ class _Request:
     priority_s: float
     rank: int
     flight_s: float
+    stay_s: float | None = None
 
     @property
     def order(self) -> tuple[float, int, int]:
@@ -81,8 +88,9 @@ class Changes:
 class ControlCenter:
     """Pad reservations and take-off times as flights start, are predicted and land."""
 
-    def __init__(self, network: SkywayNetwork):
+    def __init__(self, network: SkywayNetwork, regime: Regime = Regime.LANDING_REPORT):
         self.network = network
+        self.regime = regime
         self.nodes: dict[str, Node] = {n: Node(n, network.pad_count(n), network.neighbours(n))
                                        for n in network.nodes}
         self.pending: dict[str, list[_Request]] = {}
@@ -91,11 +99,17 @@ class ControlCenter:
         self.cpu_s = 0.0
 
     def request(self, drone: int, node: str, *, ready_s: float, priority_s: float, rank: int, flight_s: float,
-                now_s: float) -> Changes:
-        """Ask for a pad at ``node`` for a drone ready to leave at ``ready_s``."""
+                now_s: float, stay_s: float | None = None) -> Changes:
+        """Ask for a pad at ``node`` for a drone ready to leave at ``ready_s``.
+
+        ``stay_s``, the stay the drone will make there, is known with the request only to the
+        ``oracle`` regime (``flight_s`` is then the flight's true duration).
+        """
+        if (stay_s is not None) != (self.regime is Regime.ORACLE):
+            raise ValueError(f"a stay is given with a request in the oracle regime only, not in {self.regime}")
         started = time.perf_counter()
         queue = self.pending.setdefault(node, [])
-        queue.append(_Request(drone, node, ready_s, priority_s, rank, flight_s))
+        queue.append(_Request(drone, node, ready_s, priority_s, rank, flight_s, stay_s))
         queue.sort(key=lambda r: r.order)
         changes = self._serve(node, now_s)
         self.cpu_s += time.perf_counter() - started
@@ -132,11 +146,12 @@ class ControlCenter:
                                     and previous.end_s <= now_s + 1e-9)
 
     def landed(self, drone: int, node: str, now_s: float, recharge_s: float) -> Changes:
-        """The drone touched down: its stay is now known exactly."""
+        """The drone touched down: its stay is now known exactly, except to ``pad-free``,
+        which learns it only when the charge ends (:meth:`charged`)."""
         started = time.perf_counter()
         self.bookings.pop(drone, None)
-        self.nodes[node], _ = self.nodes[node].update(drone, start_s=now_s, end_s=now_s + recharge_s,
-                                                      status=RECHARGING)
+        end = None if self.regime is Regime.PAD_FREE and recharge_s > 0 else now_s + recharge_s
+        self.nodes[node], _ = self.nodes[node].update(drone, start_s=now_s, end_s=end, status=RECHARGING)
         changes = self._settle(node, now_s)
         self.cpu_s += time.perf_counter() - started
         return changes
@@ -169,17 +184,22 @@ class ControlCenter:
         return changes.merge(self._serve(node, now_s))
 
     def _serve(self, node: str, now_s: float) -> Changes:
-        """Grant the pending requests for ``node`` in FCFS order while its availability is known."""
+        """Grant the pending requests for ``node`` in FCFS order while its availability is known,
+        each on the pad that is free first after all its reservations (no drone is slipped into
+        a gap before an earlier grant)."""
         changes = Changes()
         queue = self.pending.get(node, [])
         while queue:
-            available = self.nodes[node].available_s()
-            if available is None:
+            first = self.nodes[node].first_free_pad()
+            if first is None:
                 break
+            free_pad, available = first
             request = queue.pop(0)
             takeoff = max(now_s, request.ready_s, available - request.flight_s)
-            self.nodes[node], pad = self.nodes[node].reserve(request.drone, takeoff + request.flight_s, None,
-                                                             PRED_RECHARGING)
+            landing = takeoff + request.flight_s
+            end = None if request.stay_s is None else landing + request.stay_s
+            self.nodes[node], pad = self.nodes[node].reserve(request.drone, landing, end, PRED_RECHARGING,
+                                                             pad=free_pad)
             self.bookings[request.drone] = _Booking(request, takeoff)
             self.grants.append(Grant(node, request.drone, request.priority_s, request.rank, now_s, pad, takeoff))
             changes.takeoffs[request.drone] = takeoff
@@ -205,6 +225,8 @@ class ControlCenter:
                 takeoff = max(now_s, request.ready_s, free - request.flight_s)
                 if abs(takeoff - booking.takeoff_s) > 1e-9:
                     booking.takeoff_s = takeoff
-                    self.nodes[node], _ = self.nodes[node].update(interval.drone, start_s=takeoff + request.flight_s)
+                    landing = takeoff + request.flight_s
+                    end = None if interval.end_s is None else landing + (interval.end_s - interval.start_s)
+                    self.nodes[node], _ = self.nodes[node].update(interval.drone, start_s=landing, end_s=end)
                     changes.takeoffs[interval.drone] = takeoff
         return changes

@@ -40,7 +40,9 @@ class SegmentPredictor(Protocol):
     """Energy the segment will have drawn when the drone lands, from its first telemetry.
 
     A predictor whose ``reads_window`` is False is handed an empty window (the telemetry is
-    then never read, which saves the replay from loading it).
+    then never read, which saves the replay from loading it). One that needs a number of
+    samples in its window says so in ``window_samples`` (optional, 0 by default): the
+    scheduler then waits for them before it asks.
     """
 
     name: str
@@ -116,6 +118,7 @@ class EcpSegmentPredictor:
         if not hasattr(predictor, "predict_energy"):
             raise ConfigError("the energy predictor must have predict_energy(window, segment_len_samples)")
         self.predictor = predictor
+        self.window_samples = int(getattr(predictor, "len_in", 0) or 0)
         self.name = name or f"ecp:{getattr(predictor, 'name', type(predictor).__name__)}"
         self.last_forecast: np.ndarray | None = None
         """The vbat sequence of the latest prediction (None when it failed), for review."""

@@ -9,6 +9,7 @@ configuration file names through :func:`resolve`.
 from __future__ import annotations
 
 import os
+import re
 from pathlib import Path
 
 
@@ -30,3 +31,13 @@ def resolve(path: str | Path) -> Path:
     project root, so a configuration means the same from any working directory."""
     path = Path(path)
     return path if path.is_absolute() else project_root() / path
+
+
+def file_safe(name: str) -> str:
+    """``name`` as a piece of a file name: runs of anything but letters, digits, ``_``, ``.``
+    and ``-`` become ``_`` (an approach ``astar/pad-free`` gives ``astar_pad-free``).
+
+    >>> file_safe("astar/pad-free")
+    'astar_pad-free'
+    """
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("._") or "unnamed"

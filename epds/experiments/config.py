@@ -85,6 +85,12 @@ _SPECS: dict[str, dict[str, Field]] = {
         "nodes": Field(list),
         "drones": _DRONES,
     },
+    "regimes": {
+        "networks": Field(list),
+        "drones": Field(list),
+        "speed_mps": Field(list),
+        "stop_recharge_s": Field(list),
+    },
 }
 
 _LISTS: dict[tuple[str, str], Field] = {
@@ -97,6 +103,10 @@ _LISTS: dict[tuple[str, str], Field] = {
     ("speed_recharge", "speed_mps"): Field(float, minimum=0.0, exclusive_minimum=True, maximum=1.0),
     ("speed_recharge", "stop_recharge_s"): Field(float, minimum=0.0, exclusive_minimum=True),
     ("network_size", "nodes"): Field(int, minimum=7, maximum=36),
+    ("regimes", "networks"): Field(str),
+    ("regimes", "drones"): _DRONES,
+    ("regimes", "speed_mps"): Field(float, minimum=0.0, exclusive_minimum=True, maximum=1.0),
+    ("regimes", "stop_recharge_s"): Field(float, minimum=0.0, exclusive_minimum=True),
     ("rmse_table", "models"): Field(str, choices=MODEL_NAMES),
 }
 """Element specs of the list fields; every list must be non-empty and free of repeats."""
@@ -187,8 +197,9 @@ def _check_relations(sections: dict, where: str) -> None:
     for section, name in (("length_sweep", "network"), ("speed_recharge", "network"),
                           ("drones", "timing_network")):
         _check_network(sections[section][name], f"{where} [{section}] {name}")
-    for name in sections["drones"]["networks"]:
-        _check_network(name, f"{where} [drones] networks")
+    for section in ("drones", "regimes"):
+        for name in sections[section]["networks"]:
+            _check_network(name, f"{where} [{section}] networks")
     if sections["drones"]["timing_network"] not in sections["drones"]["networks"]:
         raise ConfigError(f"{where} [drones] timing_network '{sections['drones']['timing_network']}' "
                           f"must be one of networks {sections['drones']['networks']}")

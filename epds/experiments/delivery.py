@@ -2,10 +2,14 @@
 
 Every unit dispatches one seed's requests and flies them once per approach, each with a
 fresh replay of the same seed, so the runs of a unit differ only in the approach: paths,
-schedule and predictions. EPDS predicts with the run's trained Bi-LSTM (``epds``); the
-drone-count experiments also fly it with the dataset's per-segment means
-(``epds/segment-mean``) and with the recorded energies themselves (``epds/recorded``, the
-best any predictor could do). Reductions are paired by seed.
+schedule and predictions. A variant is an approach's name (``epds``, ``astar``,
+``astar/pad-free``, ...: :mod:`epds.composition.approaches`); those of the ``predicted``
+regime predict with the run's trained Bi-LSTM. The drone-count experiments also fly EPDS
+with the dataset's per-segment means (``epds[segment-mean]``) and with the recorded energies
+themselves (``epds[recorded]``, the best any predictor could do). The regimes experiment flies
+A* and the EPDS heuristic under every information regime. Reductions are paired by seed.
+Every point's pads recharge a stop in the configured average time (the simulation's
+``stop_recharge_s``, 150 s, unless the point sets its own).
 
 The *no-congestion lower bound* of a request is its delivery time with no waiting at all:
 the flight times of its fastest path plus the recharges at its intermediate stations
@@ -23,8 +27,12 @@ from collections.abc import Sequence
 from epds.experiments.cache import cached
 from epds.experiments.stats import flatten, interval, reduction_pct
 
-ALL_VARIANTS = ("epds", "epds/segment-mean", "epds/recorded", "astar", "dijkstra", "bellman-ford")
+ALL_VARIANTS = ("epds", "epds[segment-mean]", "epds[recorded]", "astar", "dijkstra", "bellman-ford")
 COMPARED = ("epds", "astar", "dijkstra")
+REGIME_PLANNERS = ("astar", "epds")
+REGIME_ORDER = ("pad-free", "landing-report", "predicted", "oracle")
+"""Least to most information (:class:`epds.composition.Regime`)."""
+REGIME_VARIANTS = tuple(f"{planner}/{regime}" for planner in REGIME_PLANNERS for regime in REGIME_ORDER)
 PLANNERS = ("bellman-ford", "dijkstra", "astar", "epds")
 BASELINES = ("astar", "dijkstra")
 EXECUTION_REPEATS = 5
@@ -57,14 +65,16 @@ def compare(context: dict, spec: str, drones: int, seed: int, variants: Sequence
     from epds.composition import RecordedEnergyPredictor, SegmentMeanPredictor
     from epds.simulation import dispatch_requests, simulate
 
+    from epds.composition import approach
+    from epds.simulation import with_stop_recharge
+
     values = {"seed": seed}
     if speed_mps is not None:
         values["speed_mps"] = speed_mps
     run_settings = settings().with_values(**values)
+    stop_recharge_s = stop_recharge_s if stop_recharge_s is not None else run_settings.stop_recharge_s
     net = network(context, spec, run_settings)
     if stop_recharge_s is not None:
-        from epds.simulation import with_stop_recharge
-
         run_settings = with_stop_recharge(run_settings, net, stop_recharge_s)
         net = network(context, spec, run_settings)
     requests = dispatch_requests(net, drones, seed=seed, payload_min_g=run_settings.payload_min_g,
@@ -74,11 +84,12 @@ def compare(context: dict, spec: str, drones: int, seed: int, variants: Sequence
     runs, timing, bound = {}, {}, None
     for variant in variants:
         backend = ReplayBackend(net, speed_mps=run_settings.speed_mps, seed=seed)
-        approach_name, chosen = {
-            "epds": ("epds", predictor),
-            "epds/segment-mean": ("epds", SegmentMeanPredictor()),
-            "epds/recorded": ("epds", RecordedEnergyPredictor(backend)),
-        }.get(variant, (variant, None))
+        if variant == "epds[segment-mean]":
+            approach_name, chosen = "epds", SegmentMeanPredictor()
+        elif variant == "epds[recorded]":
+            approach_name, chosen = "epds", RecordedEnergyPredictor(backend)
+        else:
+            approach_name, chosen = variant, predictor if approach(variant).regime.predictive else None
         result = simulate(net, requests, approach_name=approach_name, settings=run_settings, backend=backend,
                           predictor=chosen)
         runs[variant] = _summary(result, run_settings)
@@ -100,7 +111,7 @@ def _execution_s(net, requests, approach_name: str, run_settings) -> float:
     """
     from epds.composition import approach, initial_composition
 
-    planner_name, _ = approach(approach_name)
+    planner_name = approach(approach_name).planner
     times = []
     for _ in range(EXECUTION_REPEATS):
         plan = initial_composition(requests, net, planner_name, speed=run_settings.speed_mps, drone=run_settings.drone,
@@ -137,7 +148,8 @@ def _summary(result, run_settings) -> dict:
         "hover_s": s["average_hover_s"], "flight_s": s["average_flight_s"], "charging_s": s["average_charging_s"],
         "makespan_s": s["makespan_s"], "energy_mah": s["energy_mah"], "hovers": s["hovers"],
         "requests": s["requests"], "delivered": s["delivered"], "predictions": s["predictions"],
-        "failed_predictions": s["failed_predictions"],
+        "failed_predictions": s["failed_predictions"], "late_predictions": s["late_predictions"],
+        "missed_predictions": s["missed_predictions"],
         "prediction_error_pct": statistics.fmean(errors) if errors else None,
         "recharge_error_s": statistics.fmean(recharge_errors) if recharge_errors else None,
         "paths_sha": hashlib.sha256(paths.encode()).hexdigest()[:16],
@@ -156,6 +168,13 @@ def drones_unit(unit: dict, context: dict) -> tuple[dict, dict]:
 def speed_recharge_unit(unit: dict, context: dict) -> tuple[dict, dict]:
     p, grid = unit["params"], context["config"]["speed_recharge"]
     return compare(context, grid["network"], grid["drones"], unit["seed"], COMPARED,
+                   predictor=scheduler_predictor(context), speed_mps=p["speed_mps"],
+                   stop_recharge_s=p["stop_recharge_s"])
+
+
+def regimes_unit(unit: dict, context: dict) -> tuple[dict, dict]:
+    p = unit["params"]
+    return compare(context, p["network"], p["drones"], unit["seed"], REGIME_VARIANTS,
                    predictor=scheduler_predictor(context), speed_mps=p["speed_mps"],
                    stop_recharge_s=p["stop_recharge_s"])
 
@@ -192,8 +211,10 @@ def group(records: list[dict], names: Sequence[str]) -> dict[tuple, list[dict]]:
     return dict(sorted(points.items()))
 
 
-def delivery_rows(records: list[dict], names: Sequence[str], variants: Sequence[str]) -> list[dict]:
-    """Delivery time and its parts per point and variant, with reductions paired by seed."""
+def delivery_rows(records: list[dict], names: Sequence[str], variants: Sequence[str],
+                  baselines: Sequence[str] = BASELINES) -> list[dict]:
+    """Delivery time and its parts per point and variant, with reductions against each of
+    ``baselines`` paired by seed."""
     rows = []
     for point, cell in group(records, names).items():
         bound = interval([r["result"]["lower_bound_s"] for r in cell])
@@ -204,12 +225,16 @@ def delivery_rows(records: list[dict], names: Sequence[str], variants: Sequence[
             for metric in DELIVERY_PARTS:
                 stats = interval([value(r, variant, metric) for r in cell])
                 row.update(flatten(metric, stats) if metric == "delivery_s" else {metric: stats["mean"]})
-            for baseline in BASELINES:
+            for baseline in baselines:
                 row.update(flatten(f"reduction_vs_{baseline}_pct", interval(
                     [reduction_pct(value(r, variant, "delivery_s"), value(r, baseline, "delivery_s"))
                      for r in cell])))
             predictions = sum(value(r, variant, "predictions") or 0 for r in cell)
             failed = sum(value(r, variant, "failed_predictions") or 0 for r in cell)
+            row["predictions"] = predictions
+            row["late_predictions"] = sum(value(r, variant, "late_predictions") or 0 for r in cell)
+            row["missed_predictions"] = sum(value(r, variant, "missed_predictions") or 0 for r in cell)
+            row["failed_predictions"] = failed
             row["failed_prediction_share"] = failed / predictions if predictions else math.nan
             row["prediction_error_pct"] = interval([value(r, variant, "prediction_error_pct") for r in cell])["mean"]
             row["recharge_error_s"] = interval([value(r, variant, "recharge_error_s") for r in cell])["mean"]
@@ -272,3 +297,80 @@ def headline(records: list[dict], names: Sequence[str], metric: str = "delivery_
 def _mean(values: list[float | None]) -> float | None:
     finite = [v for v in values if v is not None and math.isfinite(v)]
     return statistics.fmean(finite) if finite else None
+
+
+# -- the information regimes ----------------------------------------------------------------
+
+REGIME_NAMES = ("network", "drones", "speed_mps", "stop_recharge_s")
+REGIME_BASELINES = ("astar/pad-free", "astar/landing-report")
+REGIME_HEADLINE_PAIRS = (("epds/predicted", "astar/pad-free"), ("epds/predicted", "astar/landing-report"),
+                         ("astar/predicted", "astar/landing-report"), ("epds/landing-report", "astar/landing-report"),
+                         ("astar/oracle", "astar/landing-report"), ("astar/landing-report", "astar/pad-free"))
+"""The comparisons the headline gives: EPDS against each no-prediction regime, then apart the
+effect of prediction (same planner), of the EPDS heuristic's paths (same regime), of perfect
+information, and of the landing report over the pad-free rule."""
+MORE_INFORMATION = (("pad-free", "landing-report"), ("landing-report", "oracle"), ("pad-free", "oracle"),
+                    ("landing-report", "predicted"))
+"""Pairs (less, more) of regimes, the second knowing each stay no later than the first
+(``predicted`` only when its prediction is right)."""
+
+
+def paired_reduction(cell: list[dict], ours: str, baseline: str) -> dict:
+    """How much lower ``ours``'s average delivery time is than ``baseline``'s, % paired by seed."""
+    return interval([reduction_pct(value(r, ours, "delivery_s"), value(r, baseline, "delivery_s")) for r in cell])
+
+
+def oracle_share(cell: list[dict], planner: str, baseline: str) -> float:
+    """Share of the oracle's gain over ``baseline`` (a regime) that prediction achieves with
+    ``planner``: (baseline - predicted) / (baseline - oracle), on the means over seeds; NaN
+    where the oracle gains under a tenth of a second."""
+    base, predicted, oracle = (_mean([value(r, f"{planner}/{regime}", "delivery_s") for r in cell])
+                               for regime in (baseline, "predicted", "oracle"))
+    if base is None or predicted is None or oracle is None or base - oracle < 0.1:
+        return math.nan
+    return (base - predicted) / (base - oracle)
+
+
+def regime_effects(records: list[dict]) -> list[dict]:
+    """Per point: EPDS against each no-prediction regime, the effect of prediction with each
+    planner, the effect of the EPDS heuristic's paths under each regime, the share of the
+    oracle's gain prediction achieves, and how many seeds a regime with more information did
+    worse than one with less."""
+    rows = []
+    for point, cell in group(records, REGIME_NAMES).items():
+        row = {**dict(zip(REGIME_NAMES, point)), "seeds": len(cell)}
+        for baseline in ("pad-free", "landing-report"):
+            row.update(flatten(f"epds_vs_astar_{baseline}_pct", paired_reduction(cell, "epds/predicted",
+                                                                                  f"astar/{baseline}")))
+        for planner in REGIME_PLANNERS:
+            for baseline in ("pad-free", "landing-report"):
+                row.update(flatten(f"prediction_{planner}_vs_{baseline}_pct",
+                                   paired_reduction(cell, f"{planner}/predicted", f"{planner}/{baseline}")))
+                row[f"oracle_share_{planner}_vs_{baseline}"] = oracle_share(cell, planner, baseline)
+            row.update(flatten(f"oracle_{planner}_vs_landing-report_pct",
+                               paired_reduction(cell, f"{planner}/oracle", f"{planner}/landing-report")))
+        for regime in REGIME_ORDER:
+            row.update(flatten(f"paths_{regime}_pct", paired_reduction(cell, f"epds/{regime}", f"astar/{regime}")))
+        for less, more in MORE_INFORMATION:
+            row[f"worse_{more}_than_{less}"] = sum(
+                1 for r in cell for planner in REGIME_PLANNERS
+                if (value(r, f"{planner}/{more}", "delivery_s") or 0.0) >
+                (value(r, f"{planner}/{less}", "delivery_s") or 0.0) + 1e-6)
+        row["runs_per_pair"] = len(cell) * len(REGIME_PLANNERS)
+        rows.append(row)
+    return rows
+
+
+def reduction_over_points(records: list[dict], ours: str, baseline: str, names: Sequence[str] = REGIME_NAMES,
+                          select=lambda point: True) -> dict:
+    """``ours`` against ``baseline`` over the chosen points: per seed the mean of its
+    per-point reductions (%), then the interval over seeds."""
+    by_seed: dict[int, list[float]] = {}
+    for point, cell in group(records, names).items():
+        if not select(point):
+            continue
+        for r in cell:
+            by_seed.setdefault(r["seed"], []).append(
+                reduction_pct(value(r, ours, "delivery_s"), value(r, baseline, "delivery_s")))
+    return {**interval([_mean(v) for v in by_seed.values()]), "points": sum(1 for p in group(records, names)
+                                                                             if select(p))}

@@ -16,9 +16,9 @@ from epds.core.figures import save_figure
 
 STYLE = {
     "epds": {"color": "tab:green", "label": "EPDS (Bi-LSTM predictions)", "linestyle": "-", "marker": "o"},
-    "epds/segment-mean": {"color": "tab:olive", "label": "EPDS (segment-mean predictions)", "linestyle": ":",
+    "epds[segment-mean]": {"color": "tab:olive", "label": "EPDS (segment-mean predictions)", "linestyle": ":",
                           "marker": "^"},
-    "epds/recorded": {"color": "tab:cyan", "label": "EPDS (recorded energies, ideal)", "linestyle": ":",
+    "epds[recorded]": {"color": "tab:cyan", "label": "EPDS (recorded energies, ideal)", "linestyle": ":",
                       "marker": "v"},
     "astar": {"color": "tab:blue", "label": "A*", "linestyle": "-", "marker": "s"},
     "dijkstra": {"color": "tab:orange", "label": "Dijkstra", "linestyle": "--", "marker": "x"},
@@ -159,7 +159,7 @@ def delivery_time(rows: Sequence[dict], networks: Sequence[str], path: Path) -> 
     plt = _pyplot()
     fig, axes = plt.subplots(1, len(networks), figsize=(6.5 * len(networks), 4.5), squeeze=False)
     for ax, name in zip(axes[0], networks):
-        _variant_lines(ax, rows, "drones", ("epds", "epds/segment-mean", "epds/recorded", "astar", "dijkstra"),
+        _variant_lines(ax, rows, "drones", ("epds", "epds[segment-mean]", "epds[recorded]", "astar", "dijkstra"),
                        network=name)
         _bound(ax, rows, "drones", network=name)
         _finish(ax, "number of drones (one request each)", "average delivery time (s)",
@@ -227,4 +227,32 @@ def network_size(delivery_rows: Sequence[dict], execution_rows: Sequence[dict], 
     _variant_lines(dt, delivery_rows, "nodes", ("epds", "astar", "dijkstra", "bellman-ford"))
     _bound(dt, delivery_rows, "nodes")
     _finish(dt, "nodes (fully connected)", "average delivery time (s)", "mean and 95 % band over seeds")
+    return _save(fig, path)
+
+
+REGIME_COLORS = {"pad-free": "tab:red", "landing-report": "tab:blue", "predicted": "tab:green", "oracle": "black"}
+PLANNER_LINES = {"astar": ("-", "s", "A*"), "epds": ("--", "o", "EPDS heuristic")}
+
+
+def regimes(rows: Sequence[dict], path: Path) -> Path:
+    """Experiment 8: delivery time against the number of drones under each information
+    regime, A* solid and the EPDS heuristic dashed; one panel per network, speed and recharge."""
+    plt = _pyplot()
+    panels = sorted({(r["network"], r["speed_mps"], r["stop_recharge_s"]) for r in rows},
+                    key=lambda p: (p[0] != "cbd7", p[0], -p[1], -p[2]))
+    columns = max(1, len({p[1:] for p in panels}))
+    lines = math.ceil(len(panels) / columns)
+    fig, axes = plt.subplots(lines, columns, figsize=(5.2 * columns, 4.2 * lines), squeeze=False)
+    for ax, (network, speed, recharge) in zip(axes.flat, panels):
+        for variant in dict.fromkeys(r["variant"] for r in rows):
+            planner, regime = variant.split("/")
+            linestyle, marker, name = PLANNER_LINES[planner]
+            xs, mean, low, high = _series(rows, "drones", "delivery_s", variant=variant, network=network,
+                                          speed_mps=speed, stop_recharge_s=recharge)
+            _line(ax, xs, mean, low, high, color=REGIME_COLORS[regime], linestyle=linestyle, marker=marker,
+                  label=f"{name}, {regime}")
+        _finish(ax, "number of drones (one request each)", "average delivery time (s)",
+                f"{network}, {100 * speed:g} cm/s, {recharge:g} s recharge per stop")
+    for ax in list(axes.flat)[len(panels):]:
+        ax.set_visible(False)
     return _save(fig, path)

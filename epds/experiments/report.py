@@ -14,6 +14,7 @@ import statistics
 from collections.abc import Callable, Sequence
 
 from epds.experiments.claims import FAILS, HOLDS, UNSETTLED, Claim, Estimate, difference
+from epds.experiments.delivery import REGIME_ORDER, REGIME_VARIANTS
 
 TITLES = {
     "rmse_table": "1. RMSE by model and feature selection",
@@ -23,6 +24,7 @@ TITLES = {
     "length_delivery": "5. Input and prediction length against average delivery time",
     "speed_recharge": "6. Drone speed and recharging time",
     "network_size": "7. Network size",
+    "regimes": "8. Information regimes: when a waiting drone learns of its pad",
 }
 VERDICTS_EXPLAINED = (
     "Each section judges the paper's claims on such intervals: a claim **holds** where the 95 % interval of "
@@ -30,7 +32,7 @@ VERDICTS_EXPLAINED = (
     "**does not hold** where it lies wholly on the other side, and is **not settled** where the interval "
     "includes the threshold or the two intervals overlap. A difference of two independent means has the root "
     "sum of squares of their half-widths.")
-LABELS = {"epds": "EPDS", "epds/segment-mean": "EPDS (segment means)", "epds/recorded": "EPDS (recorded, ideal)",
+LABELS = {"epds": "EPDS", "epds[segment-mean]": "EPDS (segment means)", "epds[recorded]": "EPDS (recorded, ideal)",
           "astar": "A*", "dijkstra": "Dijkstra", "bellman-ford": "Bellman-Ford"}
 
 
@@ -153,11 +155,13 @@ def markdown(config: dict, sections: dict, scheduler: dict | None, run: dict, hi
                   VERDICTS_EXPLAINED, ""]
     else:
         lines += ["No delivery experiment has been run into this folder yet.", ""]
+    if "regimes" in sections:
+        lines += _regimes_headline(sections["regimes"], config)
     lines += _run_section(config, scheduler, run, history, dataset, settings)
     writers = {"rmse_table": _rmse_section, "length_rmse": _length_rmse_section,
                "execution_time": _execution_section, "delivery_time": _delivery_section,
                "length_delivery": _length_delivery_section, "speed_recharge": _speed_recharge_section,
-               "network_size": _network_size_section}
+               "network_size": _network_size_section, "regimes": _regimes_section}
     for name, title in TITLES.items():
         lines += [f"## {title}", ""]
         if name not in sections:
@@ -186,8 +190,9 @@ def _run_section(config: dict, scheduler: dict | None, run: dict, history: list[
         f"`{config['run']['campaign']}`"
     lines.append(f"- Dataset: {source}.")
     lines.append(f"- Simulation defaults (`configs/simulation.toml`): "
-                 f"speed {100 * settings['speed_mps']:g} cm/s, pads charging at {settings['charge_time_scale']:g}x real time "
-                 "(experiment 6 speeds them up to its recharge times per stop), "
+                 f"speed {100 * settings['speed_mps']:g} cm/s, a stop recharging {settings['stop_recharge_s']:g} s on "
+                 "average over the network's segments, each in proportion to the energy it puts back (the paper's "
+                 "recharging time; experiments 6 and 8 set their own), "
                  f"prediction after {100 * settings['prediction_share']:g} % of a segment, all drones released "
                  "together; flights replayed from the dataset.")
     lines.append(f"- Models (experiments 1, 2, 5 and EPDS's predictor): hidden {m['hidden']}, {m['layers']} "
@@ -455,7 +460,7 @@ def _delivery_section(config: dict, built: dict, settings: dict) -> list[str]:
     rows = built["rows"]
     networks = config["drones"]["networks"]
     drones = sorted(config["drones"]["drones"])
-    variants = ("epds", "epds/segment-mean", "epds/recorded", "astar", "dijkstra")
+    variants = ("epds", "epds[segment-mean]", "epds[recorded]", "astar", "dijkstra")
     paper = config["paper"]["delivery_reduction_pct"]
     lines = _figure("delivery_time", "Delivery time", data_note=" (with the parts of the delivery time: ground "
                     "wait, hover, flight, charging)")
@@ -529,7 +534,7 @@ def _waiting_removed(rows: Sequence[dict], networks: Sequence[str], drones: Sequ
 def _recorded_gap(rows: Sequence[dict]) -> str:
     """How far the Bi-LSTM's delivery times are from those of the recorded energies themselves."""
     gaps = [(a["delivery_s"] - b["delivery_s"], b["delivery_s"]) for a in rows if a["variant"] == "epds"
-            for b in rows if b["variant"] == "epds/recorded" and b["network"] == a["network"]
+            for b in rows if b["variant"] == "epds[recorded]" and b["network"] == a["network"]
             and b["drones"] == a["drones"]]
     if not gaps:
         return ""
@@ -560,11 +565,16 @@ def _length_delivery_section(config: dict, built: dict, settings: dict) -> list[
     lines = _figure("length_delivery", "Sequence length and delivery time", (
         f"EPDS on {sweep['network']} with {sweep['drones']} drones, predicting with the Bi-LSTM of each "
         "(input, prediction) cell of experiment 2 (the same units). Average delivery time, s (mean ± 95 %), "
-        "and in brackets the share of predictions that could not be made:"))
+        "and in brackets the predictions over the seeds: made / of them late (waiting for a full input window) / "
+        "failed / missed (the segment landed before its window was full):"))
 
     def cell(len_in: int, len_pred: int) -> str:
         row = _find(rows, len_in=len_in, len_pred=len_pred, variant="epds")
-        return f"{_col(row, 'delivery_s')} ({100 * row['failed_prediction_share']:.0f} %)" if row else "n/a"
+        if not row:
+            return "n/a"
+        counts = "/".join(str(int(row.get(k) or 0)) for k in ("predictions", "late_predictions",
+                                                               "failed_predictions", "missed_predictions"))
+        return f"{_col(row, 'delivery_s')} ({counts})"
 
     lines += _grid("input \\ prediction", lens_in, lens_pred, _seconds, _seconds, cell)
     if astar:
@@ -585,8 +595,13 @@ def _length_delivery_section(config: dict, built: dict, settings: dict) -> list[
         f"{_seconds(best['len_in'])}, prediction {_seconds(best['len_pred'])}), the worst {worst['delivery_s']:.1f} s "
         f"(input {_seconds(worst['len_in'])}, prediction {_seconds(worst['len_pred'])}), against A*'s "
         f"{astar['delivery_s']:.1f} s."], claims)
+    spread = worst["delivery_s"] - best["delivery_s"]
+    same = (f"Every cell gives EPDS's delivery time within {spread:.2f} s: at a {settings['stop_recharge_s']:g} s "
+            "recharge per stop every stay is longer than the flights, so the landing report reaches each waiting "
+            "drone before its take-off and a prediction, good or bad, never moves one (experiment 8 takes this "
+            "apart)." if spread < 0.5 and settings.get("stop_recharge_s") else "")
     return lines + _why(_failed_predictions(epds, lens_in, lens_pred, astar, settings),
-                        _prediction_error(epds, high_at_short=claims[0].verdict if claims else ""))
+                        _prediction_error(epds, high_at_short=claims[0].verdict if claims else ""), same)
 
 
 def _length_delivery_claims(epds: Sequence[dict], shortest: dict, astar: dict) -> list[Claim]:
@@ -612,12 +627,22 @@ def _length_delivery_claims(epds: Sequence[dict], shortest: dict, astar: dict) -
 
 def _failed_predictions(epds: Sequence[dict], lens_in: Sequence[int], lens_pred: Sequence[int], astar: dict,
                         settings: dict) -> str:
-    """Why a long input cannot predict, and whether its failed predictions bring EPDS towards A*."""
+    """When a long input predicts, and whether its late, failed or missed predictions bring EPDS towards A*."""
     fails = {n: _mean_of(epds, "failed_prediction_share", len_in=n) for n in lens_in}
-    text = (f"A prediction is made after {100 * settings['prediction_share']:g} % of a segment, from the telemetry "
-            "seen so far; a model that reads more samples than that cannot predict, and the drone falls back to the "
-            "no-prediction rule (A*'s). The share of failed predictions by input length: "
-            + ", ".join(f"{_seconds(n)}: {100 * v:.0f} %" for n, v in fails.items() if _finite(v)) + ".")
+
+    def share(n: int, key: str) -> float:
+        made = sum(r.get("predictions") or 0 for r in epds if r["len_in"] == n)
+        missed = sum(r.get("missed_predictions") or 0 for r in epds if r["len_in"] == n)
+        count = sum(r.get(key) or 0 for r in epds if r["len_in"] == n)
+        return count / (made + missed) if made + missed else math.nan
+
+    text = (f"A prediction is made after {100 * settings['prediction_share']:g} % of a segment or, if later, as soon "
+            "as the model's input window is full; a segment that lands first gets none (missed) and falls back to "
+            "the landing report, as does one whose prediction fails. By input length, the share of segments "
+            "predicted late, failed and missed: "
+            + ", ".join(f"{_seconds(n)}: {100 * share(n, 'late_predictions'):.0f} % late, "
+                        f"{100 * share(n, 'failed_predictions'):.0f} % failed, "
+                        f"{100 * share(n, 'missed_predictions'):.0f} % missed" for n in lens_in) + ".")
     by_input = [_mean_of(epds, "delivery_s", len_in=n) for n in lens_in]
     by_prediction = [_mean_of(epds, "delivery_s", len_pred=n) for n in lens_pred]
     to_astar = [abs(astar["delivery_s"] - v) for v in (by_input[0], by_input[-1])]
@@ -714,9 +739,11 @@ def _speed_recharge_section(config: dict, built: dict, settings: dict) -> list[s
         trends = ("Along both the speeds and the recharging times the reduction is larger where A*'s drones wait "
                   "longer: it follows the waiting A* leaves")
     return lines + _why(
-        "Without prediction, a drone waiting for a pad is cleared only when the drone ahead lands, then flies its "
-        "whole segment while the pad stands free; EPDS clears it during the flight ahead, so it removes up to one "
-        f"segment's flight time from each such wait. On the ground, at {speed_name(speeds[0])} and "
+        "Without prediction, a drone waiting for a pad is cleared only when the drone ahead lands; EPDS clears it "
+        "during the flight ahead, which gains only where the stay ahead is shorter than the waiting drone's own "
+        "flight (it then removes the flight less that stay from the wait), and nothing where the stay is longer, "
+        "as the landing report still comes early enough (experiment 8 takes this apart). On the ground, "
+        f"at {speed_name(speeds[0])} and "
         f"{speed_name(speeds[-1])} (recharge per stop {fixed_recharge:g} s), {waits_text(along_speeds)}; with a "
         f"{recharges[0]:g} s and a {recharges[-1]:g} s recharge per stop at {speed_name(fixed_speed)}, "
         f"{waits_text(along_recharges)}. {trends[0].upper()}{trends[1:]}.",
@@ -790,3 +817,140 @@ def _network_size_section(config: dict, built: dict, settings: dict) -> list[str
         + f", Dijkstra {expanded['dijkstra']:.1f} (it settles every node reached sooner than the destination, each "
         "time scanning all its segments), and Bellman-Ford relaxes all the segments in each of its "
         f"{expanded['bellman-ford']:.1f} passes."))
+
+
+# -- 8 --------------------------------------------------------------------------------------
+
+REGIME_LABELS = {"astar": "A*", "epds": "EPDS heuristic"}
+PAIR_LABELS = {
+    ("epds/predicted", "astar/pad-free"): "EPDS (heuristic, predicted) against A* with the pad-free rule",
+    ("epds/predicted", "astar/landing-report"): "EPDS (heuristic, predicted) against A* with the landing report",
+    ("astar/predicted", "astar/landing-report"): "prediction alone: A* predicted against A* with the landing report",
+    ("epds/landing-report", "astar/landing-report"): "paths alone: the EPDS heuristic against A*, both landing report",
+    ("astar/oracle", "astar/landing-report"): "perfect information: A* oracle against A* with the landing report",
+    ("astar/landing-report", "astar/pad-free"): "the landing report against the pad-free rule, both A*",
+}
+
+
+def _variant_label(variant: str) -> str:
+    planner, regime = variant.split("/")
+    return f"{REGIME_LABELS[planner]}, {regime}"
+
+
+def _regimes_headline(built: dict, config: dict) -> list[str]:
+    speed, recharge = built["corner"]
+    body = [[PAIR_LABELS[pair], f"{_stat(built['overall'][f'{pair[0]} vs {pair[1]}'])} %",
+             f"{_stat(built['at_corner'][f'{pair[0]} vs {pair[1]}'])} %"] for pair in PAIR_LABELS]
+    return [("Experiment 8 takes the approaches apart by information regime (reduction of the average delivery "
+             "time, %, paired by seed; per seed the mean over the points):"), "",
+            *_table(("comparison", "every point", f"{100 * speed:g} cm/s, {recharge:g} s recharge per stop"), body),
+            ""]
+
+
+def _regimes_section(config: dict, built: dict, settings: dict) -> list[str]:
+    rows, effects = built["rows"], built["effects"]
+    paper, paper_long = (config["paper"]["delivery_reduction_pct"],
+                         config["paper"]["long_distance_fast_recharge_reduction_pct"])
+    lines = _figure("regimes", "Information regimes", (
+        "When a waiting drone learns how long the drone ahead will hold its pad: `pad-free` when that drone has "
+        "recharged to 4.15 V and left (the paper's testbed), `landing-report` when it lands (the paper's "
+        "reactive baseline), `predicted` from the Bi-LSTM's prediction during its flight (Algorithm 2), "
+        "`oracle` exactly, when the plan is made. Each with A* and with the EPDS heuristic, on the same "
+        "requests and replayed flights. Average delivery time, s (mean ± 95 % over seeds):"),
+        data_note="; the effects below: `regime_effects.csv`")
+    points = sorted({(r["network"], r["drones"], r["speed_mps"], r["stop_recharge_s"]) for r in rows},
+                    key=lambda p: (p[0] != "cbd7", p[0], p[1], -p[2], -p[3]))
+
+    def at(variant: str, point: tuple) -> dict:
+        return _find(rows, network=point[0], drones=point[1], speed_mps=point[2], stop_recharge_s=point[3],
+                     variant=variant)
+
+    def effect(point: tuple) -> dict:
+        return _find(effects, network=point[0], drones=point[1], speed_mps=point[2], stop_recharge_s=point[3])
+
+    def point_cells(point: tuple) -> list[str]:
+        return [point[0], str(point[1]), f"{100 * point[2]:g}", f"{point[3]:g}"]
+
+    lines += _table(("network", "drones", "cm/s", "recharge (s)", *[_variant_label(v) for v in REGIME_VARIANTS]),
+                    [[*point_cells(p), *[_col(at(v, p), "delivery_s") for v in REGIME_VARIANTS]] for p in points])
+
+    def share(value: float) -> str:
+        return "n/a" if not _finite(value) else f"{100 * value:.0f} %"
+
+    lines += ["", ("Effects, % reduction of the average delivery time paired by seed: EPDS (heuristic with "
+                   "prediction) against A* under each no-prediction regime; prediction alone (A*, predicted against "
+                   "landing report); the EPDS heuristic's paths alone (against A*, landing report); and the share "
+                   "of the oracle's gain over the landing report that prediction achieves, with each planner (a "
+                   "ratio of two small differences where the oracle gains well under 1 %, so noise there):"), ""]
+    lines += _table(("network", "drones", "cm/s", "recharge (s)", "EPDS vs A* pad-free", "EPDS vs A* landing report",
+                     "prediction (A*)", "paths (landing report)", "oracle share (A*)", "oracle share (EPDS)"),
+                    [[*point_cells(p), _col(effect(p), "epds_vs_astar_pad-free_pct"),
+                      _col(effect(p), "epds_vs_astar_landing-report_pct"),
+                      _col(effect(p), "prediction_astar_vs_landing-report_pct"),
+                      _col(effect(p), "paths_landing-report_pct"),
+                      share(effect(p).get("oracle_share_astar_vs_landing-report", math.nan)),
+                      share(effect(p).get("oracle_share_epds_vs_landing-report", math.nan))] for p in points])
+    overall, corner = built["overall"], built["at_corner"]
+    speed, recharge = built["corner"]
+
+    def over(pair: tuple, at_corner: bool = False) -> Estimate:
+        stats = (corner if at_corner else overall)[f"{pair[0]} vs {pair[1]}"]
+        where = f"at {100 * speed:g} cm/s and {recharge:g} s" if at_corner else "over every point"
+        return Estimate.of(f"the reduction {where}", stats, "%")
+
+    claims = [
+        *_gain_claims("EPDS is below A* with the pad-free rule", over(("epds/predicted", "astar/pad-free")), paper),
+        *_gain_claims("EPDS is below A* with the landing report", over(("epds/predicted", "astar/landing-report")),
+                      paper),
+        *_gain_claims(f"At {100 * speed:g} cm/s with a {recharge:g} s recharge per stop EPDS is below A* with the "
+                      "landing report", over(("epds/predicted", "astar/landing-report"), True), paper_long),
+        Claim("Prediction alone lowers the delivery time (A*, predicted against landing report)",
+              over(("astar/predicted", "astar/landing-report")), ">", ZERO_PCT),
+        Claim("The EPDS heuristic's paths alone lower the delivery time (against A*, landing report)",
+              over(("epds/landing-report", "astar/landing-report")), ">", ZERO_PCT),
+    ]
+    worse = {pair: sum(e[f"worse_{pair[1]}_than_{pair[0]}"] for e in effects) for pair in
+             (("pad-free", "landing-report"), ("landing-report", "oracle"), ("pad-free", "oracle"),
+              ("landing-report", "predicted"))}
+    runs = sum(e["runs_per_pair"] for e in effects)
+    lines += _compared(
+        f"EPDS reduces the average delivery time by about {paper:g} % against shortest-path planners, and by "
+        f"about {paper_long:g} % for long-distance flights with fast recharging; the baselines learn of a free "
+        "pad reactively (the paper does not separate the path from the timing, nor say which no-prediction "
+        "rule its baselines follow beyond \"reactive\").",
+        [f"over the {len(points)} points, EPDS is {over(('epds/predicted', 'astar/pad-free')).value} below A* with the "
+         f"pad-free rule and {over(('epds/predicted', 'astar/landing-report')).value} below A* with the landing "
+         f"report. Prediction alone gives {over(('astar/predicted', 'astar/landing-report')).value}, the EPDS "
+         f"heuristic's paths alone {over(('epds/landing-report', 'astar/landing-report')).value}, perfect "
+         f"information {over(('astar/oracle', 'astar/landing-report')).value}, and the landing report over the "
+         f"pad-free rule {over(('astar/landing-report', 'astar/pad-free')).value}."], claims)
+    by_operating_point = []
+    for speed_mps, stop_s in sorted({(r["speed_mps"], r["stop_recharge_s"]) for r in rows}, reverse=True):
+        oracle_gain = _mean_of(effects, "oracle_astar_vs_landing-report_pct", speed_mps=speed_mps,
+                               stop_recharge_s=stop_s)
+        report_gain = _mean_of(rows, "reduction_vs_astar/pad-free_pct", variant="astar/landing-report",
+                               speed_mps=speed_mps, stop_recharge_s=stop_s)
+        flight = _mean_of(rows, "flight_s", variant="astar/landing-report", speed_mps=speed_mps,
+                          stop_recharge_s=stop_s)
+        by_operating_point.append(f"at {100 * speed_mps:g} cm/s with {stop_s:g} s a stop (deliveries flying "
+                                  f"{flight:.0f} s on average), the oracle gains {_pct(oracle_gain)} over the "
+                                  f"landing report and the landing report {_pct(report_gain)} over the pad-free "
+                                  "rule (A*, mean over the networks and drone counts)")
+    return lines + _why(
+        "A drone waiting for a pad gains from knowing the stay ahead early only where that stay is shorter than "
+        "its own flight: the landing report comes one stay before the pad frees, and the waiting drone needs one "
+        "flight to get there, so with stays longer than flights the landing report is as good as knowing "
+        "everything, and what separates the regimes is the pad-free rule, which leaves each freed pad idle for "
+        "one flight. The paper's testbed recharges about 7 s per second flown; its experiments' 150 s a stop "
+        "against segments of 15-35 s at 6 cm/s is about that ratio on cbd7 (`epds simulate` prints it). "
+        "Measured: " + "; ".join(by_operating_point) + ".",
+        f"More information did worse in {worse[('pad-free', 'landing-report')]} of {runs} paired runs for the "
+        f"landing report against the pad-free rule, {worse[('landing-report', 'oracle')]} for the oracle against "
+        f"the landing report, {worse[('pad-free', 'oracle')]} for the oracle against the pad-free rule, and "
+        f"{worse[('landing-report', 'predicted')]} for prediction against the landing report, where a wrong "
+        "prediction costs time besides. Single drones can lose to more information even where the average does "
+        "not, as FCFS is greedy: a drone that learns of a pad earlier is granted the pad that "
+        "frees first, and the drone behind it gets a later one, or lands earlier elsewhere and asks earlier, which "
+        "reorders the queue (tests/test_regimes.py holds such an instance on cbd7's two-pad N5 and checks that "
+        "with the same pads granted in the same order more information is never worse).",
+        f"Regimes in order of information: {', '.join(REGIME_ORDER)}.")

@@ -247,6 +247,10 @@ def write_outputs(out: Path, config: ExperimentsConfig, store: Store, run: dict,
     files["report"] = str(out / "report.md")
     summary = {**run, "complete": True, "experiments_reported": list(sections),
                "headline": report.headline_rows(sections), "files": files}
+    if "regimes" in sections:
+        built = sections["regimes"]
+        summary["regimes"] = {"overall": built["overall"], "corner": list(built["corner"]),
+                              "at_corner": built["at_corner"]}
     write_json(out / "summary.json", summary)
     log(f"report: {out / 'report.md'}")
     return summary
@@ -256,7 +260,8 @@ def _simulation_defaults() -> dict:
     from epds.simulation import load_settings
 
     s = load_settings()
-    return {"speed_mps": s.speed_mps, "charge_time_scale": s.charge_time_scale, "prediction_share": s.prediction_share}
+    return {"speed_mps": s.speed_mps, "charge_time_scale": s.charge_time_scale, "stop_recharge_s": s.stop_recharge_s,
+            "prediction_share": s.prediction_share}
 
 
 def write_csv(path: Path, rows: Sequence[dict]) -> Path:
@@ -362,6 +367,23 @@ def _network_size(out: Path, config: dict, records: list[dict], store: Store) ->
             "execution_headline": delivery.headline(records, names, "execution_s")}
 
 
+def _regimes(out: Path, config: dict, records: list[dict], store: Store) -> dict:
+    names = delivery.REGIME_NAMES
+    rows = delivery.delivery_rows(records, names, delivery.REGIME_VARIANTS, delivery.REGIME_BASELINES)
+    effects = delivery.regime_effects(records)
+    files = {"regimes.csv": str(write_csv(out / "regimes.csv", rows)),
+             "regime_effects.csv": str(write_csv(out / "regime_effects.csv", effects)),
+             "regimes.png": str(plots.regimes(rows, out / "regimes.png"))}
+    grid = config["regimes"]
+    corner = (min(grid["speed_mps"]), min(grid["stop_recharge_s"]))
+    overall = {f"{ours} vs {base}": delivery.reduction_over_points(records, ours, base)
+               for ours, base in delivery.REGIME_HEADLINE_PAIRS}
+    at_corner = {f"{ours} vs {base}": delivery.reduction_over_points(
+        records, ours, base, select=lambda p: (p[2], p[3]) == corner) for ours, base in delivery.REGIME_HEADLINE_PAIRS}
+    return {"rows": rows, "effects": effects, "files": files, "overall": overall, "corner": corner,
+            "at_corner": at_corner}
+
+
 BUILDERS = {
     "rmse_table": _rmse_table,
     "length_rmse": _length_rmse,
@@ -370,4 +392,5 @@ BUILDERS = {
     "length_delivery": _length_delivery,
     "speed_recharge": _speed_recharge,
     "network_size": _network_size,
+    "regimes": _regimes,
 }

@@ -8,7 +8,9 @@ A unit is the smallest piece that is computed, saved and resumed on its own. Fam
   EPDS's predictor (experiments 2 and 5 share these units);
 - ``drones``: every approach on one network with one number of drones (experiments 3, 4);
 - ``speed_recharge``: EPDS, A* and Dijkstra at one speed and recharging time;
-- ``network_size``: every approach on one fully connected network.
+- ``network_size``: every approach on one fully connected network;
+- ``regimes``: A* and the EPDS heuristic under every information regime at one network,
+  number of drones, speed and recharging time.
 
 :mod:`.worker` computes a unit; this module only names them, and imports nothing that
 computes one.
@@ -29,11 +31,12 @@ EXPERIMENTS: dict[str, tuple[str, ...]] = {
     "length_delivery": ("length",),
     "speed_recharge": ("scheduler", "speed_recharge"),
     "network_size": ("scheduler", "network_size"),
+    "regimes": ("scheduler", "regimes"),
 }
 """Experiment name (``--only``) -> the unit families its figures are made from, in the
 order of the paper's section "Results and Discussion"."""
 
-NEEDS_SCHEDULER_MODEL = frozenset({"drones", "speed_recharge", "network_size"})
+NEEDS_SCHEDULER_MODEL = frozenset({"drones", "speed_recharge", "network_size", "regimes"})
 SCHEDULER_KEY = "scheduler/model"
 
 
@@ -87,6 +90,15 @@ def plan_units(config: ExperimentsConfig, experiments: tuple[str, ...]) -> list[
             for recharge in grid["stop_recharge_s"]:
                 units += [Unit("speed_recharge", (("speed_mps", speed), ("stop_recharge_s", recharge)), s)
                           for s in seeds]
+    if "regimes" in families:
+        grid = config["regimes"]
+        for network in grid["networks"]:
+            for drones in sorted(grid["drones"], reverse=True):
+                for speed in sorted(grid["speed_mps"]):
+                    for recharge in sorted(grid["stop_recharge_s"]):
+                        params = (("network", network), ("drones", drones), ("speed_mps", speed),
+                                  ("stop_recharge_s", recharge))
+                        units += [Unit("regimes", params, s) for s in seeds]
     if "network_size" in families:
         for nodes in sorted(config["network_size"]["nodes"], reverse=True):
             units += [Unit("network_size", (("nodes", nodes),), s) for s in seeds]

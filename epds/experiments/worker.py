@@ -21,6 +21,7 @@ WORK: dict[str, Callable[[dict, dict], tuple[dict, dict]]] = {
     "drones": delivery.drones_unit,
     "speed_recharge": delivery.speed_recharge_unit,
     "network_size": delivery.network_size_unit,
+    "regimes": delivery.regimes_unit,
 }
 """Unit family -> the function that computes a unit of it (its result and its timings)."""
 

@@ -3,7 +3,8 @@
 - *request dispatcher* (:func:`dispatch_requests`): seeded random requests ER <S, D, P>;
 - *drone*: one per request, with its path, battery and leg records;
 - *node* and *skyway network*: :mod:`epds.model`, :mod:`epds.network`;
-- *path planner*: :mod:`epds.planning`, chosen by the approach;
+- *path planner*: :mod:`epds.planning`, chosen by the approach, and its information regime
+  (:class:`~epds.composition.Regime`: when a drone's stay on a pad becomes known);
 - *energy module*: a :class:`~epds.backend.FlightBackend` (the replay of a dataset by default);
 - *energy consumption prediction module*: a :class:`~epds.composition.SegmentPredictor`.
 
@@ -31,7 +32,14 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from epds.backend import FlightBackend
-from epds.composition import SegmentMeanPredictor, SegmentPredictor, approach, initial_composition, load_ecp_predictor
+from epds.composition import (
+    Regime,
+    SegmentMeanPredictor,
+    SegmentPredictor,
+    approach,
+    initial_composition,
+    load_ecp_predictor,
+)
 from epds.core.errors import ConfigError
 from epds.model import ER
 from epds.network import SkywayNetwork
@@ -50,30 +58,38 @@ from epds.simulation.results import (
     summarise,
 )
 from epds.simulation.scheduler import Scheduler
-from epds.simulation.settings import (SimulationSettings, load_network, load_settings, mean_stop_recharge_s,
-                                      with_stop_recharge)
+from epds.simulation.settings import (
+    SimulationSettings,
+    load_network,
+    load_run,
+    load_settings,
+    mean_stop_recharge_s,
+    recharge_to_flight_ratio,
+    with_stop_recharge,
+)
 
 __all__ = [
     "DELIVERED", "FAILED", "Forecast", "LegRecord", "Outcome", "Reservation", "ScheduleEvent", "SimulationResult",
-    "SimulationSettings", "dispatch_requests", "load_network", "load_settings", "mean_stop_recharge_s",
-    "run_simulation", "simulate", "with_stop_recharge",
+    "SimulationSettings", "dispatch_requests", "load_network", "load_run", "load_settings", "mean_stop_recharge_s",
+    "recharge_to_flight_ratio", "run_simulation", "simulate", "with_stop_recharge",
     "summarise",
 ]
 
 
 def simulate(network: SkywayNetwork, requests: Sequence[ER], *, approach_name: str, settings: SimulationSettings,
              backend: FlightBackend | None = None, predictor: SegmentPredictor | None = None,
-             predictive: bool | None = None) -> SimulationResult:
+             regime: Regime | None = None) -> SimulationResult:
     """Plan, compose and fly every request; return what happened to each and a summary.
 
     Without a backend, flights are replayed from the network's dataset with the settings'
-    seed; without a predictor, EPDS predicts from the dataset's per-segment means.
-    ``predictive`` overrides whether the approach's schedule uses predictions (to run one
-    planner with and without them).
+    seed; without a predictor, the ``predicted`` regime predicts from the dataset's
+    per-segment means. ``regime`` overrides the approach's (to run one planner under
+    another regime).
     """
     started = time.perf_counter()
-    planner_name, default_predictive = approach(approach_name)
-    predictive = default_predictive if predictive is None else predictive
+    chosen = approach(approach_name)
+    planner_name, regime = chosen.planner, regime or chosen.regime
+    predictive = regime.predictive
     ids = [r.id for r in requests]
     if len(set(ids)) != len(ids):
         raise ConfigError("request ids must be unique; number the requests 0, 1, 2, ...")
@@ -82,7 +98,7 @@ def simulate(network: SkywayNetwork, requests: Sequence[ER], *, approach_name: s
         predictor = SegmentMeanPredictor()
     initial = initial_composition(requests, network, planner_name, speed=settings.speed_mps, drone=settings.drone,
                                   recharge_at_destination=settings.recharge_at_destination)
-    run = Scheduler(network, settings, predictive, backend, predictor, initial)
+    run = Scheduler(network, settings, regime, backend, predictor, initial)
     run.run()
     by_id = {d.id: outcome(d.request, d.path, tuple(d.legs), d.status, d.reason,
                            "delivered" if d.status == DELIVERED else d.message) for d in run.drones.values()}
@@ -91,6 +107,7 @@ def simulate(network: SkywayNetwork, requests: Sequence[ER], *, approach_name: s
     summary = summarise(outcomes, planning_s=initial.planning_s + initial.scheduling_s,
                         scheduling_s=run.center.cpu_s, prediction_s=run.predictions.seconds,
                         predictions=run.predictions.made, failed_predictions=run.predictions.failed,
+                        late_predictions=run.predictions.late, missed_predictions=run.predictions.missed,
                         wall_s=time.perf_counter() - started,
                         events=run.events)
     return SimulationResult(approach_name, network.name, getattr(run.predictor, "name", None), backend.name, outcomes,
@@ -102,8 +119,7 @@ def run_simulation(*, network: str = "cbd7", drones: int | None = None, approach
                    settings: SimulationSettings | None = None, dataset: str | Path | None = None,
                    model: str | Path | None = None, requests: Sequence[ER] | None = None) -> SimulationResult:
     """Build the network, dispatch the requests and simulate (what ``epds simulate`` runs)."""
-    settings = settings or load_settings()
-    net = load_network(network, settings, dataset)
+    settings, net = load_run(network, settings or load_settings(), dataset)
     if requests is None:
         requests = dispatch_requests(net, drones if drones is not None else settings.drones, seed=settings.seed,
                                      payload_min_g=settings.payload_min_g, payload_max_g=settings.payload_max_g,

@@ -3,6 +3,8 @@ the schedule's decisions as they happened, and a summary."""
 
 from __future__ import annotations
 
+import math
+
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -126,8 +128,14 @@ def outcome(request: ER, path: tuple[str, ...], legs: tuple[LegRecord, ...], sta
 
 
 def summarise(outcomes: Sequence[Outcome], *, planning_s: float, scheduling_s: float, prediction_s: float,
-              predictions: int, failed_predictions: int, wall_s: float, events: int) -> dict:
-    """Averages over delivered requests; counts over all."""
+              predictions: int, failed_predictions: int, wall_s: float, events: int, late_predictions: int = 0,
+              missed_predictions: int = 0) -> dict:
+    """Averages over delivered requests; counts over all. Of the predictions: ``predictions``
+    were made (``late_predictions`` of them after the share point, waiting for a full input
+    window), ``failed_predictions`` of those gave nothing usable, and ``missed_predictions``
+    segments landed before theirs was due. ``flown_stop_recharge_s`` is the recharge of a stop
+    as flown (every landing that recharged), ``flown_recharge_per_flight_s`` those recharges
+    over the flights that led to them."""
     delivered = [o for o in outcomes if o.status == DELIVERED]
     reasons: dict[str, int] = {}
     for o in outcomes:
@@ -138,6 +146,7 @@ def summarise(outcomes: Sequence[Outcome], *, planning_s: float, scheduling_s: f
         values = list(values)
         return float(np.mean(values)) if values else None
 
+    stops = [leg for o in outcomes for leg in o.legs if math.isfinite(leg.landing_s) and leg.recharge_s > 0]
     makespan = None
     if delivered:
         makespan = max(o.legs[-1].landing_s for o in delivered) - min(o.request.release_s for o in delivered)
@@ -154,8 +163,14 @@ def summarise(outcomes: Sequence[Outcome], *, planning_s: float, scheduling_s: f
         "makespan_s": makespan,
         "energy_mah": float(sum(o.energy_mah for o in outcomes)),
         "hovers": int(sum(o.hovers for o in outcomes)),
+        "stops": len(stops),
+        "flown_stop_recharge_s": mean(leg.recharge_s for leg in stops),
+        "flown_recharge_per_flight_s": (sum(leg.recharge_s for leg in stops) / sum(leg.flight_s for leg in stops)
+                                        if stops else None),
         "predictions": predictions,
         "failed_predictions": failed_predictions,
+        "late_predictions": late_predictions,
+        "missed_predictions": missed_predictions,
         "planning_s": planning_s,
         "scheduling_s": scheduling_s,
         "prediction_s": prediction_s,

@@ -1,12 +1,17 @@
 """The delivery simulation's event loop: Algorithm 2 as it executes, one event at a time.
 
 Time advances from event to event. The scheduler's own timers (a request released, a
-take-off due, a prediction due after ``prediction_share`` of a segment, a hovering drone's
-battery running out) sit in one queue; the flight events (arrival at the destination's
+take-off due, a prediction due, a hovering drone's battery running out) sit in one queue; the flight events (arrival at the destination's
 airspace, landing, crash, end of a charge) come from the backend. Each kind has one handler,
 found in a table. The pads' schedule is the control center's
 (:class:`~epds.composition.ControlCenter`); a stay on a pad ends when the backend reports
 the drone ``charged``, so the pad time is the backend's charger's, whatever it is.
+
+A prediction is due after ``prediction_share`` of a segment, or as soon as the predictor's
+input window is full if that comes later (``window_samples`` telemetry samples): a prediction
+made then is *late*; one whose segment lands first is *missed*; one the predictor cannot make
+is *failed*. The ``oracle`` regime asks the backend for each flight before it is flown
+(``foresee``), which only a replay can answer.
 """
 
 from __future__ import annotations
@@ -27,10 +32,12 @@ from epds.composition import (
     Changes,
     ControlCenter,
     InitialComposition,
+    Regime,
     SegmentInfo,
     SegmentPredictor,
     usable_energy,
 )
+from epds.core.errors import ConfigError
 from epds.core.events import EventKind, Outcome
 from epds.core.units import MAH_PER_AMP_SECOND
 from epds.model import ER
@@ -67,6 +74,7 @@ class DroneState:
     takeoff_planned: bool = False
     charging: bool = False
     takeoff_waits: bool = False
+    prediction_pending: bool = False
     predicted_mah: float | None = None
     legs: list[LegRecord] = field(default_factory=list)
     done: bool = False
@@ -89,15 +97,28 @@ class DroneState:
 
 
 class Predictions:
-    """The energy predictions made during the flights: what each said, how many failed, and
-    how long they took (the predictor's own time, apart from the scheduler's)."""
+    """The energy predictions made during the flights: what each said, how many were made,
+    late, missed or failed, and how long they took (the predictor's own time, apart from the
+    scheduler's)."""
 
-    def __init__(self, predictor: SegmentPredictor | None):
+    def __init__(self, predictor: SegmentPredictor | None, share: float):
         self.predictor = predictor
+        self.share = share
+        self.window_samples = int(getattr(predictor, "window_samples", 0) or 0)
         self.made = 0
+        self.late = 0
+        self.missed = 0
         self.failed = 0
         self.seconds = 0.0
         self.forecasts: list[Forecast] = []
+
+    def delay_s(self, flight_s: float, period_s: float) -> float:
+        """After how long in the air a segment's prediction is due: at the share of the
+        flight, or when the input window is full if that comes later."""
+        return max(self.share * flight_s, self.window_samples * period_s)
+
+    def is_late(self, flight_s: float, period_s: float) -> bool:
+        return self.window_samples * period_s > self.share * flight_s
 
     def predict(self, backend: FlightBackend, segment: SegmentInfo, now_s: float) -> float | None:
         """The energy the segment will have drawn on arrival, from its telemetry so far; None
@@ -119,15 +140,19 @@ class Predictions:
 class Scheduler:
     """One simulation: the event queue and the handler of each kind of event."""
 
-    def __init__(self, network: SkywayNetwork, settings: SimulationSettings, predictive: bool,
+    def __init__(self, network: SkywayNetwork, settings: SimulationSettings, regime: Regime,
                  backend: FlightBackend, predictor: SegmentPredictor | None, initial: InitialComposition):
+        if regime is Regime.ORACLE and not callable(getattr(backend, "foresee", None)):
+            raise ConfigError(f"the oracle regime needs a backend that knows its flights before they are flown "
+                              f"(the replay); the {backend.name} backend does not: choose another regime")
         self.network = network
         self.settings = settings
         self.speed = settings.speed_mps
         self.backend = backend
-        self.predictor = predictor if predictive else None
-        self.predictions = Predictions(self.predictor)
-        self.center = ControlCenter(network)
+        self.regime = regime
+        self.predictor = predictor if regime.predictive else None
+        self.predictions = Predictions(self.predictor, settings.prediction_share)
+        self.center = ControlCenter(network, regime)
         self.initial = initial
         self.queue: list[tuple[float, int, Timer, int, int]] = []
         self.order = itertools.count()
@@ -203,8 +228,12 @@ class Scheduler:
         u, v = drone.segment
         drone.ready_s = ready_s
         drone.takeoff_planned = False
+        flight, stay = self.network.flight_s(u, v, self.speed), None
+        if self.regime is Regime.ORACLE:
+            flight, energy = self.backend.foresee(drone.id, u, v, drone.request.payload_g)
+            stay = self.backend.recharge_s(drone.id, energy) if self.recharges(drone) else 0.0
         changes = self.center.request(drone.id, v, ready_s=ready_s, priority_s=now_s, rank=drone.rank,
-                                      flight_s=self.network.flight_s(u, v, self.speed), now_s=now_s)
+                                      flight_s=flight, now_s=now_s, stay_s=stay)
         self.apply(changes, now_s)
 
     def on_release(self, drone: DroneState, now_s: float, token: int) -> None:
@@ -232,7 +261,12 @@ class Scheduler:
         self.backend.start_segment(drone.id, u, v, drone.request.payload_g, now_s)
         if self.predictor is not None:
             flight = self.network.flight_s(u, v, self.speed)
-            self.push(now_s + self.settings.prediction_share * flight, Timer.PREDICT, drone.id, drone.token)
+            delay = self.predictions.delay_s(flight, self.backend.period_s)
+            if delay >= flight:
+                self.predictions.missed += 1
+                return
+            drone.prediction_pending = True
+            self.push(now_s + delay, Timer.PREDICT, drone.id, drone.token)
 
     def on_predict(self, drone: DroneState, now_s: float, token: int) -> None:
         if token != drone.token or drone.done or drone.flight_event is not None:
@@ -240,12 +274,14 @@ class Scheduler:
         u, v = drone.segment
         flight = self.network.flight_s(u, v, self.speed)
         departed = self.backend.departure_s(drone.id)
-        due = None if departed is None else departed + self.settings.prediction_share * flight
+        due = None if departed is None else departed + self.predictions.delay_s(flight, self.backend.period_s)
         if due is None or due > now_s + 1e-6:
             self.push(due if due is not None else now_s + self.backend.period_s, Timer.PREDICT, drone.id, token)
             return
+        drone.prediction_pending = False
         info = SegmentInfo(drone.id, u, v, drone.request.payload_g, departed, flight,
                            self.network.energy_mah(u, v, self.speed, drone.request.payload_g), self.backend.period_s)
+        self.predictions.late += self.predictions.is_late(flight, self.backend.period_s)
         energy = self.predictions.predict(self.backend, info, now_s)
         if energy is None:
             return
@@ -287,6 +323,9 @@ class Scheduler:
         self.hover(drone, event, drone.battery_mah - event.energy_mah)
 
     def _flight_over(self, drone: DroneState, event: FlightEvent) -> None:
+        if drone.prediction_pending:
+            drone.prediction_pending = False
+            self.predictions.missed += 1
         self.hovering.get(event.dst, set()).discard(drone.id)
         drone.battery_mah -= event.energy_mah + event.hold_energy_mah
         if event.ground_delay_s:
@@ -321,6 +360,7 @@ class Scheduler:
         leg = drone.legs[-1]
         if abs(event.time_s - leg.leave_s) > 1e-9:
             drone.legs[-1] = replace(leg, leave_s=event.time_s, recharge_s=event.time_s - leg.landing_s)
+        if abs(event.time_s - leg.leave_s) > 1e-9 or self.regime is Regime.PAD_FREE:
             self.apply(self.center.charged(drone.id, leg.dst, event.time_s), event.time_s)
         drone.battery_mah = self.settings.drone.capacity_mah
         if not drone.done and drone.ready_s < event.time_s:

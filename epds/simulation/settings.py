@@ -4,6 +4,11 @@ The cruise speed's default and limits come from the flight plan (``assets/flight
 the pads' charger and time scale from ``assets/charging.toml`` and the drone's decks and
 cell from its build (``assets/drones/builds.toml``), each read from its one home; the
 simulation file may override the speed and the time scale for a run.
+
+The pads' pace is set one of two ways: ``stop_recharge_s``, the paper's "recharging time"
+(a stop's recharge averaged over the network's segments, 150 s by default), which needs the
+network and is applied by :func:`load_run`; or ``charge_time_scale`` directly. Giving a time
+scale (in the file or with :meth:`SimulationSettings.with_values`) drops the average.
 """
 
 from __future__ import annotations
@@ -47,6 +52,7 @@ def simulation_spec() -> dict[str, Field]:
         "speed_mps": plan.speed_field(required=False),
         "charge_time_scale": Field(float, minimum=0.0, exclusive_minimum=True, maximum=1000.0, required=False,
                                    default=load_charging().charge_time_scale),
+        "stop_recharge_s": Field(float, minimum=1.0, maximum=100000.0, required=False, default=None),
         "prediction_share": Field(float, minimum=0.0, exclusive_minimum=True, maximum=0.95),
         "seed": Field(int, minimum=0, maximum=MAX_SEED),
         "release_interval_s": Field(float, minimum=0.0),
@@ -64,6 +70,7 @@ class SimulationSettings:
     drones: int
     speed_mps: float
     charge_time_scale: float
+    stop_recharge_s: float | None
     prediction_share: float
     seed: int
     release_interval_s: float
@@ -81,7 +88,10 @@ class SimulationSettings:
         for name, value in values.items():
             if name not in spec:
                 raise ConfigError(f"'{name}' is not a [simulation] setting; valid: {sorted(spec)}")
-            values[name] = check_value(value, spec[name], f"setting '{name}'")
+            if value is not None or name != "stop_recharge_s":
+                values[name] = check_value(value, spec[name], f"setting '{name}'")
+        if "charge_time_scale" in values and "stop_recharge_s" not in values:
+            values["stop_recharge_s"] = None
         merged = replace(self, **values)
         _check_payload_range(merged.payload_min_g, merged.payload_max_g, merged.drone, "settings")
         charging = replace(merged.drone.charging, charge_time_scale=merged.charge_time_scale)
@@ -102,6 +112,9 @@ def load_settings(path: str | Path | None = None) -> SimulationSettings:
     where = str(path)
     check_sections(raw, _SECTIONS, where)
     simulation = check_section(raw["simulation"], simulation_spec(), f"{where} [simulation]")
+    if "charge_time_scale" in raw["simulation"] and "stop_recharge_s" in raw["simulation"]:
+        raise ConfigError(f"{where} [simulation]: give stop_recharge_s or charge_time_scale, not both: each sets "
+                          "the pads' pace")
     drone = _drone(check_section(raw["drone"], _DRONE_SPEC, f"{where} [drone]"), simulation["charge_time_scale"])
     _check_payload_range(simulation["payload_min_g"], simulation["payload_max_g"], drone, f"{where} [simulation]")
     network = network_settings(raw["network"], raw["flight"], where)
@@ -136,6 +149,29 @@ def mean_stop_recharge_s(network: SkywayNetwork, settings: SimulationSettings) -
     return sum(settings.drone.recharge_s(e) for e in energies) / len(energies)
 
 
+def recharge_to_flight_ratio(network: SkywayNetwork, settings: SimulationSettings) -> float:
+    """Seconds of recharge per second of flight over the network's segments (the paper's
+    testbed: about 7, a full charge of about 3,000 s against a full discharge of 420 s)."""
+    flights = [network.flight_s(u, v, settings.speed_mps) for u, v in network.graph.edges]
+    return mean_stop_recharge_s(network, settings) * len(flights) / sum(flights)
+
+
+def load_run(spec: str, settings: SimulationSettings,
+             dataset: str | Path | None = None) -> tuple[SimulationSettings, SkywayNetwork]:
+    """The network and the settings a run uses: with ``stop_recharge_s`` set, the pads' pace
+    that gives that average recharge on this network (:func:`with_stop_recharge`), in both.
+
+    >>> settings, network = load_run("cbd7", load_settings())
+    >>> settings.stop_recharge_s, round(mean_stop_recharge_s(network, settings), 6)
+    (150.0, 150.0)
+    """
+    network = load_network(spec, settings, dataset)
+    if settings.stop_recharge_s is None:
+        return settings, network
+    paced = with_stop_recharge(settings, network, settings.stop_recharge_s)
+    return paced, network.with_drone(paced.drone)
+
+
 def with_stop_recharge(settings: SimulationSettings, network: SkywayNetwork,
                        stop_recharge_s: float) -> SimulationSettings:
     """The settings with the pads' time scale at which a stop recharges ``stop_recharge_s`` on
@@ -150,4 +186,4 @@ def with_stop_recharge(settings: SimulationSettings, network: SkywayNetwork,
     if not stop_recharge_s > 0.0:
         raise ConfigError(f"the recharge per stop must be positive, got {stop_recharge_s}")
     real_time_s = mean_stop_recharge_s(network, settings) * settings.charge_time_scale
-    return settings.with_values(charge_time_scale=real_time_s / stop_recharge_s)
+    return settings.with_values(charge_time_scale=real_time_s / stop_recharge_s, stop_recharge_s=stop_recharge_s)

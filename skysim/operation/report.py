@@ -28,6 +28,7 @@ from matplotlib.patches import Patch
 
 from epds.core.atomic import atomic_path
 from epds.core.figures import save_figure
+from epds.core.paths import file_safe
 from epds.core.errors import ConfigError
 from skysim.output.plots import PHASE_STYLE
 
@@ -62,6 +63,8 @@ COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("average_hover_s", "hover s", ".2f"),
     ("average_flight_s", "flight s", ".1f"),
     ("average_charging_s", "charge s", ".1f"),
+    ("mean_stop_recharge_s", "s/stop", ".1f"),
+    ("recharge_per_flight_s", "chg/flt", ".2f"),
     ("makespan_s", "makespan s", ".1f"),
     ("energy_mah", "energy mAh", ".1f"),
     ("hovers", "hovers", "d"),
@@ -141,6 +144,8 @@ def comparison_rows(run: Mapping) -> list[dict]:
             "average_hover_s": summary.get("average_hover_s"),
             "average_flight_s": summary.get("average_flight_s"),
             "average_charging_s": summary.get("average_charging_s"),
+            "mean_stop_recharge_s": summary.get("flown_stop_recharge_s"),
+            "recharge_per_flight_s": summary.get("flown_recharge_per_flight_s"),
             "makespan_s": summary.get("makespan_s"),
             "energy_mah": summary.get("energy_mah"),
             "hovers": summary.get("hovers"),
@@ -258,7 +263,9 @@ def markdown_report(run: Mapping, plots: Mapping[str, str]) -> str:
         lines += [described + ".", ""]
     lines += ["## Comparison", "", *_markdown_table(rows), ""]
     reference = rows[0]["reference"]
-    note = (f"Times are averages over delivered requests, in seconds of simulated time. "
+    note = (f"Times are averages over delivered requests, in seconds of simulated time; *s/stop* is a stop's "
+            "recharge as the pads' chargers took it (every landing that recharged) and *chg/flt* those recharges "
+            "over the flights before them (the paper's testbed: about 7). "
             f"*{reference} gain %* is {reference}'s reduction of the average delivery time against that "
             f"row's approach (positive: {reference} is faster).")
     if len({row["delivered"] for row in rows}) > 1:
@@ -484,10 +491,6 @@ def _overlaps_a_stay(reservation: Mapping, left: float, right: float, stays: lis
                for stay in stays)
 
 
-def _file_safe(name: str) -> str:
-    return re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("._") or "approach"
-
-
 def write_report(run: Mapping, out_dir: str | Path) -> dict[str, Path]:
     """Write the plots and ``report.md`` into ``out_dir``, each atomically; return name -> path.
 
@@ -502,7 +505,7 @@ def write_report(run: Mapping, out_dir: str | Path) -> dict[str, Path]:
     written = {"delivery_times": plot_delivery_times(run, out_dir / DELIVERY_PLOT_NAME)}
     captions = {"Delivery time per request": DELIVERY_PLOT_NAME}
     for name in names:
-        file_name = f"pads_{_file_safe(name)}.png"
+        file_name = f"pads_{file_safe(name)}.png"
         if (out_dir / file_name) in written.values():
             _fail(f"approach names {names} map to the same file {file_name}; give them distinct names")
         written[Path(file_name).stem] = plot_pad_gantt(run, name, out_dir / file_name)

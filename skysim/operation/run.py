@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from epds.core.atomic import digest_of, write_json
+from epds.core.paths import file_safe
 from epds.composition import SegmentPredictor, approach, load_ecp_predictor
 from epds.core.layout import CityLayout, load_layout
 from epds.model import ER
@@ -122,7 +123,7 @@ def _run_scenario(scenario: Scenario, approaches: Sequence[str], out_dir: Path |
     settings = scenario_settings(scenario)
     network = load_network(scenario.city, settings, scenario.dataset)
     predictor = None
-    if scenario.model and any(approach(a)[1] for a in approaches):
+    if scenario.model and any(approach(a).regime.predictive for a in approaches):
         predictor = load_ecp_predictor(resolve(scenario.model))
     run = {"scenario": {**scenario.describe(), "approaches": list(approaches)}, "approaches": {}}
     written: dict[str, Path] = {}
@@ -130,10 +131,11 @@ def _run_scenario(scenario: Scenario, approaches: Sequence[str], out_dir: Path |
         if on_approach is not None:
             on_approach(name)
         flown = fly_approach(scenario, name, layout=layout, network=network, settings=settings,
-                             predictor=predictor if approach(name)[1] else None)
+                             predictor=predictor if approach(name).regime.predictive else None)
         run["approaches"][name] = approach_entry(flown)
         if out_dir is not None:
-            written[f"telemetry_{name}"] = write_table(flown.telemetry, Path(out_dir) / f"telemetry_{name}.parquet")
+            written[f"telemetry_{name}"] = write_table(flown.telemetry,
+                                                       Path(out_dir) / f"telemetry_{file_safe(name)}.parquet")
         if record is not None:
             path = recording_path(record, name, len(approaches))
             written[f"recording_{name}"] = record_approach(path, layout, flown)
@@ -147,9 +149,11 @@ def _run_scenario(scenario: Scenario, approaches: Sequence[str], out_dir: Path |
 
 
 def recording_path(record: Path, approach_name: str, count: int) -> Path:
-    """``record`` itself for one approach; ``stem_<approach>.rrd`` beside it for several."""
+    """``record`` itself for one approach; ``stem_<approach>.rrd`` beside it for several (an
+    approach ``astar/pad-free`` as ``astar_pad-free``)."""
     record = Path(record)
-    return record if count == 1 else record.with_name(f"{record.stem}_{approach_name}{record.suffix or '.rrd'}")
+    return record if count == 1 else record.with_name(
+        f"{record.stem}_{file_safe(approach_name)}{record.suffix or '.rrd'}")
 
 
 # -- the run as plain data ---------------------------------------------------------------------
@@ -266,5 +270,5 @@ def record_approach(path: Path, layout: CityLayout, flown: ApproachRun) -> Path:
     result = flown.result
     events = [Event(round(e.time_s * 1000), e.drone, e.kind, e.text) for e in result.log]
     return write_recording(path, layout, flown.telemetry, events=events, pad_status=pad_status_changes(result),
-                           predictions=predicted_vbat(result), app_id=f"skysim-run-{flown.approach}")
+                           predictions=predicted_vbat(result), app_id=f"skysim-run-{file_safe(flown.approach)}")
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from epds.composition import APPROACHES
+from epds.composition import APPROACHES, Regime, approach
 from epds.core.charging import load_charging
 from epds.core.config import Field, check_section, check_sections, read_toml
 from epds.core.errors import ConfigError, RouteError
@@ -136,6 +136,10 @@ def _approaches(value: list, where: str) -> tuple[str, ...]:
         raise ConfigError(f"{where} [scenario] approaches: {unknown} unknown; choose from {sorted(APPROACHES)}")
     if len(set(value)) != len(value):
         raise ConfigError(f"{where} [scenario] approaches: {value} names an approach twice")
+    foreseen = [v for v in value if approach(v).regime is Regime.ORACLE]
+    if foreseen:
+        raise ConfigError(f"{where} [scenario] approaches: {foreseen} need flights known before they are flown, "
+                          "which physics cannot give; fly the oracle regime with `epds simulate` (the replay)")
     return tuple(value)
 
 
