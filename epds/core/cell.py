@@ -20,6 +20,7 @@ fitted from real Crazyflie logs by ``skysim fit-battery``).
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, replace
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -158,20 +159,28 @@ class CellParams:
             pairs.append((self.r2_ohm, self.tau2_s))
         return tuple(pairs)
 
+    @cached_property
+    def _ocv_table(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The OCV curve's points as arrays and the slope of each piece, made once: the cell's
+        hot loops (:meth:`Cells.invert`) read them every sample."""
+        soc_points, volts = np.asarray(self.ocv_soc, dtype=float), np.asarray(self.ocv_volts, dtype=float)
+        return soc_points, volts, np.diff(volts) / np.diff(soc_points)
+
     def ocv(self, soc) -> np.ndarray:
         """Open-circuit (fully rested) voltage at a state of charge."""
-        return np.interp(soc, self.ocv_soc, self.ocv_volts)
+        soc_points, volts, _ = self._ocv_table
+        return np.interp(soc, soc_points, volts)
 
     def ocv_slope(self, soc) -> np.ndarray:
         """dOCV/dSOC of the tabulated (piecewise linear) curve."""
-        soc_points, volts = np.asarray(self.ocv_soc), np.asarray(self.ocv_volts)
-        slopes = np.diff(volts) / np.diff(soc_points)
-        index = np.clip(np.searchsorted(soc_points, soc, side="right") - 1, 0, len(slopes) - 1)
+        soc_points, _, slopes = self._ocv_table
+        index = np.minimum(np.maximum(np.searchsorted(soc_points, soc, side="right") - 1, 0), len(slopes) - 1)
         return slopes[index]
 
     def soc_at_ocv(self, volts) -> np.ndarray:
         """The state of charge of a cell resting at ``volts``."""
-        return np.interp(volts, self.ocv_volts, self.ocv_soc)
+        soc_points, ocv_volts, _ = self._ocv_table
+        return np.interp(volts, ocv_volts, soc_points)
 
     def r0_factor(self, soc) -> np.ndarray:
         """How much R0 exceeds r0_ohm at a state of charge (1 for a charged cell)."""
@@ -280,8 +289,13 @@ class Cells:
         dt = _per_cell(dt_s, self.n)
         if np.any(dt <= 0.0):
             raise ValueError("dt must be positive")
-        soc = np.clip(state.soc - current * dt / self.capacity_as, 0.0, 1.0)
-        decay = np.exp(-dt[:, None] / self.rc_tau_s[None, :])
+        return self._advance(state, current, dt, np.exp(-dt[:, None] / self.rc_tau_s[None, :]))
+
+    def _advance(self, state: CellState, current: np.ndarray, dt, decay: np.ndarray) -> CellState:
+        """One period of ``dt`` at ``current`` (per cell, checked), each RC pair decaying by ``decay``.
+        (``minimum``/``maximum`` rather than ``clip``: the same numbers, several times faster on
+        the small arrays of a fleet.)"""
+        soc = _unit(state.soc - current * dt / self.capacity_as)
         v_rc = decay * state.v_rc + (1.0 - decay) * current[:, None] * self.rc_r_ohm
         return CellState(soc, v_rc)
 
@@ -313,6 +327,8 @@ class Cells:
         micro-ampere accuracy.
         """
         volts = np.atleast_2d(np.asarray(volts, dtype=float))
+        if not dt_s > 0.0:
+            raise ValueError("dt must be positive")
         decay = np.exp(-dt_s / self.rc_tau_s)
         rc_gain = np.sum((1.0 - decay) * self.rc_r_ohm, axis=1)
         current = np.empty_like(volts)
@@ -321,12 +337,14 @@ class Cells:
             held = np.sum(decay * state.v_rc, axis=1)
             i = np.zeros_like(target)
             for _ in range(2):
-                soc = np.clip(state.soc - i * dt_s / self.capacity_as, 0.0, 1.0)
+                soc = _unit(state.soc - i * dt_s / self.capacity_as)
                 r0 = self.ohmic_resistance(soc)
                 residual = self.params.ocv(soc) - self.v_offset - i * r0 - held - i * rc_gain - target
                 slope = self.params.ocv_slope(soc) * dt_s / self.capacity_as + r0 + rc_gain
                 i = i + residual / slope
-            state = self.step(state, i, dt_s)
+            if not np.all(np.isfinite(i)):
+                raise ValueError("cell values must be finite")
+            state = self._advance(state, i, dt_s, decay)
             current[:, k] = i
         return current, state
 
@@ -379,6 +397,11 @@ def voltage_trace(params: CellParams, current_a: np.ndarray, dt_s: float, soc0: 
     polarisation = rc_response(previous, [r for r, _ in pairs], [t for _, t in pairs], dt_s).sum(axis=1)
     volts = params.ocv(soc) - current * params.r0_ohm * params.r0_factor(soc) - polarisation
     return np.clip(volts, 0.0, params.v_full)
+
+
+def _unit(values: np.ndarray) -> np.ndarray:
+    """``values`` held within 0-1 (a state of charge)."""
+    return np.minimum(np.maximum(values, 0.0), 1.0)
 
 
 def _per_cell(value, n: int) -> np.ndarray:
