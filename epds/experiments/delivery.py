@@ -76,7 +76,7 @@ def compare(context: dict, spec: str, drones: int, seed: int, variants: Sequence
     net = network(context, spec, run_settings)
     if stop_recharge_s is not None:
         run_settings = with_stop_recharge(run_settings, net, stop_recharge_s)
-        net = network(context, spec, run_settings)
+        net = net.with_drone(run_settings.drone)
     requests = dispatch_requests(net, drones, seed=seed, payload_min_g=run_settings.payload_min_g,
                                  payload_max_g=run_settings.payload_max_g,
                                  release_interval_s=run_settings.release_interval_s)
@@ -365,12 +365,10 @@ def reduction_over_points(records: list[dict], ours: str, baseline: str, names: 
                           select=lambda point: True) -> dict:
     """``ours`` against ``baseline`` over the chosen points: per seed the mean of its
     per-point reductions (%), then the interval over seeds."""
+    points = {point: cell for point, cell in group(records, names).items() if select(point)}
     by_seed: dict[int, list[float]] = {}
-    for point, cell in group(records, names).items():
-        if not select(point):
-            continue
+    for cell in points.values():
         for r in cell:
             by_seed.setdefault(r["seed"], []).append(
                 reduction_pct(value(r, ours, "delivery_s"), value(r, baseline, "delivery_s")))
-    return {**interval([_mean(v) for v in by_seed.values()]), "points": sum(1 for p in group(records, names)
-                                                                             if select(p))}
+    return {**interval([_mean(v) for v in by_seed.values()]), "points": len(points)}

@@ -242,7 +242,7 @@ def regimes(rows: Sequence[dict], path: Path) -> Path:
                     key=lambda p: (p[0] != "cbd7", p[0], -p[1], -p[2]))
     columns = max(1, len({p[1:] for p in panels}))
     lines = math.ceil(len(panels) / columns)
-    fig, axes = plt.subplots(lines, columns, figsize=(5.2 * columns, 4.2 * lines), squeeze=False)
+    fig, axes = plt.subplots(lines, columns, figsize=(5.2 * columns, 4.6 * lines), squeeze=False)
     for ax, (network, speed, recharge) in zip(axes.flat, panels):
         for variant in dict.fromkeys(r["variant"] for r in rows):
             planner, regime = variant.split("/")
@@ -253,6 +253,9 @@ def regimes(rows: Sequence[dict], path: Path) -> Path:
                   label=f"{name}, {regime}")
         _finish(ax, "number of drones (one request each)", "average delivery time (s)",
                 f"{network}, {100 * speed:g} cm/s, {recharge:g} s recharge per stop")
+    for ax in list(axes.flat)[1:len(panels)]:
+        ax.get_legend().remove()
     for ax in list(axes.flat)[len(panels):]:
         ax.set_visible(False)
+    fig.subplots_adjust(hspace=0.35)
     return _save(fig, path)

@@ -358,9 +358,10 @@ class Scheduler:
         """The pad's charger has filled the drone: its stay ends now, whatever was planned."""
         drone.charging = False
         leg = drone.legs[-1]
-        if abs(event.time_s - leg.leave_s) > 1e-9:
+        moved = abs(event.time_s - leg.leave_s) > 1e-9
+        if moved:
             drone.legs[-1] = replace(leg, leave_s=event.time_s, recharge_s=event.time_s - leg.landing_s)
-        if abs(event.time_s - leg.leave_s) > 1e-9 or self.regime is Regime.PAD_FREE:
+        if moved or self.regime is Regime.PAD_FREE:
             self.apply(self.center.charged(drone.id, leg.dst, event.time_s), event.time_s)
         drone.battery_mah = self.settings.drone.capacity_mah
         if not drone.done and drone.ready_s < event.time_s:
