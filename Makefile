@@ -32,7 +32,7 @@ bench: $(STAMP)
 
 train: $(STAMP)
 	$(BIN)/skysim dataset --config configs/campaign.toml --out runs/campaign --quiet
-	$(BIN)/epds train --dataset runs/campaign --model bilstm --features vbat --len-in 25 --len-pred 50 --out data/models/default --seed 0
+	$(BIN)/epds train --dataset runs/campaign --out data/models/default --seed 0
 
 experiments: $(STAMP)
 	$(BIN)/epds experiments --out results

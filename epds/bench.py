@@ -8,8 +8,11 @@
 - *Planning time* (paths plus the initial FCFS time plan) of every planner for 50 drones on
   cbd36, and for 1,000 drones on a 200-node random network.
 
-``python -m epds.bench [--dataset DIR] [--seeds N] [--model MODEL] [--json]``; :func:`run_bench` is what a
-``make bench`` target calls.
+- With ``--model``: EPDS reserving each pad for the model's predicted energy or for the upper
+  end of its calibrated interval, 30 drones on cbd7 (``--reservation-only`` runs just that).
+
+``python -m epds.bench [--dataset DIR] [--seeds N] [--model MODEL] [--reservation-only] [--json]``;
+:func:`run_bench` is what a ``make bench`` target calls.
 """
 
 from __future__ import annotations
@@ -108,6 +111,69 @@ def delivery_comparison(settings: SimulationSettings, dataset: str | Path | None
     return rows
 
 
+def reservation_comparison(settings: SimulationSettings, dataset: str | Path | None, model: str | Path, *,
+                           network_name: str = "cbd7", drones: int = 30, seeds: int = 10) -> list[dict]:
+    """EPDS with a trained model reserving each pad for the predicted energy (``point``) or for
+    the upper end of the model's calibrated interval (``upper``), paired by seed.
+
+    Per variant: average delivery time, hovers (arrivals that found their pad still held), the
+    legs that left later than first granted (late against the plan they were given: a stay that
+    ran past its reservation pushed them), and the take-offs moved later and earlier.
+    """
+    from epds.core.events import EventKind
+
+    net_settings, network = load_run(network_name, settings, dataset)
+    predictors = {reserve: load_ecp_predictor(model, reserve=reserve) for reserve in ("point", "upper")}
+    rows = []
+    for reserve, predictor in predictors.items():
+        summaries, later, earlier, late_legs = [], [], [], []
+        for seed in range(seeds):
+            run_settings = net_settings.with_values(seed=seed)
+            backend = ReplayBackend(network, speed_mps=run_settings.speed_mps, seed=seed)
+            result = simulate(network, _requests(network, net_settings, drones, seed), approach_name="epds",
+                              settings=run_settings, backend=backend, predictor=predictor)
+            summaries.append(result.summary)
+            moves = [e for e in result.log if e.kind == EventKind.TAKEOFF_MOVED]
+            later.append(sum(1 for e in moves if " later:" in e.text))
+            earlier.append(sum(1 for e in moves if " earlier:" in e.text))
+            late_legs.append(len({(e.drone, e.node) for e in moves if " later:" in e.text}))
+        row = {"network": network_name, "drones": drones, "reserve": reserve, "seeds": seeds,
+               "predictor": predictor.name}
+        for key in ("average_delivery_s", "average_hover_s", "average_ground_wait_s", "hovers"):
+            row[key], row[key + "_ci95"] = interval95([float(s[key]) for s in summaries])
+        for key, values in (("takeoffs_moved_later", later), ("takeoffs_moved_earlier", earlier),
+                            ("late_legs", late_legs)):
+            row[key], row[key + "_ci95"] = interval95([float(v) for v in values])
+        row["per_seed_delivery_s"] = [s["average_delivery_s"] for s in summaries]
+        row["delivered"] = sum(s["delivered"] for s in summaries)
+        row["predictions"] = sum(s["predictions"] for s in summaries)
+        rows.append(row)
+    point, upper = rows
+    change = [100.0 * (u / p - 1.0) for u, p in zip(upper["per_seed_delivery_s"], point["per_seed_delivery_s"],
+                                                     strict=True)]
+    upper["delivery_change_vs_point_pct"], upper["delivery_change_vs_point_pct_ci95"] = interval95(change)
+    return rows
+
+
+def print_reservation(rows: list[dict], out: Callable[[str], None] = print) -> None:
+    """The table of :func:`reservation_comparison`."""
+    out("")
+    out(f"EPDS with {rows[0]['predictor']}, {rows[0]['network']}, {rows[0]['drones']} drones, {rows[0]['seeds']} "
+        "seeds: each pad reserved for the predicted energy or for the upper end of its interval "
+        "(mean +- 95 % interval over seeds)")
+    out(f"{'reserve':<9}{'delivery s':>18}{'hovers':>14}{'hover s':>15}{'legs late vs grant':>22}"
+        f"{'moved later':>16}{'moved earlier':>16}")
+    for row in rows:
+        out(f"{row['reserve']:<9}{row['average_delivery_s']:>9.1f} +- {row['average_delivery_s_ci95']:5.1f}"
+            f"{row['hovers']:>6.1f} +- {row['hovers_ci95']:4.1f}{row['average_hover_s']:>8.2f} +- "
+            f"{row['average_hover_s_ci95']:4.2f}{row['late_legs']:>13.1f} +- {row['late_legs_ci95']:4.1f}"
+            f"{row['takeoffs_moved_later']:>8.1f} +- {row['takeoffs_moved_later_ci95']:4.1f}"
+            f"{row['takeoffs_moved_earlier']:>8.1f} +- {row['takeoffs_moved_earlier_ci95']:4.1f}")
+    upper = rows[1]
+    out(f"upper against point: delivery {upper['delivery_change_vs_point_pct']:+.2f} +- "
+        f"{upper['delivery_change_vs_point_pct_ci95']:.2f} % (paired by seed)")
+
+
 def planning_times(settings: SimulationSettings, dataset: str | Path | None, network_name: str, drones: int,
                    planners: Sequence[str], seeds: int) -> list[dict]:
     """Planning time (paths + initial time plan) of each planner, median and max over seeds."""
@@ -147,6 +213,10 @@ def run_bench(dataset: str | Path | None = None, seeds: int = 10, out: Callable[
             f"{row['average_delivery_s']:>9.1f} +- {row['average_delivery_s_ci95']:5.1f}"
             f"{row['average_ground_wait_s']:>14.1f}{row['average_hover_s']:>8.2f}{row['average_flight_s']:>9.1f}"
             f"{row['average_charging_s']:>10.1f}{row['makespan_s']:>10.1f}{gain:>16}")
+    reservation = []
+    if model is not None:
+        reservation = reservation_comparison(settings, dataset, model, seeds=seeds)
+        print_reservation(reservation, out)
     planning = planning_times(settings, dataset, "cbd36", 50, PLANNERS, seeds)
     scale = planning_times(settings, dataset, "random:200", 1000, SCALE_PLANNERS, max(1, min(seeds, 3)))
     for title, rows in (("planning time, 50 drones on cbd36", planning),
@@ -157,7 +227,8 @@ def run_bench(dataset: str | Path | None = None, seeds: int = 10, out: Callable[
         for row in rows:
             out(f"{row['approach']:<14}{row['planning_ms_median']:>10.2f}{row['planning_ms_max']:>10.2f}"
                 f"{row['scheduling_ms_median']:>22.2f}")
-    return {"dataset": str(source), "seeds": seeds, "delivery": delivery, "planning_cbd36_50": planning,
+    return {"dataset": str(source), "seeds": seeds, "delivery": delivery, "reservation": reservation,
+            "planning_cbd36_50": planning,
             "planning_random200_1000": scale}
 
 
@@ -166,13 +237,23 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--dataset", type=Path, default=None, help="dataset folder (default data/sample_dataset)")
     parser.add_argument("--seeds", type=int, default=10)
     parser.add_argument("--model", type=Path, default=None, help="trained energy model to add an EPDS variant with")
+    parser.add_argument("--reservation-only", action="store_true",
+                        help="only the comparison of reserving from the point or the interval's upper end "
+                             "(needs --model)")
     parser.add_argument("--json", action="store_true", help="print the numbers as one JSON object at the end")
     args = parser.parse_args(argv)
     try:
         if args.seeds < 1:
             raise SkywayError(f"--seeds must be at least 1, got {args.seeds}")
-        result = run_bench(args.dataset, args.seeds, out=(lambda line: None) if args.json else print,
-                           model=args.model)
+        out = (lambda line: None) if args.json else print
+        if args.reservation_only:
+            if args.model is None:
+                raise SkywayError("--reservation-only compares two uses of a trained model; give --model")
+            rows = reservation_comparison(load_settings(), args.dataset, args.model, seeds=args.seeds)
+            print_reservation(rows, out)
+            result = {"reservation": rows}
+        else:
+            result = run_bench(args.dataset, args.seeds, out=out, model=args.model)
     except SkywayError as exc:
         print(f"epds bench: error: {exc}", file=sys.stderr)
         return 2

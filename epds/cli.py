@@ -53,10 +53,65 @@ def _rmse_lines(rmse: dict) -> list[str]:
 
 # -- train ---------------------------------------------------------------------------------
 
+def _add_sources(p, what: str, required: bool = True) -> None:
+    """Where flights come from: a dataset, log files, or a folder of real logs."""
+    src = p.add_mutually_exclusive_group(required=required)
+    src.add_argument("--dataset", type=Path, help=f"{what}: dataset folder (telemetry.parquet + flights.parquet) "
+                                                  "or a telemetry file")
+    src.add_argument("--csv", type=Path, nargs="+", help=f"{what}: telemetry CSV files or flight logs, one flight "
+                                                         "each (a hover-test CSV: one per source_file)")
+    src.add_argument("--real", type=Path, help=f"{what}: a folder of real flight logs (its files with a vbat "
+                                               "column; others are left out and counted)")
+    p.add_argument("--dt", type=number(0.001, 10.0), default=None,
+                   help="sampling interval (s) of logs without a time column (Crazyflie 2.0 battery flights: 0.01)")
+
+
+def _load_sources(args, config, min_samples: int | None = None):
+    """The dataset the source options name, and a line saying what it is."""
+    from epds.ecp.data import load_dataset, load_logs
+
+    if args.dataset is not None:
+        return load_dataset(args.dataset, config, dt=args.dt, min_samples=min_samples), str(args.dataset)
+    if args.csv is not None:
+        return load_logs(args.csv, config, dt=args.dt), f"{len(args.csv)} file(s)"
+    files, left_out = _real_logs(args.real)
+    dataset = load_logs(files, config, dt=args.dt)
+    note = f" ({left_out} file(s) without a vbat column left out)" if left_out else ""
+    return dataset, f"{len(files)} real log(s) in {args.real}{note}"
+
+
+def _real_logs(folder: Path) -> tuple[list[Path], int]:
+    """The log files of a folder that carry a battery voltage, in natural order (2 before 10)."""
+    import re
+
+    from epds.core.errors import ConfigError
+    from epds.core.logs import read_columns, standardise_columns
+
+    if not folder.is_dir():
+        raise ConfigError(f"--real {folder} is not a folder; give a folder of flight logs or use --csv FILE...")
+    candidates = sorted((p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in (".csv", ".parquet")),
+                        key=lambda p: [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", p.name)])
+    keep = []
+    for path in candidates:
+        try:
+            standardise_columns(read_columns(path), str(path), dt=1.0)
+        except ConfigError as exc:
+            if "no vbat column" in str(exc):
+                continue
+            raise
+        keep.append(path)
+    if not keep:
+        raise ConfigError(f"{folder} holds no .csv or .parquet file with a battery voltage column")
+    return keep, len(candidates) - len(keep)
+
+
 def _add_train(sub) -> None:
-    p = sub.add_parser("train", help="train a Bi-LSTM or RNN energy predictor on a dataset")
-    p.add_argument("--dataset", type=Path, required=True,
-                   help="dataset folder (telemetry.parquet + flights.parquet) or a telemetry file")
+    p = sub.add_parser("train", help="train a Bi-LSTM or RNN energy predictor, or fine-tune one on real logs")
+    _add_sources(p, "flights to train on")
+    p.add_argument("--init", type=Path, default=None,
+                   help="a trained model folder to fine-tune (its shape and normalisation kept, [finetune] rate)")
+    p.add_argument("--no-augment", action="store_true",
+                   help="train on the simulated flights as they are, without the [augment] randomisations")
     p.add_argument("--model", choices=("bilstm", "rnn"), default=None, help="model kind (default from config)")
     p.add_argument("--features", choices=("vbat", "all", "pca"), default=None,
                    help="feature selection (default from config)")
@@ -84,46 +139,99 @@ def _train(args) -> int:
 
 
 def _train_into(args) -> int:
-    from epds.ecp.checkpoint import save_checkpoint, train_checkpoint
-    from epds.ecp.data import load_dataset, split_flights
+    from epds.ecp.checkpoint import finetune_checkpoint, load_checkpoint, save_checkpoint, train_checkpoint
+    from epds.ecp.data import split_flights
     from epds.ecp.energy import energy_model_from_config
     from epds.ecp.evaluate import evaluate_checkpoint
 
     config = _config(args)
     m, t, d = config.model, config.train, config.data
     start = time.perf_counter()
-    dataset = load_dataset(args.dataset, config)
+    init = load_checkpoint(args.init) if args.init is not None else None
+    dataset, which = _load_sources(args, config)
     split = split_flights(dataset, d["test_fraction"], d["val_fraction"], d["split_seed"])
     log = None if args.quiet or args.json else (
         lambda r: print(f"epoch {r['epoch']:>3}  train {r['train_loss']:.5f}  validation {r['val_loss']:.5f}",
                         file=sys.stderr, flush=True))
-    ckpt, result = train_checkpoint(
-        dataset, split, config, kind=args.model or m["kind"], selection=args.features or m["features"],
-        len_in=args.len_in or m["len_in"], len_pred=args.len_pred or m["len_pred"],
-        hidden=args.hidden or m["hidden"], layers=args.layers or m["layers"], lr=args.lr or t["lr"],
-        epochs=args.epochs or t["epochs"], seed=t["seed"] if args.seed is None else args.seed,
-        target=args.target, log=log)
+    seed = t["seed"] if args.seed is None else args.seed
+    if init is not None:
+        _refuse_shape_options(args)
+        ckpt, result = finetune_checkpoint(init, dataset, split, config, seed=seed, lr=args.lr, epochs=args.epochs,
+                                           log=log)
+        ckpt.meta["tuning"][-1]["init"] = {"model": str(args.init), "weights_sha256": init.meta["weights"]["sha256"]}
+    else:
+        ckpt, result = train_checkpoint(
+            dataset, split, config, kind=args.model or m["kind"], selection=args.features or m["features"],
+            len_in=args.len_in or m["len_in"], len_pred=args.len_pred or m["len_pred"],
+            hidden=args.hidden or m["hidden"], layers=args.layers or m["layers"], lr=args.lr or t["lr"],
+            epochs=args.epochs or t["epochs"], seed=seed, target=args.target, augment=not args.no_augment, log=log)
     energy = energy_model_from_config(config)
     test = dataset.subset(split.test).segments
     evaluation = evaluate_checkpoint(ckpt, test, config, energy)
     ckpt.meta["metrics"].update({"test_rmse": evaluation["rmse"], "test_energy": evaluation.get("energy")})
     path = save_checkpoint(ckpt, args.out)
-    summary = {"model": str(path), "name": ckpt.name, "flights": {k: len(v) for k, v in split.to_dict().items()},
+    summary = {"model": str(path), "name": ckpt.name, "source": which,
+               "fine_tuned_from": str(args.init) if init else None,
+               "flights": {k: len(v) for k, v in split.to_dict().items()},
                "windows": result.windows, "epochs": len(result.history), "best_epoch": result.best_epoch,
                "train_s": round(result.seconds, 2), "wall_s": round(time.perf_counter() - start, 2),
                "parameters": ckpt.meta["weights"]["parameters"], "val_rmse_v": ckpt.meta["metrics"]["val_rmse_v"],
-               "test_rmse": evaluation["rmse"]}
+               "interval": ckpt.meta["interval"], "test_rmse": evaluation["rmse"]}
     if args.json:
         _print_json(summary)
         return 0
-    print(f"trained {ckpt.name} on {summary['flights']['train']} flights ({result.windows} windows), "
+    verb = f"fine-tuned {args.init} as" if init else "trained"
+    print(f"{verb} {ckpt.name} on {summary['flights']['train']} flights of {which} ({result.windows} windows), "
           f"{summary['flights']['val']} for validation, {summary['flights']['test']} held out")
     print(f"{len(result.history)} epochs (best {result.best_epoch}), {result.seconds:.1f} s training, "
           f"{summary['wall_s']:.1f} s in all; {summary['parameters']} parameters")
+    widths = ckpt.meta["interval"]["half_width_v"]
+    print(f"{100 * ckpt.meta['interval']['coverage']:.0f} % interval on the validation flights: "
+          f"+-{1000 * widths[0]:.1f} mV "
+          f"one sample ahead, +-{1000 * widths[-1]:.1f} mV {len(widths)} samples ahead")
     print("held-out flights:")
     for line in _rmse_lines(evaluation["rmse"]):
         print("  " + line)
     print(f"model: {path}")
+    return 0
+
+
+def _refuse_shape_options(args) -> None:
+    """Fine-tuning keeps the model's shape: options that would change it are an error."""
+    from epds.core.errors import ConfigError
+
+    given = [f"--{name.replace('_', '-')}" for name in ("model", "features", "len_in", "len_pred", "hidden",
+                                                          "layers", "target") if getattr(args, name) is not None]
+    if given:
+        raise ConfigError(f"{', '.join(given)} cannot change a model being fine-tuned (--init keeps its shape); "
+                          "leave them out, or train a new model without --init")
+
+
+# -- fluctuation ---------------------------------------------------------------------------
+
+def _add_fluctuation(sub) -> None:
+    p = sub.add_parser("fluctuation", help="measure vbat's wander in real logs, for training that transfers")
+    _add_sources(p, "real flights to measure")
+    p.add_argument("--out", type=Path, required=True, help="JSON file to write (e.g. data/ecp/vbat_fluctuation.json)")
+    p.add_argument("--json", action="store_true")
+    _add_config(p)
+    p.set_defaults(handler=_fluctuation)
+
+
+def _fluctuation(args) -> int:
+    from epds.ecp.augment import measure, save_fluctuation
+
+    config = _config(args)
+    dataset, which = _load_sources(args, config)
+    result = measure(dataset.segments, config.data["period_s"], config.augment["smooth_s"], which)
+    save_fluctuation(result, args.out)
+    if args.json:
+        _print_json(result.to_dict())
+        return 0
+    print(f"{which}: {result.flights} flights, {result.samples} samples at {result.period_s:g} s")
+    print(f"vbat around its {result.smooth_s:g} s mean: {1000 * result.std_v:.1f} mV standard deviation, "
+          f"lag-one correlation {result.lag1:.3f}")
+    print(f"written: {args.out}")
     return 0
 
 
@@ -132,11 +240,7 @@ def _train_into(args) -> int:
 def _add_evaluate(sub) -> None:
     p = sub.add_parser("evaluate", help="RMSE of a model and of the baselines on held-out flights")
     p.add_argument("--model", type=Path, required=True, help="model folder")
-    src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--dataset", type=Path, help="dataset folder or telemetry file")
-    src.add_argument("--csv", type=Path, nargs="+", help="telemetry CSV files or flight logs, one flight each")
-    p.add_argument("--dt", type=number(0.001, 10.0), default=None,
-                   help="sampling interval (s) of logs without a time column")
+    _add_sources(p, "flights to score")
     p.add_argument("--energy", choices=("battery", "paper"), default=None,
                    help="voltage-to-current conversion for the energy figures (default from config)")
     p.add_argument("--json", action="store_true")
@@ -146,19 +250,21 @@ def _add_evaluate(sub) -> None:
 
 def _evaluate(args) -> int:
     from epds.ecp.checkpoint import load_checkpoint
-    from epds.ecp.data import load_dataset, load_logs
     from epds.ecp.energy import energy_model_from_config
     from epds.ecp.evaluate import evaluate_checkpoint, held_out_segments
+    from epds.ecp.intervals import coverage
 
     config = _config(args)
     ckpt = load_checkpoint(args.model)
-    if args.dataset is not None:
-        segments, which = held_out_segments(ckpt, load_dataset(args.dataset, config, dt=args.dt))
-    else:
-        segments, which = load_logs(args.csv, config, dt=args.dt).segments, f"{len(args.csv)} file(s)"
+    dataset, which = _load_sources(args, config)
+    segments, fresh = held_out_segments(ckpt, dataset)
+    which = f"{which}: {fresh}"
     energy = energy_model_from_config(config, args.energy)
     result = evaluate_checkpoint(ckpt, segments, config, energy)
     result["evaluated_on"] = which
+    if ckpt.interval is not None:
+        result["interval"] = coverage(ckpt.forecaster(), ckpt.interval, segments, ckpt.len_pred,
+                                      config.data["eval_stride"])
     if args.json:
         _print_json(result)
         return 0
@@ -166,6 +272,11 @@ def _evaluate(args) -> int:
           f"{result['segments']} segments of {result['flights']} flights")
     for line in _rmse_lines(result["rmse"]):
         print("  " + line)
+    if "interval" in result:
+        c = result["interval"]
+        print(f"interval: {100 * c['coverage']:.1f} % of {c['samples']} held-out samples inside the nominal "
+              f"{100 * c['nominal']:.0f} % band (by thirds of the horizon: "
+              f"{', '.join(f'{100 * x:.1f}' for x in c['by_horizon_third'] if x is not None)} %)")
     energy_all = result.get("energy", {}).get("by_wind", {}).get("all")
     if energy_all:
         print(f"segment energy from the first {100 * result['energy']['prefix_fraction']:.0f} % "
@@ -205,7 +316,7 @@ def _predict(args) -> int:
     from epds.ecp.checkpoint import load_checkpoint
     from epds.ecp.data import load_dataset
     from epds.ecp.energy import energy_model_from_config
-    from epds.ecp.predict import EnergyPredictor, ModelForecaster
+    from epds.ecp.predict import EnergyPredictor
     from epds.core.errors import ConfigError
 
     config = _config(args)
@@ -231,8 +342,7 @@ def _predict(args) -> int:
         raise ConfigError(f"the telemetry already covers {len(history) * period:.1f} s of the segment, "
                           f"not less than --segment-s {args.segment_s}; nothing is left to predict")
     energy = energy_model_from_config(config, args.energy)
-    predictor = EnergyPredictor(ModelForecaster(ckpt.model, ckpt.pipeline, ckpt.target, ckpt.name),
-                                energy, ckpt.nominal, config)
+    predictor = EnergyPredictor(ckpt.forecaster(), energy, ckpt.nominal, config)
     vbat, mah = predictor.predict_energy(history, remaining)
     out = {"model": ckpt.name, "flight_id": history.flight_id, "segment": history.segment,
            "observed_samples": len(history), "observed_s": round(len(history) * period, 3),
@@ -266,9 +376,14 @@ def _ecp_report(args) -> int:
     from epds.ecp.experiment import run_report
 
     config = _config(args)
-    with OutputFolder(args.out, "epds ecp-report"):
-        report = run_report(args.dataset, args.out, config, quick=args.quick, real_data=args.real_data,
-                            log=lambda line: print(line, file=sys.stderr, flush=True))
+    return _write_report("epds ecp-report", args.out, lambda log: run_report(
+        args.dataset, args.out, config, quick=args.quick, real_data=args.real_data, log=log))
+
+
+def _write_report(command: str, out: Path, run) -> int:
+    """Run a report into its output folder (progress on stderr), then print its findings and files."""
+    with OutputFolder(out, command):
+        report = run(lambda line: print(line, file=sys.stderr, flush=True))
     for line in report["findings"]:
         print(f"- {line}")
     for name, path in report["files"].items():
@@ -276,7 +391,29 @@ def _ecp_report(args) -> int:
     return 0
 
 
-SUBCOMMANDS = (_add_train, _add_evaluate, _add_predict, _add_ecp_report)
+# -- transfer-report -----------------------------------------------------------------------
+
+def _add_transfer_report(sub) -> None:
+    p = sub.add_parser("transfer-report", help="models trained in simulation, fine-tuned and trained on real "
+                                               "flights, scored on held-out real flights by fold")
+    p.add_argument("--sim", type=Path, required=True, help="simulated dataset folder to train on (skysim dataset)")
+    _add_sources(p, "real flights")
+    p.add_argument("--out", type=Path, default=Path("results/transfer"), help="output folder")
+    p.add_argument("--quick", action="store_true", help="a small, fast run ([report.quick] in the config)")
+    _add_config(p)
+    p.set_defaults(handler=_transfer_report)
+
+
+def _transfer_report(args) -> int:
+    from epds.ecp.transfer import run_transfer
+
+    config = _config(args)
+    real, _ = _load_sources(args, config)
+    return _write_report("epds transfer-report", args.out,
+                         lambda log: run_transfer(args.sim, real, args.out, config, quick=args.quick, log=log))
+
+
+SUBCOMMANDS = (_add_train, _add_evaluate, _add_predict, _add_fluctuation, _add_ecp_report, _add_transfer_report)
 """Each adds one subcommand to the parser; add a new one here."""
 
 

@@ -57,6 +57,9 @@ def register(subparsers) -> argparse.ArgumentParser:
                    help="share of a segment flown before its energy is predicted (paper: 0.2)")
     p.add_argument("--dataset", type=Path, default=None, help="dataset folder (default data/sample_dataset)")
     p.add_argument("--model", type=Path, default=None, help="trained energy model folder for EPDS")
+    p.add_argument("--reserve-from", choices=("point", "upper"), default="point",
+                   help="with --model: reserve each pad for the predicted energy (point) or for the upper "
+                        "end of the model's calibrated interval (upper)")
     p.add_argument("--config", type=Path, default=None, help="simulation TOML (default configs/simulation.toml)")
     p.add_argument("--json", action="store_true",
                    help="print one JSON object (the same bytes for the same seed, unless --timings)")
@@ -75,13 +78,15 @@ def run(args: argparse.Namespace) -> int:
 
     if args.stop_recharge_s is not None and args.charge_time_scale is not None:
         raise ConfigError("give --stop-recharge-s or --charge-time-scale, not both: each sets the pads' pace")
+    if args.reserve_from != "point" and args.model is None:
+        raise ConfigError("--reserve-from upper reads the trained model's interval; give --model too")
     settings = load_settings(args.config)
     overrides = {"drones": args.drones, "speed_mps": args.speed, "charge_time_scale": args.charge_time_scale,
                  "stop_recharge_s": args.stop_recharge_s, "seed": args.seed, "prediction_share": args.share}
     settings = settings.with_values(**{k: v for k, v in overrides.items() if v is not None})
     settings, network = load_run(args.network, settings, args.dataset)
     result = run_simulation(network=args.network, approach_name=args.approach, settings=settings,
-                            dataset=args.dataset, model=args.model)
+                            dataset=args.dataset, model=args.model, reserve=args.reserve_from)
     summary = dict(result.summary)
     header = {"network": result.network, "approach": result.approach, "predictor": result.predictor,
               "backend": result.backend, "dataset": str(args.dataset or settings.dataset),

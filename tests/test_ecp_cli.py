@@ -121,6 +121,11 @@ def test_the_inference_bench_predicts_the_rest_of_real_segments(capsys):
 
     assert bench_main(["--drones", "3", "--repeats", "1", "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
-    assert result["drones"] == 3 and result["len_in"] == 25 and result["len_pred"] == 50
-    assert result["samples_predicted_mean"] > result["len_pred"], "a segment's rest needs chained predictions"
+    from epds.ecp.checkpoint import load_checkpoint
+
+    shipped = load_checkpoint("data/models/default")
+    assert result["drones"] == 3 and (result["len_in"], result["len_pred"]) == (shipped.len_in, shipped.len_pred)
+    passes = -(-int(result["samples_predicted_most"]) // result["len_pred"])
+    assert result["chained_forward_passes"] == passes, "Algorithm 1 chains as far as the longest rest needs"
+    assert all(result[part] > 0 for part in ("forecast_ms", "cell_state_ms", "inversion_ms"))
     assert bench_main(["--share", "1.5"]) == 2

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from epds.core.cell import Cells, CellState, load_cell_params
+from epds.core.cell import INVERSION_TOLERANCE_A, Cells, CellState, load_cell_params
 from epds.core.errors import ConfigError
 from epds.core.units import charge_mah
 from epds.ecp.energy import energy_model_from_config, logged_state
@@ -37,10 +37,10 @@ def test_inversion_recovers_a_constant_current_discharge(params):
     volts, end = cells.simulate(start, current, 0.1)
     assert np.all(np.diff(volts[:, 5:], axis=1) <= 1e-12)
     recovered, end2 = cells.invert(start, volts, 0.1)
-    assert np.allclose(recovered, current, atol=1e-6)
+    assert np.allclose(recovered, current, rtol=0.0, atol=INVERSION_TOLERANCE_A)
     assert np.allclose(end.soc, end2.soc) and np.allclose(end.v_rc, end2.v_rc)
     charge = charge_mah(recovered[0], 0.1)
-    assert charge == pytest.approx(1.9 * 60.0 / 3.6, rel=1e-6)
+    assert charge == pytest.approx(1.9 * 60.0 / 3.6, rel=0.0, abs=INVERSION_TOLERANCE_A * 60.0 / 3.6)
 
 
 def test_logged_history_calibrates_the_cell_resistance(params):

@@ -14,6 +14,7 @@ from epds.ecp.data import FeaturePipeline
 from epds.ecp.energy import energy_model_from_config
 from epds.ecp.models import build_model
 from epds.ecp.predict import EnergyPredictor, ModelForecaster, Predictor, algorithm1
+from epds.core.cell import INVERSION_TOLERANCE_A
 from epds.core.errors import ConfigError
 from epds.core.telemetry import read_table
 from test_ecp_support import SAMPLE, sample_dataset, tiny_config
@@ -115,4 +116,4 @@ def test_a_batch_of_50_drones_matches_one_by_one():
         vbat, mah = p.predict_energy(histories[i], steps[i])
         assert batch[i][0].shape == (steps[i],)
         assert np.allclose(batch[i][0], vbat, atol=1e-6)
-        assert batch[i][1] == pytest.approx(mah, rel=1e-6)
+        assert batch[i][1] == pytest.approx(mah, rel=0.0, abs=INVERSION_TOLERANCE_A * steps[i] * 0.1 / 3.6)

@@ -25,7 +25,7 @@ TINY = {
     ("train", "lr"): "0.01", ("data", "train_stride"): "8", ("data", "eval_stride"): "25",
     ("report", "folds"): "2", ("report", "sweep_len_in"): "[10, 20]", ("report", "sweep_len_pred"): "[10]",
     ("report", "ci_len_pred"): "[10, 30]", ("report", "sweep_hidden"): "8", ("report", "sweep_epochs"): "1",
-    ("report", "bench_drones"): "5",
+    ("report", "bench_drones"): "5", ("finetune", "epochs"): "2", ("finetune", "max_train_windows"): "600",
 }
 """Settings of the tiny configuration: (section, key) -> TOML value."""
 

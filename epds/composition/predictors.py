@@ -110,16 +110,29 @@ class EcpSegmentPredictor:
     pro-rated from the prediction); the rest of the segment, ``total - observed`` samples,
     comes from ``predictor.predict_energy(window, samples)``. Errors from the predictor count
     as a failed prediction.
+
+    ``reserve`` says which energy the pad is reserved for: the prediction itself (``point``) or
+    the upper end of its calibrated interval (``upper``, from
+    ``predictor.predict_energy_interval``): a longer stay is reserved when the model is unsure,
+    so a drone whose stay runs long holds up the next one less.
     """
 
     reads_window = True
+    RESERVE = ("point", "upper")
 
-    def __init__(self, predictor: Any, name: str | None = None):
+    def __init__(self, predictor: Any, name: str | None = None, reserve: str = "point"):
         if not hasattr(predictor, "predict_energy"):
             raise ConfigError("the energy predictor must have predict_energy(window, segment_len_samples)")
+        if reserve not in self.RESERVE:
+            raise ConfigError(f"reserve must be one of {list(self.RESERVE)}, got {reserve!r}")
+        if reserve == "upper" and not hasattr(predictor, "predict_energy_interval"):
+            raise ConfigError("reserving from the interval's upper end needs a predictor with "
+                              "predict_energy_interval (a trained model with a calibrated interval)")
+        self.reserve = reserve
         self.predictor = predictor
         self.window_samples = int(getattr(predictor, "len_in", 0) or 0)
-        self.name = name or f"ecp:{getattr(predictor, 'name', type(predictor).__name__)}"
+        self.name = (name or f"ecp:{getattr(predictor, 'name', type(predictor).__name__)}") + (
+            "[upper]" if reserve == "upper" else "")
         self.last_forecast: np.ndarray | None = None
         """The vbat sequence of the latest prediction (None when it failed), for review."""
 
@@ -134,7 +147,10 @@ class EcpSegmentPredictor:
             return usable_energy(observed)
         self.last_forecast = None
         try:
-            vbat, rest = self.predictor.predict_energy(dict(window), remaining)
+            if self.reserve == "upper":
+                vbat, _, _, rest = self.predictor.predict_energy_interval(dict(window), remaining)
+            else:
+                vbat, rest = self.predictor.predict_energy(dict(window), remaining)
         except (SkywayError, ValueError, RuntimeError, FloatingPointError, KeyError, IndexError):
             return None
         self.last_forecast = np.asarray(vbat, dtype=float)
@@ -146,12 +162,13 @@ class EcpSegmentPredictor:
         return usable_energy(observed + rest)
 
 
-def load_ecp_predictor(model_path: str | Path, threads: int = 1) -> EcpSegmentPredictor:
+def load_ecp_predictor(model_path: str | Path, threads: int = 1, reserve: str = "point") -> EcpSegmentPredictor:
     """The trained model in ``model_path`` (``epds train`` output) as a segment predictor.
 
     The scheduler predicts one window at a time, which runs fastest on one torch thread
     (``threads``): with more, the thread pool synchronises more than it computes (about 2 s
-    against 17 ms per prediction on a loaded two-core machine).
+    against 17 ms per prediction on a loaded two-core machine). ``reserve``: see
+    :class:`EcpSegmentPredictor`.
     """
     try:
         import torch
@@ -159,7 +176,7 @@ def load_ecp_predictor(model_path: str | Path, threads: int = 1) -> EcpSegmentPr
         from epds.ecp.checkpoint import load_checkpoint
         from epds.ecp.data import load_config
         from epds.ecp.energy import energy_model_from_config
-        from epds.ecp.predict import EnergyPredictor, ModelForecaster
+        from epds.ecp.predict import EnergyPredictor
     except ImportError as exc:
         raise ConfigError(
             f"the energy prediction module cannot be loaded ({exc}); run without --model to "
@@ -168,6 +185,8 @@ def load_ecp_predictor(model_path: str | Path, threads: int = 1) -> EcpSegmentPr
     torch.set_num_threads(threads)
     checkpoint = load_checkpoint(model_path)
     config = load_config()
-    forecaster = ModelForecaster(checkpoint.model, checkpoint.pipeline, checkpoint.target, checkpoint.name)
-    predictor = EnergyPredictor(forecaster, energy_model_from_config(config), checkpoint.nominal, config)
-    return EcpSegmentPredictor(predictor, f"ecp:{checkpoint.name}")
+    predictor = EnergyPredictor(checkpoint.forecaster(), energy_model_from_config(config), checkpoint.nominal, config)
+    if reserve == "upper" and checkpoint.interval is None:
+        raise ConfigError(f"{model_path} has no calibrated prediction interval; retrain it with `epds train` "
+                          "to reserve from the interval's upper end")
+    return EcpSegmentPredictor(predictor, f"ecp:{checkpoint.name}", reserve=reserve)

@@ -40,6 +40,14 @@ MAX_FLEET_CYCLES = 2000.0
 MIN_AGED_CAPACITY = 0.5
 """An aged pack keeps at least this fraction of its capacity (packs are retired long before)."""
 
+INVERSION_TOLERANCE_A = 1e-5
+""":meth:`Cells.invert` solves each current to this (10 uA: five millionths of a 2 A flight current;
+the vbat ADC's 5.3 mV step is worth about 40 mA)."""
+INVERSION_ROUNDS = 25
+"""Whole-trace rounds :meth:`Cells.invert` may take (it needs three or four) before it steps sample by sample."""
+_RECURRENCE_CHUNK = 1024
+"""Samples per running product in :func:`_first_order`: short enough that the product cannot underflow."""
+
 _REQUIRED_FIELDS = ("source", "capacity_mah", "r0_ohm", "r1_ohm", "tau1_s", "ocv_soc", "ocv_volts", "v_full",
                     "capacity_rel_std", "r0_rel_std", "adc_step_v", "sensor_noise_std_v")
 _OPTIONAL_FIELDS = ("r2_ohm", "tau2_s", "r0_low_soc_gain", "r0_low_soc_scale", "cycle_capacity_fade",
@@ -166,16 +174,39 @@ class CellParams:
         soc_points, volts = np.asarray(self.ocv_soc, dtype=float), np.asarray(self.ocv_volts, dtype=float)
         return soc_points, volts, np.diff(volts) / np.diff(soc_points)
 
+    @cached_property
+    def _ocv_grid(self) -> tuple[int, np.ndarray, np.ndarray]:
+        """A uniform grid over 0-1 with at least two grid cells between any two corners of the OCV
+        curve: per grid cell, the piece its start lies on and the corner inside it (or infinity).
+        The piece of any SOC is then two look-ups and a comparison, where a binary search over
+        the curve costs ten times more on the long traces :meth:`Cells.invert` evaluates."""
+        soc_points, _, slopes = self._ocv_table
+        cells = int(np.ceil(2.0 / np.min(np.diff(soc_points))))
+        first = np.minimum(np.searchsorted(soc_points, np.arange(cells) / cells, side="right") - 1, len(slopes) - 1)
+        corner = soc_points[np.minimum(first + 1, len(soc_points) - 1)]
+        inside = (first + 1 < len(slopes)) & (corner < np.arange(1, cells + 1) / cells)
+        return cells, first, np.where(inside, corner, np.inf)
+
+    def ocv_piece(self, soc) -> np.ndarray:
+        """The piece of the OCV curve each SOC lies on (a corner starts its piece), the end pieces
+        for SOC outside 0-1."""
+        soc_points, _, _ = self._ocv_table
+        cells, first, corner = self._ocv_grid
+        soc = np.asarray(soc, dtype=float)
+        cell = np.minimum(np.maximum(soc * cells, 0.0), cells - 1).astype(np.intp)
+        piece = first[cell] + (soc >= corner[cell])
+        return piece - ((piece > 0) & (soc < soc_points[piece]))
+
     def ocv(self, soc) -> np.ndarray:
-        """Open-circuit (fully rested) voltage at a state of charge."""
-        soc_points, volts, _ = self._ocv_table
-        return np.interp(soc, soc_points, volts)
+        """Open-circuit (fully rested) voltage at a state of charge (held within 0-1)."""
+        soc_points, volts, slopes = self._ocv_table
+        soc = _unit(np.asarray(soc, dtype=float))
+        piece = self.ocv_piece(soc)
+        return volts[piece] + slopes[piece] * (soc - soc_points[piece])
 
     def ocv_slope(self, soc) -> np.ndarray:
-        """dOCV/dSOC of the tabulated (piecewise linear) curve."""
-        soc_points, _, slopes = self._ocv_table
-        index = np.minimum(np.maximum(np.searchsorted(soc_points, soc, side="right") - 1, 0), len(slopes) - 1)
-        return slopes[index]
+        """dOCV/dSOC of the tabulated (piecewise linear) curve: the slope of the piece SOC lies on."""
+        return self._ocv_table[2][self.ocv_piece(soc)]
 
     def soc_at_ocv(self, volts) -> np.ndarray:
         """The state of charge of a cell resting at ``volts``."""
@@ -185,6 +216,11 @@ class CellParams:
     def r0_factor(self, soc) -> np.ndarray:
         """How much R0 exceeds r0_ohm at a state of charge (1 for a charged cell)."""
         return 1.0 + self.r0_low_soc_gain * np.exp(-np.asarray(soc, dtype=float) / self.r0_low_soc_scale)
+
+    def r0_factor_and_slope(self, soc) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`r0_factor` and its derivative in SOC, from one exponential."""
+        low = self.r0_low_soc_gain * np.exp(-np.asarray(soc, dtype=float) / self.r0_low_soc_scale)
+        return 1.0 + low, -low / self.r0_low_soc_scale
 
     def without_spread(self) -> CellParams:
         """The same cell with no per-drone variation (nor ageing): every drawn cell is the nominal one."""
@@ -320,15 +356,92 @@ class Cells:
         return volts, state
 
     def invert(self, state: CellState, volts: np.ndarray, dt_s: float) -> tuple[np.ndarray, CellState]:
-        """Currents (N, T) that make the cells read ``volts`` (N, T): :meth:`simulate` inverted.
+        """Currents (N, T) that make the cells read ``volts`` (N, T): :meth:`simulate` inverted, and
+        the state after the last sample.
 
-        Each step solves the one-period circuit equation for the current by Newton's method; the
-        equation is nearly linear (charge moves little in a period), so two iterations reach
-        micro-ampere accuracy.
+        Each sample's current is the root of the one-period circuit equation (to
+        ``INVERSION_TOLERANCE_A``). :meth:`_invert_traces` solves whole traces at once; where it
+        cannot (a cell that runs empty or full within the trace), :meth:`_invert_stepwise` solves
+        them one sample after the other.
         """
         volts = np.atleast_2d(np.asarray(volts, dtype=float))
         if not dt_s > 0.0:
             raise ValueError("dt must be positive")
+        if volts.shape[1] == 0:
+            return np.empty_like(volts), state
+        if not (np.all(np.isfinite(volts)) and np.all(np.isfinite(state.soc)) and np.all(np.isfinite(state.v_rc))):
+            raise ValueError("cell values must be finite")
+        solved = self._invert_traces(state, volts, dt_s)
+        return solved if solved is not None else self._invert_stepwise(state, volts, dt_s)
+
+    def _invert_traces(self, state: CellState, volts: np.ndarray, dt_s: float) -> tuple[np.ndarray, CellState] | None:
+        """:meth:`invert` for all samples at once, in rounds; None where a cell leaves 0-1 SOC.
+
+        Within a round the RC pairs' voltage before each sample (held_k) comes from the previous
+        round's currents, and OCV and I R0 are linearised in the SOC around the previous round's
+        (the OCV curve is linear on its piece; R0 bends towards empty, which is why its slope
+        enters, as in Newton's method). The circuit equation is then linear in the charge drawn
+        so far, S_k: V_k = OCV_k + s_k (SOC_0 - dt/C S_k - SOC_k) - offset - (R0_k + g) I_k -
+        held_k, with I_k = S_k - S_(k-1), s_k the OCV's slope less I_k dR0/dSOC and g the RC
+        pairs' response to a sample's own current: a first-order recurrence in S_k, solved for
+        all samples at once (:func:`_first_order`). The RC pairs' response to the change from the
+        previous round's currents is taken as their response to a step (``settled``), so a round
+        leaves about a hundredth of the error. The rounds stop when the last one's change, times
+        its ratio to the one before (the error still left), is within ``INVERSION_TOLERANCE_A``.
+        """
+        params = self.params
+        soc_points, ocv_volts, slopes = params._ocv_table
+        n, steps = volts.shape
+        decay = np.exp(-dt_s / self.rc_tau_s)
+        drawn = (dt_s / self.capacity_as)[:, None]
+        own = np.sum((1.0 - decay) * self.rc_r_ohm, axis=1)[:, None]
+        powers = decay[:, None] ** np.arange(1, steps + 1)[None, :]
+        free = state.v_rc @ powers
+        rc_filter = _rc_filter(params.rc_pairs, decay)
+        start = state.soc[:, None]
+        factor = self.resistance_factor[:, None]
+        offset = self.v_offset[:, None]
+        settled = (decay * self.rc_r_ohm) @ (1.0 - powers / decay[:, None])
+        intercepts = ocv_volts[:-1] - slopes * soc_points[:-1]
+        low_gain = self.r0_ohm[:, None] * params.r0_low_soc_gain
+        inverse_scale = 1.0 / params.r0_low_soc_scale
+        step_gain = own + settled
+        fixed = self.r0_ohm[:, None] + step_gain
+        known = -offset - free - volts
+        filtered = np.zeros((n, steps))
+        after = np.broadcast_to(start, (n, steps))
+        current, solved = np.zeros((n, steps)), np.empty((n, steps))
+        previous = np.inf
+        for _ in range(INVERSION_ROUNDS):
+            piece = params.ocv_piece(after)
+            piece_slope = slopes[piece]
+            low = low_gain * np.exp(-after * inverse_scale)
+            resistance = fixed + low
+            bend = current * low * inverse_scale
+            denominator = resistance + (piece_slope + bend) * drawn
+            drive = (intercepts[piece] + piece_slope * start + bend * (start - after) + known - filtered
+                     + step_gain * current)
+            charge = _first_order(resistance / denominator, drive / denominator)
+            solved[:, 0] = charge[:, 0]
+            np.subtract(charge[:, 1:], charge[:, :-1], out=solved[:, 1:])
+            after = start - drawn * charge
+            if not (np.isfinite(after).all() and after.min() >= 0.0 and after.max() <= 1.0):
+                return None
+            filtered = rc_filter(solved * factor)
+            moved = float(np.max(np.abs(solved - current)))
+            current, solved = solved, current
+            left, previous = moved * min(1.0, moved / previous) if previous < np.inf else moved, moved
+            if left <= INVERSION_TOLERANCE_A:
+                v_rc = decay[None, :] ** steps * state.v_rc + (
+                    (current * factor) @ (decay[None, :] ** np.arange(steps - 1, -1, -1)[:, None])
+                ) * ((1.0 - decay) * np.array([r for r, _ in params.rc_pairs]))[None, :]
+                return current, CellState(after[:, -1].copy(), v_rc)
+        return None
+
+    def _invert_stepwise(self, state: CellState, volts: np.ndarray, dt_s: float) -> tuple[np.ndarray, CellState]:
+        """:meth:`invert` one sample after the other: Newton's method on each period's equation,
+        then one step. The fallback of :meth:`_invert_traces`, which cannot hold a cell's charge
+        at 0 or 1 the way a step does."""
         decay = np.exp(-dt_s / self.rc_tau_s)
         rc_gain = np.sum((1.0 - decay) * self.rc_r_ohm, axis=1)
         current = np.empty_like(volts)
@@ -336,14 +449,17 @@ class Cells:
             target = volts[:, k]
             held = np.sum(decay * state.v_rc, axis=1)
             i = np.zeros_like(target)
-            for _ in range(2):
+            for _ in range(8):
                 soc = _unit(state.soc - i * dt_s / self.capacity_as)
                 r0 = self.ohmic_resistance(soc)
                 residual = self.params.ocv(soc) - self.v_offset - i * r0 - held - i * rc_gain - target
                 slope = self.params.ocv_slope(soc) * dt_s / self.capacity_as + r0 + rc_gain
-                i = i + residual / slope
-            if not np.all(np.isfinite(i)):
-                raise ValueError("cell values must be finite")
+                step = residual / slope
+                i = i + step
+                if not np.all(np.isfinite(i)):
+                    raise ValueError("cell values must be finite")
+                if np.max(np.abs(step)) <= INVERSION_TOLERANCE_A:
+                    break
             state = self._advance(state, i, dt_s, decay)
             current[:, k] = i
         return current, state
@@ -381,6 +497,40 @@ def rc_response(current_a: np.ndarray, rc_r_ohm, rc_tau_s, dt_s: float) -> np.nd
     pairs = [lfilter([1.0], [1.0, -np.exp(-dt_s / tau_s)], current * r_ohm * (1.0 - np.exp(-dt_s / tau_s)), axis=-1)
              for r_ohm, tau_s in zip(rc_r_ohm, rc_tau_s)]
     return np.stack(pairs, axis=-1)
+
+
+def _rc_filter(pairs: tuple[tuple[float, float], ...], decay: np.ndarray):
+    """The RC pairs' summed voltage (N, T) for traces of current (N, T) scaled by each cell's
+    resistance factor, from rest: the pairs of :meth:`Cells.step` as one filter along the traces."""
+    from scipy.signal import lfilter
+
+    gains = [(1.0 - d) * r for (r, _), d in zip(pairs, decay)]
+    poles = [np.array([1.0, -d]) for d in decay]
+    denominator = np.array([1.0])
+    for pole in poles:
+        denominator = np.polymul(denominator, pole)
+    numerator = np.zeros(len(poles))
+    for j, gain in enumerate(gains):
+        others = np.array([1.0])
+        for i, pole in enumerate(poles):
+            if i != j:
+                others = np.polymul(others, pole)
+        numerator[:len(others)] += gain * others
+    return lambda traces: lfilter(numerator, denominator, traces, axis=-1)
+
+
+def _first_order(gain: np.ndarray, drive: np.ndarray) -> np.ndarray:
+    """x (N, T) with x_k = gain_k x_(k-1) + drive_k and x_(-1) = 0, all samples at once:
+    x_k = G_k (x_before + sum_(m <= k) drive_m / G_m), G the running product of the gains
+    over chunks short enough that it stays far from underflow (the gains are near 1)."""
+    out = np.empty_like(drive)
+    carried = np.zeros(drive.shape[0])
+    for low in range(0, drive.shape[1], _RECURRENCE_CHUNK):
+        high = min(low + _RECURRENCE_CHUNK, drive.shape[1])
+        product = np.cumprod(gain[:, low:high], axis=1)
+        out[:, low:high] = product * (carried[:, None] + np.cumsum(drive[:, low:high] / product, axis=1))
+        carried = out[:, high - 1]
+    return out
 
 
 def voltage_trace(params: CellParams, current_a: np.ndarray, dt_s: float, soc0: float) -> np.ndarray:

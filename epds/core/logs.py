@@ -2,17 +2,19 @@
 
 The one reader of logs, for the energy prediction (:mod:`epds.ecp`) and the simulator's log
 replay (``skysim replay-log``) alike. Real Crazyflie logs name their columns differently from
-the simulator (``timestamp (s)``, ``battery_voltage (V)``, ``stateEstimate.x``,
+the simulator (``timestamp (s)``, ``battery_voltage (V)``, ``pm.vbat``, ``stateEstimate.z``,
 ``x_estimate``, ``t``...); :func:`standardise_columns` gives every source the schema's names
-(matched without regard to case) and a ``time_s`` column, so everything downstream sees one
-format. A battery voltage outside what a 1S cell can read, a time span or a position range no
-flight log has, is refused, not computed with.
+(matched without regard to case, a unit in parentheses or brackets read and converted) and a
+``time_s`` column, so everything downstream sees one format. A battery voltage outside what a
+1S cell can read, a time span or a position range no flight log has, a thrust command outside
+the Crazyflie's 0-65535, or text in a numeric column, is refused, not computed with.
 """
 
 from __future__ import annotations
 
 import csv
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -25,18 +27,53 @@ NUMERIC_COLUMNS = ("x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "vba
                    "wind_rel_deg", "distance_m")
 """Columns carried through cleaning, when the input has them."""
 
-_TIME_COLUMNS = {"time_ms": 1e-3, "time_s": 1.0, "timestamp (s)": 1.0, "time (s)": 1.0, "timestamp (ms)": 1e-3,
-                 "timestamp_ms": 1e-3, "timestamp_s": 1.0, "timestamp": 1.0, "time": 1.0, "t": 1.0}
-"""Time columns recognised (lower-case), with the factor that makes them seconds, in order of preference."""
+THRUST_COMMAND_MAX = 65535
+"""The Crazyflie's thrust command is a 16-bit unsigned number (cflib ``send_setpoint``, the
+firmware's ``stabilizer.thrust`` log variable): 0 stops the motors, 65535 is full power."""
+CHECKED_COLUMNS = ("thrust", "flight_id", "segment", "drone_id")
+"""Columns not carried through cleaning that must still be numbers where a log has them: the
+thrust command (it tells when the motors run) and the ids that split a table into flights."""
+GROUP_COLUMNS = ("source_file", "flight_id")
+"""Columns whose values tell one flight of a file from another: a log holding many tests names
+each row's test in ``source_file``; the simulator's telemetry numbers its flights."""
+
+_TIME_COLUMNS = {"time_ms": 1e-3, "time_s": 1.0, "timestamp_ms": 1e-3, "timestamp_s": 1.0,
+                 "timestamp": 1e-3, "time": 1.0, "t": 1.0}
+"""Time columns recognised (lower-case, before any unit in parentheses), with the factor that makes
+them seconds when the header gives no unit, in order of preference. A bare ``timestamp`` is the
+Crazyflie Python client's: milliseconds since the drone started (its log callback's first
+argument); ``timestamp (s)`` says otherwise."""
+_UNIT_IN_NAME = {"time_ms": "ms", "time_s": "s", "timestamp_ms": "ms", "timestamp_s": "s"}
 _ALIASES = {
-    "battery_voltage (v)": "vbat", "battery_voltage": "vbat", "pm.vbat": "vbat", "voltage": "vbat",
-    "x_estimate": "x", "y_estimate": "y", "z_estimate": "z",
-    "stateestimate.x": "x", "stateestimate.y": "y", "stateestimate.z": "z",
-    "x (m)": "x", "y (m)": "y", "z (m)": "z", "x_m": "x", "y_m": "y", "z_m": "z",
-    "stateestimate.roll": "roll", "stateestimate.pitch": "pitch", "stateestimate.yaw": "yaw",
+    "battery_voltage": ("vbat", 1.0), "pm.vbat": ("vbat", 1.0), "voltage": ("vbat", 1.0),
+    "pm.vbatmv": ("vbat", 1e-3),
+    "x_estimate": ("x", 1.0), "y_estimate": ("y", 1.0), "z_estimate": ("z", 1.0),
+    "stateestimate.x": ("x", 1.0), "stateestimate.y": ("y", 1.0), "stateestimate.z": ("z", 1.0),
+    "x_m": ("x", 1.0), "y_m": ("y", 1.0), "z_m": ("z", 1.0),
+    "stateestimate.vx": ("vx", 1.0), "stateestimate.vy": ("vy", 1.0), "stateestimate.vz": ("vz", 1.0),
+    "stateestimate.roll": ("roll", math.pi / 180.0), "stateestimate.pitch": ("pitch", math.pi / 180.0),
+    "stateestimate.yaw": ("yaw", math.pi / 180.0),
+    "stabilizer.thrust": ("thrust", 1.0),
 }
 """Log column names (lower-case) of the Crazyflie Python client and the public Crazyflie battery
-datasets, and the schema's name for each."""
+datasets, the schema's name for each, and the factor to the schema's unit when the header gives
+none (the firmware logs ``pm.vbatMV`` in millivolts and ``stateEstimate`` attitude in degrees)."""
+_UNITS = {
+    "s": {"s": 1.0, "sec": 1.0, "ms": 1e-3, "us": 1e-6, "\u00b5s": 1e-6},
+    "V": {"v": 1.0, "mv": 1e-3},
+    "m": {"m": 1.0, "cm": 1e-2, "mm": 1e-3},
+    "m/s": {"m/s": 1.0, "mm/s": 1e-3},
+    "rad": {"rad": 1.0, "deg": math.pi / 180.0, "\u00b0": math.pi / 180.0},
+    "A": {"a": 1.0, "ma": 1e-3},
+    "command": {},
+}
+"""Units a header may give in parentheses, per schema unit, and the factor to the schema's unit."""
+_SCHEMA_UNIT = {"vbat": "V", "v_terminal": "V", "x": "m", "y": "m", "z": "m", "distance_m": "m",
+                "vx": "m/s", "vy": "m/s", "vz": "m/s", "roll": "rad", "pitch": "rad", "yaw": "rad",
+                "current_a": "A", "thrust": "command"}
+"""The schema's unit of each column whose header may carry a unit; a column not listed here
+keeps its header name when it gives one."""
+_WITH_UNIT = re.compile(r"(.*?)\s*[(\[]\s*([^()\[\]]*?)\s*[)\]]")
 
 
 def read_columns(path: str | Path) -> dict[str, np.ndarray]:
@@ -80,7 +117,7 @@ def read_columns(path: str | Path) -> dict[str, np.ndarray]:
 def _parse_column(raw: list[str]) -> np.ndarray:
     values = np.empty(len(raw))
     for i, text in enumerate(raw):
-        if text == "" or text.lower() in ("nan", "na", "null", "none"):
+        if _is_missing(text):
             values[i] = np.nan
             continue
         try:
@@ -90,47 +127,158 @@ def _parse_column(raw: list[str]) -> np.ndarray:
     return values
 
 
+def _is_missing(text: object) -> bool:
+    return text is None or (isinstance(text, str) and text.strip().lower() in ("", "nan", "na", "null", "none"))
+
+
+def column_name(header: str, where: str = "") -> tuple[str, float]:
+    """The schema's name of a log column and the factor to the schema's unit.
+
+    ``header`` is matched without regard to case or spacing; a unit in parentheses or brackets
+    (``battery_voltage (V)``, ``z [mm]``, ``timestamp (ms)``) is read and converted. A time
+    column comes back under its own (lower-case) name, to be chosen by
+    :func:`standardise_columns`; a column the schema does not know keeps its lower-case header.
+    A recognised column with a unit it cannot be in is a ConfigError.
+    """
+    key = " ".join(header.strip().lower().split())
+    base, unit = key, None
+    match = _WITH_UNIT.fullmatch(key)
+    if match and match.group(1):
+        base, unit = match.group(1), match.group(2).replace(" ", "")
+    if base in _TIME_COLUMNS:
+        if unit is None:
+            return base, _TIME_COLUMNS[base]
+        if base in _UNIT_IN_NAME and unit != _UNIT_IN_NAME[base]:
+            raise ConfigError(f"{where}: column '{header}' says two units ({_UNIT_IN_NAME[base]} and {unit}); "
+                              "rename it to say one")
+        return base, _factor(header, unit, "s", where)
+    name, default = _ALIASES.get(base, (base, 1.0))
+    if unit is None:
+        return name, default
+    if name not in _SCHEMA_UNIT:
+        return key, 1.0
+    return name, _factor(header, unit, _SCHEMA_UNIT[name], where)
+
+
+def _factor(header: str, unit: str, schema_unit: str, where: str) -> float:
+    known = _UNITS[schema_unit]
+    if unit in known:
+        return known[unit]
+    if schema_unit == "command":
+        raise ConfigError(f"{where}: column '{header}' gives the thrust a unit ({unit}); the thrust column must "
+                          f"hold the Crazyflie's thrust command (0-{THRUST_COMMAND_MAX}, no unit): name it 'thrust', "
+                          "or rename or drop the column if it holds a force")
+    raise ConfigError(f"{where}: column '{header}' is in '{unit}', not one of {', '.join(known)}; "
+                      f"convert it to {schema_unit} or give its unit as one of these in the header")
+
+
 def standardise_columns(table: dict[str, np.ndarray], where: str, dt: float | None = None,
                         required: tuple[str, ...] = ("vbat",)) -> dict[str, np.ndarray]:
     """Map known log column names to the schema's and add ``time_s`` (seconds).
 
     Recognises the schema's own names and Crazyflie log names (``timestamp (s)``,
-    ``battery_voltage (V)``, ``x_estimate``...), whatever their case. A log without a time
-    column needs ``dt``. ``required`` columns must be there; a vbat column must hold
-    readings of a 1S cell.
+    ``battery_voltage (V)``, ``pm.vbat``, ``stateEstimate.z``, ``x_estimate``...), whatever
+    their case, with any unit in parentheses converted to the schema's (:func:`column_name`).
+    A log without a time column needs ``dt``. ``required`` columns must be there; a vbat
+    column must hold readings of a 1S cell, a thrust column Crazyflie thrust commands, and
+    every numeric column numbers.
     """
     out: dict[str, np.ndarray] = {}
-    for name, values in table.items():
-        key = name.strip().lower()
-        out.setdefault(_ALIASES.get(key, key), values)
-    n = len(next(iter(out.values()))) if out else 0
-    time_name = next((t for t in _TIME_COLUMNS if t in out), None)
-    if time_name is not None:
-        times = _as_float(out[time_name], time_name, where)
-        out["time_s"] = times * _TIME_COLUMNS[time_name]
-        finite = times[np.isfinite(times)]
-        if finite.size and float(np.ptp(finite)) * _TIME_COLUMNS[time_name] > MAX_LOG_S:
-            raise ConfigError(f"{where}: the log spans {float(np.ptp(finite)) * _TIME_COLUMNS[time_name]:.0f} s, more "
-                              f"than the {MAX_LOG_S:.0f} s a flight log may span; check the time column and its unit")
+    headers: dict[str, str] = {}
+    factors: dict[str, float] = {}
+    times: list[tuple[tuple[int, int], str, np.ndarray, float]] = []
+    for header, values in table.items():
+        name, factor = column_name(str(header), where)
+        if name in _TIME_COLUMNS:
+            explicit = name in _UNIT_IN_NAME or name != " ".join(str(header).strip().lower().split())
+            times.append(((0 if explicit else 1, list(_TIME_COLUMNS).index(name)), str(header), values, factor))
+        if name in out:
+            continue
+        out[name], headers[name], factors[name] = values, str(header), factor
+    n = len(next(iter(table.values()))) if table else 0
+    if times:
+        _, header, values, factor = min(times, key=lambda item: item[0])
+        raw = _as_float(values, header, where)
+        _check_clock(raw, header, where)
+        out["time_s"] = raw * factor
+        _check_span(out, where)
     elif dt is not None:
         if not (dt > 0 and math.isfinite(dt)):
             raise ConfigError(f"{where}: the sampling interval must be a positive number of seconds, got {dt}")
         out["time_s"] = np.arange(n) * float(dt)
     else:
-        raise ConfigError(f"{where} has no time column (one of {sorted(_TIME_COLUMNS)}); "
-                          "give its sampling interval with --dt (e.g. --dt 0.01 for a 10 ms log)")
+        raise ConfigError(f"{where} has no time column (one of {', '.join(_TIME_COLUMNS)}, or one with its unit "
+                          "in parentheses such as 'timestamp (s)'); give its sampling interval with --dt "
+                          "(e.g. --dt 0.01 for a 10 ms log)")
     missing = [name for name in required if name not in out]
     if missing:
         raise ConfigError(f"{where} has no {', '.join(missing)} column (recognised: the schema's names and "
-                          f"{', '.join(k for k, v in _ALIASES.items() if v in missing)}); its columns are "
-                          f"{sorted(table)}")
+                          f"{', '.join(k for k, (v, _) in _ALIASES.items() if v in missing)}, with or without "
+                          f"a unit in parentheses); its columns are {sorted(table)}")
     for name in NUMERIC_COLUMNS:
         if name in out:
-            out[name] = _as_float(out[name], name, where)
+            out[name] = _as_float(out[name], headers[name], where) * factors[name]
+    for name in CHECKED_COLUMNS:
+        if name in out:
+            values = _as_float(out[name], headers[name], where)
+            if name == "thrust":
+                out[name] = values
+                check_thrust(values, where)
     if "vbat" in out:
         check_vbat(out["vbat"], where)
     _check_extent(out, where)
     return out
+
+
+def _check_clock(raw: np.ndarray, header: str, where: str) -> None:
+    """A bare ``timestamp`` is read as the Crazyflie client's milliseconds; one stepping by less than
+    a millisecond between rows was written in seconds, and is refused rather than read 1000 times slow."""
+    if " ".join(header.strip().lower().split()) != "timestamp":
+        return
+    steps = np.diff(raw[np.isfinite(raw)])
+    steps = steps[steps > 0]
+    if steps.size and float(np.median(steps)) < 1.0:
+        raise ConfigError(f"{where}: column '{header}' steps by {float(np.median(steps)):.3g} between rows; read "
+                          "as the Crazyflie client's milliseconds that is faster than any Crazyflie log. If it "
+                          "is seconds, name the column 'timestamp (s)'")
+
+
+def _check_span(table: dict[str, np.ndarray], where: str) -> None:
+    """No flight spans more than ``MAX_LOG_S``; each test or flight a file holds counts on its own."""
+    times = np.asarray(table["time_s"], dtype=float)
+    finite = np.isfinite(times)
+    if not finite.any():
+        return
+    labels, times = flight_groups(table)[finite], times[finite]
+    first, last = np.full(int(labels.max()) + 1, np.inf), np.full(int(labels.max()) + 1, -np.inf)
+    np.minimum.at(first, labels, times)
+    np.maximum.at(last, labels, times)
+    span = float(np.max(last - first, initial=0.0, where=np.isfinite(first)))
+    if span > MAX_LOG_S:
+        raise ConfigError(f"{where}: the log spans {span:.0f} s, more than the "
+                          f"{MAX_LOG_S:.0f} s a flight log may span; check the time column and its unit")
+
+
+def flight_groups(table: dict[str, np.ndarray]) -> np.ndarray:
+    """Each row's flight, numbered 0, 1, ... in order of first appearance in the file.
+
+    Rows belong to one flight when they agree in every one of :data:`GROUP_COLUMNS` the table
+    has (all rows are one flight when it has none), whatever their times: tests gathered in one
+    file may restart or overlap their clocks.
+    """
+    n = len(next(iter(table.values()))) if table else 0
+    codes = np.zeros(n, dtype=np.int64)
+    for name in GROUP_COLUMNS:
+        if name not in table:
+            continue
+        column = np.asarray(table[name])
+        key = column.astype(float) if column.dtype.kind in "fiub" else np.asarray([str(v) for v in column])
+        _, inverse = np.unique(key, return_inverse=True)
+        codes = codes * (int(inverse.max(initial=0)) + 1) + inverse.ravel()
+    _, first, inverse = np.unique(codes, return_index=True, return_inverse=True)
+    rank = np.empty(len(first), dtype=np.int64)
+    rank[np.argsort(first, kind="stable")] = np.arange(len(first))
+    return rank[inverse.ravel()]
 
 
 def _check_extent(table: dict[str, np.ndarray], where: str) -> None:
@@ -154,8 +302,29 @@ def check_vbat(vbat: np.ndarray, where: str) -> None:
                           f"reading of a 1S LiPo ({low}-{high} V); check the column and its unit")
 
 
+def check_thrust(thrust: np.ndarray, where: str) -> None:
+    """Every finite value is a Crazyflie thrust command (0 to ``THRUST_COMMAND_MAX``), else ConfigError."""
+    values = np.asarray(thrust, dtype=float)
+    bad = np.flatnonzero(np.isinf(values) | (np.isfinite(values) & ((values < 0) | (values > THRUST_COMMAND_MAX))))
+    if bad.size:
+        raise ConfigError(f"{where}: thrust {values[bad[0]]:g} (row {bad[0] + 1}, one of {bad.size}) is not a "
+                          f"Crazyflie thrust command (0-{THRUST_COMMAND_MAX}); check the column")
+
+
 def _as_float(values: np.ndarray, name: str, where: str) -> np.ndarray:
     try:
         return np.asarray(values, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(f"{where}: column '{name}' holds non-numeric values") from exc
+    except (TypeError, ValueError):
+        pass
+    for i, value in enumerate(values):
+        if _is_missing(value):
+            continue
+        try:
+            float(value)
+        except (TypeError, ValueError):
+            raise ConfigError(f"{where}: column '{name}' holds a non-numeric value {str(value)[:40]!r} (row {i + 1}); "
+                              "fix or drop that row") from None
+    out = np.empty(len(values))
+    for i, value in enumerate(values):
+        out[i] = np.nan if _is_missing(value) else float(value)
+    return out

@@ -20,6 +20,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 from epds.core.errors import SkywayError
 
 
@@ -58,9 +60,21 @@ def measure(model: Path, dataset: Path, drones: int, share: float, repeats: int)
         with torch.inference_mode():
             net(window)
 
+    energy = predictor.energy
+    nominal = predictor.nominal.for_histories(histories)
+    sequences = forecaster.forecast(histories, steps)
+    start = energy.initial_state(histories, nominal)
+    longest = max(len(s) for s in sequences)
+    volts = np.stack([np.concatenate([s, np.full(longest - len(s), s[-1])]) for s in sequences])
+    forecaster.calls = 0
+    forecaster.forecast(histories, steps)
     return {
         "model": str(model), "drones": drones, "len_in": forecaster.len_in, "len_pred": forecaster.len_pred,
-        "samples_predicted_mean": statistics.fmean(steps),
+        "chained_forward_passes": forecaster.calls,
+        "forecast_ms": 1000 * _median_s(lambda: forecaster.forecast(histories, steps), repeats),
+        "cell_state_ms": 1000 * _median_s(lambda: energy.initial_state(histories, nominal), repeats),
+        "inversion_ms": 1000 * _median_s(lambda: start.cells.invert(start.state, volts, energy.period_s), repeats),
+        "samples_predicted_mean": statistics.fmean(steps), "samples_predicted_most": max(steps),
         "forward_pass_ms": 1000 * _median_s(forward, repeats),
         "batch_prediction_ms": 1000 * _median_s(lambda: predictor.predict_histories(histories, steps), repeats),
         "one_by_one_ms": 1000 * _median_s(
@@ -91,7 +105,11 @@ def main(argv: list[str] | None = None) -> int:
     print(f"energy model {result['model']} (input {result['len_in']}, prediction {result['len_pred']} samples), "
           f"{result['drones']} drones, {result['samples_predicted_mean']:.0f} samples predicted each on average")
     print(f"one batched forward pass      {result['forward_pass_ms']:8.2f} ms")
-    print(f"whole prediction, batched     {result['batch_prediction_ms']:8.2f} ms (Algorithm 1 and energy)")
+    print(f"whole prediction, batched     {result['batch_prediction_ms']:8.2f} ms (Algorithm 1 and energy), of which")
+    print(f"  vbat forecast               {result['forecast_ms']:8.2f} ms ({result['chained_forward_passes']} chained "
+          "forward pass(es) and their inputs)")
+    print(f"  cell state from the window  {result['cell_state_ms']:8.2f} ms")
+    print(f"  vbat to current (inversion) {result['inversion_ms']:8.2f} ms")
     print(f"whole prediction, one by one  {result['one_by_one_ms']:8.2f} ms")
     return 0
 

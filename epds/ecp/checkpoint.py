@@ -11,6 +11,7 @@ between two saves is detected on load instead of silently mixing models.
 
 from __future__ import annotations
 
+import copy
 import pickle
 import zipfile
 from dataclasses import dataclass
@@ -23,6 +24,7 @@ import torch
 from epds import __version__
 from epds.core.atomic import sha256_file, write_json, write_with
 from epds.core.config import Field, check_value, read_json_object
+from epds.ecp.augment import augmentation_from_config
 from epds.ecp.baselines import NominalCurrent, fit_nominal_current
 from epds.ecp.data import (MODEL_KINDS, Dataset, EcpConfig, FeaturePipeline, Segment, Split, data_checksum,
                            flight_fingerprints, require_windows, training_arrays, window_positions)
@@ -67,6 +69,21 @@ class Checkpoint:
     @property
     def name(self) -> str:
         return f"{self.kind}-{self.selection}"
+
+    @property
+    def interval(self):
+        """The calibrated :class:`~epds.ecp.intervals.VbatInterval`, or None (a model saved before
+        intervals existed)."""
+        from epds.ecp.intervals import VbatInterval
+
+        data = self.meta.get("interval")
+        return None if data is None else VbatInterval.from_dict(data)
+
+    def forecaster(self):
+        """This model as a :class:`~epds.ecp.predict.ModelForecaster`, its interval attached."""
+        from epds.ecp.predict import ModelForecaster
+
+        return ModelForecaster(self.model, self.pipeline, self.target, self.name, interval=self.interval)
 
     def check_data(self, segments: Sequence[Segment], period_s: float) -> None:
         """ConfigError unless every segment has the columns this model was trained on."""
@@ -157,45 +174,115 @@ def load_checkpoint(path: str | Path) -> Checkpoint:
 def train_checkpoint(dataset: Dataset, split: Split, config: EcpConfig, *, kind: str, selection: str,
                      len_in: int, len_pred: int, hidden: int, layers: int, lr: float, epochs: int,
                      seed: int, target: str | None = None, max_train_windows: int | None = None,
-                     log=None) -> tuple[Checkpoint, TrainResult]:
-    """Fit features on the training flights, train with early stopping on the validation ones."""
+                     augment: bool = True, fluctuation=None, log=None) -> tuple[Checkpoint, TrainResult]:
+    """Fit features on the training flights, train with early stopping on the validation ones,
+    and calibrate the prediction interval on the validation flights.
+
+    ``augment`` applies the ``[augment]`` randomisations (``fluctuation`` replacing the file it
+    names); the metadata records which.
+    """
     target = target or config.model["target"]
-    train_segs = dataset.subset(split.train).segments
-    val_segs = dataset.subset(split.val).segments
-    if not train_segs or not val_segs:
-        raise ConfigError("the split leaves no training or no validation segments")
+    train_segs, val_segs = _split_segments(dataset, split)
     pipeline = FeaturePipeline.fit(train_segs, selection, config)
-    for s in val_segs:
-        pipeline.check(s)
-    d, t = config.data, config.train
-    train_pos = window_positions(train_segs, len_in, d["train_stride"])
-    val_pos = window_positions(val_segs, len_in, d["eval_stride"])
-    require_windows(train_pos, train_segs, len_in, "training flights")
-    require_windows(val_pos, val_segs, len_in, "validation flights")
-    train_arr = training_arrays(train_segs, pipeline, len_in, len_pred, d["train_stride"], target, train_pos)
-    val_arr = training_arrays(val_segs, pipeline, len_in, len_pred, d["eval_stride"], target, val_pos)
     model = build_model(kind, pipeline.n_inputs, len_in, len_pred, hidden, layers, seed)
-    result = train_model(model, train_arr, val_arr, lr=lr, epochs=epochs, patience=t["patience"],
-                         batch_size=t["batch_size"], grad_clip=t["grad_clip"], seed=seed,
-                         threads=t["threads"], max_train_windows=max_train_windows or t["max_train_windows"],
-                         log=log)
+    randomise = augmentation_from_config(config, pipeline, target, fluctuation) if augment else None
+    t = config.train
+    result = _train_on(model, pipeline, train_segs, val_segs, config, target, lr=lr, epochs=epochs,
+                       patience=t["patience"], seed=seed, augment=randomise,
+                       max_train_windows=max_train_windows or t["max_train_windows"], log=log)
     nominal = fit_nominal_current(train_segs, config.energy["nominal_current_a"])
     meta = {
         "kind": kind, "selection": selection, "features": list(pipeline.features),
         "raw_columns": pipeline.raw_columns(), "len_in": len_in, "len_pred": len_pred,
         "hidden": hidden, "layers": layers, "target": target, "period_s": config.data["period_s"],
         "nominal_current": nominal.to_dict(),
-        "training": {
-            "dataset": dataset.source, "dataset_checksum": dataset.checksum,
-            "checksum": data_checksum(train_segs), "split": split.to_dict(),
-            "seen_flights": sorted(flight_fingerprints(train_segs + val_segs).values()),
-            "split_seed": config.data["split_seed"], "seed": seed, "lr": lr,
-            "epochs_max": epochs, "epochs_run": len(result.history), "best_epoch": result.best_epoch,
-            "windows": result.windows, "seconds": round(result.seconds, 2),
-            "history": [{k: round(v, 6) if isinstance(v, float) else v for k, v in h.items()}
-                        for h in result.history],
-        },
+        "training": _training_record(dataset, split, train_segs, val_segs, config, result, seed, lr, epochs,
+                                     randomise),
         "metrics": {"val_rmse_v": float(np.sqrt(result.best_val_loss) * pipeline.vbat_std)},
         "versions": {"epds": __version__, "torch": torch.__version__},
     }
-    return Checkpoint(model, pipeline, meta), result
+    checkpoint = Checkpoint(model, pipeline, meta)
+    checkpoint.meta["interval"] = _calibrated(checkpoint, val_segs, config, "validation flights of the training")
+    return checkpoint, result
+
+
+def finetune_checkpoint(init: Checkpoint, dataset: Dataset, split: Split, config: EcpConfig, *,
+                        seed: int, lr: float | None = None, epochs: int | None = None,
+                        log=None) -> tuple[Checkpoint, TrainResult]:
+    """``init`` adapted to the flights of ``dataset`` (real logs): its normalisation and shape
+    kept, its weights trained further at the ``[finetune]`` rate, early-stopped and the interval
+    recalibrated on the validation flights. The metadata keeps what ``init`` was trained on and
+    adds what it was tuned on. No randomisation: the data is the real thing."""
+    f = config.finetune
+    lr, epochs = lr or f["lr"], epochs or f["epochs"]
+    train_segs, val_segs = _split_segments(dataset, split)
+    for s in train_segs + val_segs:
+        init.pipeline.check(s)
+    model = copy.deepcopy(init.model)
+    result = _train_on(model, init.pipeline, train_segs, val_segs, config, init.target, lr=lr, epochs=epochs,
+                       patience=f["patience"], seed=seed, augment=None,
+                       max_train_windows=f["max_train_windows"], log=log)
+    meta = copy.deepcopy(init.meta)
+    for key in ("weights", "format", "pipeline"):
+        meta.pop(key, None)
+    earlier = meta.get("tuning", [])
+    meta["tuning"] = [*earlier, _training_record(dataset, split, train_segs, val_segs, config, result, seed, lr,
+                                                 epochs, None)]
+    previous_seen = set(meta.get("training", {}).get("seen_flights", []))
+    meta["training"]["seen_flights"] = sorted(previous_seen | set(flight_fingerprints(train_segs + val_segs).values()))
+    meta["metrics"] = {"val_rmse_v": float(np.sqrt(result.best_val_loss) * init.pipeline.vbat_std)}
+    meta["versions"] = {"epds": __version__, "torch": torch.__version__}
+    checkpoint = Checkpoint(model, init.pipeline, meta)
+    checkpoint.meta["interval"] = _calibrated(checkpoint, val_segs, config, "validation flights of the fine-tuning")
+    return checkpoint, result
+
+
+def _split_segments(dataset: Dataset, split: Split) -> tuple[list[Segment], list[Segment]]:
+    train_segs = dataset.subset(split.train).segments
+    val_segs = dataset.subset(split.val).segments
+    if not train_segs or not val_segs:
+        raise ConfigError("the split leaves no training or no validation segments")
+    return train_segs, val_segs
+
+
+def _train_on(model: SequenceModel, pipeline: FeaturePipeline, train_segs, val_segs, config: EcpConfig,
+              target: str, *, lr: float, epochs: int, patience: int, seed: int, augment, max_train_windows: int,
+              log) -> TrainResult:
+    """Windows of the training and validation segments, then :func:`train_model`."""
+    for s in val_segs:
+        pipeline.check(s)
+    d, t = config.data, config.train
+    len_in, len_pred = model.len_in, model.len_pred
+    train_pos = window_positions(train_segs, len_in, d["train_stride"])
+    val_pos = window_positions(val_segs, len_in, d["eval_stride"])
+    require_windows(train_pos, train_segs, len_in, "training flights")
+    require_windows(val_pos, val_segs, len_in, "validation flights")
+    train_arr = training_arrays(train_segs, pipeline, len_in, len_pred, d["train_stride"], target, train_pos)
+    val_arr = training_arrays(val_segs, pipeline, len_in, len_pred, d["eval_stride"], target, val_pos)
+    return train_model(model, train_arr, val_arr, lr=lr, epochs=epochs, patience=patience,
+                       batch_size=t["batch_size"], grad_clip=t["grad_clip"], seed=seed, threads=t["threads"],
+                       max_train_windows=max_train_windows, augment=augment, log=log)
+
+
+def _training_record(dataset: Dataset, split: Split, train_segs, val_segs, config: EcpConfig,
+                     result: TrainResult, seed: int, lr: float, epochs: int, augment) -> dict:
+    return {
+        "dataset": dataset.source, "dataset_checksum": dataset.checksum,
+        "checksum": data_checksum(train_segs), "split": split.to_dict(),
+        "seen_flights": sorted(flight_fingerprints(train_segs + val_segs).values()),
+        "split_seed": config.data["split_seed"], "seed": seed, "lr": lr,
+        "epochs_max": epochs, "epochs_run": len(result.history), "best_epoch": result.best_epoch,
+        "windows": result.windows, "seconds": round(result.seconds, 2),
+        "augmentation": None if augment is None else augment.describe(),
+        "history": [{k: round(v, 6) if isinstance(v, float) else v for k, v in h.items()}
+                    for h in result.history],
+    }
+
+
+def _calibrated(checkpoint: Checkpoint, val_segs, config: EcpConfig, source: str) -> dict:
+    from epds.ecp.intervals import calibrate
+    from epds.ecp.predict import ModelForecaster
+
+    forecaster = ModelForecaster(checkpoint.model, checkpoint.pipeline, checkpoint.target, checkpoint.name)
+    return calibrate(forecaster, val_segs, checkpoint.len_pred, config.data["eval_stride"],
+                     config.interval["coverage"], source).to_dict()

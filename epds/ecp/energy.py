@@ -56,8 +56,11 @@ def logged_state(params: CellParams, soc: Sequence[np.ndarray], current_a: Seque
     live = np.arange(k)[None, :] >= pad[:, None]
 
     def aligned(arrays: Sequence[np.ndarray]) -> np.ndarray:
-        return np.stack([np.concatenate([np.full(k - len(a), a[0]), a]) for a in
-                         (np.asarray(x, dtype=float) for x in arrays)])
+        out = np.empty((n, k))
+        for row, values, before in zip(out, arrays, pad):
+            row[before:] = values
+            row[:before] = values[0]
+        return out
 
     nominal = Cells(params, n)
     soc_k, volts = aligned(soc), aligned(vbat)
@@ -68,24 +71,37 @@ def logged_state(params: CellParams, soc: Sequence[np.ndarray], current_a: Seque
     decay = np.exp(-dt_s / nominal.rc_tau_s)
     steps_in = np.arange(k)[None, :] - pad[:, None] + 1
     carried = np.where(live, decay[0] ** np.maximum(steps_in, 0), 0.0)
-    factor, start, offset = np.ones(n), np.zeros(n), np.zeros(n)
-    for c in range(n):
-        rows = live[c]
-        calibrate = float(np.max(np.abs(current[c, rows]))) >= max(min_current_a, 1e-12)
-        target = sag[c, rows] - (0.0 if calibrate else drop[c, rows])
-        columns = ([drop[c, rows]] if calibrate else []) + [carried[c, rows], np.ones(int(rows.sum()))]
-        columns = columns[:int(rows.sum())]
-        solution = np.linalg.lstsq(np.stack(columns, axis=1), target, rcond=None)[0]
-        fitted = dict(zip(("factor", "start", "offset") if calibrate else ("start", "offset"), solution))
-        factor[c] = fitted.get("factor", 1.0)
-        start[c] = fitted.get("start", 0.0)
-        offset[c] = fitted.get("offset", 0.0)
+    calibrate = np.max(np.abs(np.where(live, current, 0.0)), axis=1) >= max(min_current_a, 1e-12)
+    target = np.where(live, sag - np.where(calibrate[:, None], 0.0, drop), 0.0)
+    columns = np.stack([np.where(live & calibrate[:, None], drop, 0.0), carried, live.astype(float)], axis=2)
+    factor, start, offset = _least_squares(columns, target, calibrate, live.sum(axis=1))
     clipped = np.clip(factor, *factor_bounds)
     offset = offset + (factor - clipped) * drop[:, -1]
     v_end = clipped[:, None] * v_rc[:, -1, :]
     v_end[:, 0] += start * carried[:, -1]
     cells = Cells(params, n, resistance_factor=clipped, v_offset=offset)
     return Calibrated(cells, CellState(soc_k[:, -1].copy(), v_end))
+
+
+def _least_squares(columns: np.ndarray, target: np.ndarray, calibrate: np.ndarray, rows: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per cell, the least-squares (factor, start, offset) of :func:`logged_state`, for all cells
+    at once: the minimum-norm solution through each cell's singular values, cut where
+    ``numpy.linalg.lstsq`` cuts them. A cell that is not calibrated has no factor column (its
+    factor is 1); one with fewer samples than unknowns is solved alone."""
+    n, k, _ = columns.shape
+    u, sing, vt = np.linalg.svd(columns, full_matrices=False)
+    cut = sing > np.finfo(float).eps * k * sing[:, :1]
+    coefficients = np.where(cut, np.einsum("nki,nk->ni", u, target) / np.where(cut, sing, 1.0), 0.0)
+    solution = np.einsum("nji,nj->ni", vt, coefficients)
+    for c in np.flatnonzero(rows < 3):
+        live = slice(k - int(rows[c]), k)
+        used = [0, 1, 2] if calibrate[c] else [1, 2]
+        used = used[:int(rows[c])]
+        solution[c] = 0.0
+        solution[c, used] = np.linalg.lstsq(columns[c, live][:, used], target[c, live], rcond=None)[0]
+    factor = np.where(calibrate, solution[:, 0], 1.0)
+    return factor, solution[:, 1], solution[:, 2]
 
 
 @dataclass(frozen=True)
@@ -138,8 +154,10 @@ class EnergyModel:
         out = []
         if longest == 0:
             return [0.0] * len(sequences)
-        padded = np.stack([np.pad(s, (0, longest - len(s)), mode="edge") if len(s) else
-                           np.full(longest, h.vbat[-1]) for s, h in zip(sequences, histories)])
+        padded = np.empty((len(sequences), longest))
+        for row, seq, history in zip(padded, sequences, histories):
+            row[:len(seq)] = seq
+            row[len(seq):] = seq[-1] if len(seq) else history.vbat[-1]
         current = self.currents(padded, state)
         for row, seq in zip(current, sequences):
             out.append(charge_mah(row[:len(seq)], self.period_s))

@@ -23,7 +23,7 @@ from epds.ecp.baselines import LinearExtrapolation, NominalCurrent, Persistence,
 from epds.ecp.checkpoint import Checkpoint
 from epds.ecp.data import EcpConfig, Segment, flight_fingerprints, window_positions
 from epds.ecp.energy import EnergyModel
-from epds.ecp.predict import EnergyPredictor, Forecaster, ModelForecaster
+from epds.ecp.predict import EnergyPredictor, Forecaster
 from epds.core.errors import ConfigError
 
 TRUE_VBAT = "true vbat"
@@ -36,8 +36,7 @@ def baselines(len_in: int, energy: EnergyModel, nominal: NominalCurrent) -> list
 
 def checkpoint_forecasters(checkpoint: Checkpoint, energy: EnergyModel) -> list[Forecaster]:
     """The model of a checkpoint followed by the baselines, fitted on the same training flights."""
-    model = ModelForecaster(checkpoint.model, checkpoint.pipeline, checkpoint.target, checkpoint.name)
-    return [model, *baselines(checkpoint.len_in, energy, checkpoint.nominal)]
+    return [checkpoint.forecaster(), *baselines(checkpoint.len_in, energy, checkpoint.nominal)]
 
 
 def window_rmse(forecasters: Sequence[Forecaster], segments: Sequence[Segment], len_in: int,

@@ -12,6 +12,10 @@ test flights never mix):
 4. with ``real_data``: the same models and baselines on the real Crazyflie 2.0 flights, and a
    Bi-LSTM trained and tested on those real flights (by fold of flights as well).
 
+The models here train on the simulated flights as they are (no ``[augment]`` randomisation):
+this is the paper's comparison on its own kind of data. Whether simulated training holds on
+real flights, with and without the randomisations, is :mod:`epds.ecp.transfer`'s question.
+
 Folds give the spread: every figure is reported as the mean over folds with a 95 %
 confidence interval (Student t). Outputs: ``report.json``, ``report.md``, ``heatmap.png``,
 ``ci.png``, ``energy.png``, each written atomically.
@@ -111,7 +115,7 @@ class Report:
         return train_checkpoint(dataset, split, self.config, kind=kind, selection=selection,
                                 len_in=len_in, len_pred=len_pred, hidden=hidden, layers=layers,
                                 lr=t["lr"], epochs=epochs, seed=seed, target=target,
-                                max_train_windows=max_train_windows)
+                                max_train_windows=max_train_windows, augment=False)
 
     # -- 1 and 2: the model table and the segment energy -------------------------------------
 

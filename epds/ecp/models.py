@@ -75,8 +75,12 @@ def masked_mse(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> 
 
 def train_model(model: SequenceModel, train: TrainingArrays, val: TrainingArrays, *, lr: float,
                 epochs: int, patience: int, batch_size: int, grad_clip: float, seed: int,
-                threads: int, max_train_windows: int, log=None) -> TrainResult:
-    """Fit ``model`` in place; keep the weights of the epoch with the best validation loss."""
+                threads: int, max_train_windows: int, augment=None, log=None) -> TrainResult:
+    """Fit ``model`` in place; keep the weights of the epoch with the best validation loss.
+
+    ``augment`` (an :class:`epds.ecp.augment.Augmentation`) randomises every training batch
+    afresh; validation windows are scored as they are.
+    """
     if len(train.x) == 0:
         raise ConfigError("no training windows: the training segments are shorter than len_in")
     if len(val.x) == 0:
@@ -92,7 +96,7 @@ def train_model(model: SequenceModel, train: TrainingArrays, val: TrainingArrays
     start = time.perf_counter()
     best_state = _fit(model, optimiser, result, best_state, x, y, m, (vx, vy, vm), rng, epochs=epochs,
                       patience=patience, batch_size=batch_size, grad_clip=grad_clip,
-                      max_train_windows=max_train_windows, log=log)
+                      max_train_windows=max_train_windows, augment=augment, log=log)
     model.load_state_dict(best_state)
     model.eval()
     result.seconds = time.perf_counter() - start
@@ -100,7 +104,7 @@ def train_model(model: SequenceModel, train: TrainingArrays, val: TrainingArrays
 
 
 def _fit(model, optimiser, result, best_state, x, y, m, val, rng, *, epochs, patience, batch_size,
-         grad_clip, max_train_windows, log):
+         grad_clip, max_train_windows, augment, log):
     """The epoch loop of :func:`train_model`; returns the best weights."""
     vx, vy, vm = val
     stale = 0
@@ -110,8 +114,11 @@ def _fit(model, optimiser, result, best_state, x, y, m, val, rng, *, epochs, pat
         total, count = 0.0, 0
         for lo in range(0, len(order), batch_size):
             idx = torch.from_numpy(order[lo:lo + batch_size])
+            xb, yb = x[idx], y[idx]
+            if augment is not None:
+                xb, yb = (torch.from_numpy(a) for a in augment.apply(xb.numpy(), yb.numpy(), rng))
             optimiser.zero_grad()
-            loss = masked_mse(model(x[idx]), y[idx], m[idx])
+            loss = masked_mse(model(xb), yb, m[idx])
             loss.backward()
             if grad_clip > 0:
                 nn.utils.clip_grad_norm_(model.parameters(), grad_clip)

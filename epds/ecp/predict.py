@@ -80,8 +80,11 @@ def algorithm1(predict: Callable[[np.ndarray], np.ndarray], seq_in: np.ndarray, 
 class ModelForecaster:
     """A trained Bi-LSTM or RNN with its feature pipeline, continued by Algorithm 1."""
 
-    def __init__(self, model: SequenceModel, pipeline: FeaturePipeline, target: str, name: str | None = None):
+    def __init__(self, model: SequenceModel, pipeline: FeaturePipeline, target: str, name: str | None = None,
+                 interval=None):
         self.model = model
+        self.interval = interval
+        """The calibrated :class:`~epds.ecp.intervals.VbatInterval` of the model, if it has one."""
         self.pipeline = pipeline
         self.target = target
         self.len_in = model.len_in
@@ -96,6 +99,9 @@ class ModelForecaster:
         if short:
             raise ConfigError(f"a window of {min(short)} samples is too short: this model reads "
                               f"len_in = {self.len_in} samples ({self.len_in / 10:g} s at 100 ms)")
+        if self.pipeline.features == ("vbat",):
+            windows = np.stack([h.vbat[len(h) - self.len_in:] for h in histories])
+            return ((windows - self.pipeline.mean[0]) / self.pipeline.std[0])[:, :, None]
         return np.stack([self.pipeline.encode(h.slice(len(h) - self.len_in, len(h))) for h in histories])
 
     def _predict(self, z: np.ndarray) -> np.ndarray:
@@ -146,6 +152,21 @@ class EnergyPredictor:
 
     def predict_energy_batch(self, windows: Sequence[Any], segment_len_samples: Sequence[int] | int
                              ) -> list[tuple[np.ndarray, float]]:
+        histories, steps = self._histories(windows, segment_len_samples)
+        results = self.predict_histories(histories, steps)
+        self._check_range([vbat for vbat, _ in results], [mah for _, mah in results])
+        return results
+
+    def predict_energy_interval(self, window: Any, segment_len_samples: int
+                                ) -> tuple[np.ndarray, float, float, float]:
+        """vbat, mAh, and the mAh at the two ends of the calibrated interval (low, high)."""
+        histories, steps = self._histories([window], [segment_len_samples])
+        vbat, mah, low, high = self.predict_interval_histories(histories, steps)[0]
+        self._check_range([vbat], [mah])
+        return vbat, mah, low, high
+
+    def _histories(self, windows: Sequence[Any], segment_len_samples: Sequence[int] | int
+                   ) -> tuple[list[Segment], list[int]]:
         if isinstance(segment_len_samples, (int, np.integer)):
             segment_len_samples = [int(segment_len_samples)] * len(windows)
         if len(segment_len_samples) != len(windows):
@@ -153,16 +174,17 @@ class EnergyPredictor:
         for n in segment_len_samples:
             if int(n) != n or n < 0:
                 raise ConfigError(f"segment length must be a non-negative whole number of samples, got {n}")
-        histories = [self.history(w, f"window {i}") for i, w in enumerate(windows)]
-        results = self.predict_histories(histories, [int(n) for n in segment_len_samples])
+        return [self.history(w, f"window {i}") for i, w in enumerate(windows)], [int(n) for n in segment_len_samples]
+
+    @staticmethod
+    def _check_range(sequences: Sequence[np.ndarray], energies: Sequence[float]) -> None:
         low, high = VBAT_RANGE_V
-        for i, (vbat, mah) in enumerate(results):
+        for i, (vbat, mah) in enumerate(zip(sequences, energies)):
             if len(vbat) and not (np.all(np.isfinite(vbat)) and low <= vbat.min() and vbat.max() <= high
                                   and np.isfinite(mah)):
                 raise ConfigError(f"for window {i} the model predicts vbat of {np.nanmin(vbat):.3f} to "
                                   f"{np.nanmax(vbat):.3f} V, outside a 1S cell's {low}-{high} V; the model is "
                                   "damaged or was not trained for this drone")
-        return results
 
     def predict_histories(self, histories: Sequence[Segment], steps: Sequence[int]
                           ) -> list[tuple[np.ndarray, float]]:
@@ -170,6 +192,24 @@ class EnergyPredictor:
         sequences = self.forecaster.forecast(histories, steps)
         energies = self.energy.energies(sequences, histories, self.nominal.for_histories(histories))
         return list(zip(sequences, energies))
+
+    def predict_interval_histories(self, histories: Sequence[Segment], steps: Sequence[int]
+                                   ) -> list[tuple[np.ndarray, float, float, float]]:
+        """Prediction, energy and the energy at the ends of the vbat interval, one conversion for all.
+
+        The band's upper vbat edge gives the low energy, its lower edge the high one
+        (:mod:`epds.ecp.intervals`)."""
+        interval = getattr(self.forecaster, "interval", None)
+        if interval is None:
+            raise ConfigError(f"{self.name} has no calibrated prediction interval; retrain the model with "
+                              "`epds train` (it calibrates one on its validation flights)")
+        sequences = self.forecaster.forecast(histories, steps)
+        widths = [interval.widths(len(s)) for s in sequences]
+        bands = sequences + [s + w for s, w in zip(sequences, widths)] + [s - w for s, w in zip(sequences, widths)]
+        n = len(sequences)
+        nominal = self.nominal.for_histories(histories)
+        energies = self.energy.energies(bands, list(histories) * 3, np.tile(nominal, 3))
+        return [(sequences[i], energies[i], energies[n + i], energies[2 * n + i]) for i in range(n)]
 
 
 def load_predictor(model_path, config: EcpConfig | None = None, method: str | None = None) -> EnergyPredictor:
@@ -186,8 +226,7 @@ def load_predictor(model_path, config: EcpConfig | None = None, method: str | No
     if abs(float(ckpt.meta["period_s"]) - config.data["period_s"]) > 1e-9:
         raise ConfigError(f"{model_path} was trained on {ckpt.meta['period_s']} s samples, the configuration "
                           f"resamples to {config.data['period_s']} s")
-    forecaster = ModelForecaster(ckpt.model, ckpt.pipeline, ckpt.target, ckpt.name)
-    return EnergyPredictor(forecaster, energy_model_from_config(config, method), ckpt.nominal, config)
+    return EnergyPredictor(ckpt.forecaster(), energy_model_from_config(config, method), ckpt.nominal, config)
 
 
 def baseline_predictors(config: EcpConfig, nominal: NominalCurrent, len_in: int,

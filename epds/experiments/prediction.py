@@ -52,7 +52,8 @@ def split(context: dict, seed: int):
 
 def train(context: dict, seed: int, model: str, len_in: int, len_pred: int, epochs: int,
           max_train_windows: int | None = None):
-    """A checkpoint of ``model`` ("bilstm-vbat", "rnn-vbat", ...) trained on the seed's split."""
+    """A checkpoint of ``model`` ("bilstm-vbat", "rnn-vbat", ...) trained on the seed's split, on the
+    simulated flights as they are (the paper's experiments; no ``[augment]`` randomisation)."""
     from epds.ecp.checkpoint import train_checkpoint
 
     kind, _, selection = model.partition("-")
@@ -60,7 +61,7 @@ def train(context: dict, seed: int, model: str, len_in: int, len_pred: int, epoc
     return train_checkpoint(dataset(context), split(context, seed), ecp_config(context), kind=kind,
                             selection=selection, len_in=len_in, len_pred=len_pred, hidden=m["hidden"],
                             layers=m["layers"], lr=m["lr"], epochs=epochs, seed=seed,
-                            max_train_windows=max_train_windows or m["max_train_windows"])
+                            max_train_windows=max_train_windows or m["max_train_windows"], augment=False)
 
 
 def score(context: dict, seed: int, checkpoint, name: str) -> dict:

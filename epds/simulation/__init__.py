@@ -117,12 +117,13 @@ def simulate(network: SkywayNetwork, requests: Sequence[ER], *, approach_name: s
 
 def run_simulation(*, network: str = "cbd7", drones: int | None = None, approach_name: str = "epds",
                    settings: SimulationSettings | None = None, dataset: str | Path | None = None,
-                   model: str | Path | None = None, requests: Sequence[ER] | None = None) -> SimulationResult:
+                   model: str | Path | None = None, requests: Sequence[ER] | None = None,
+                   reserve: str = "point") -> SimulationResult:
     """Build the network, dispatch the requests and simulate (what ``epds simulate`` runs)."""
     settings, net = load_run(network, settings or load_settings(), dataset)
     if requests is None:
         requests = dispatch_requests(net, drones if drones is not None else settings.drones, seed=settings.seed,
                                      payload_min_g=settings.payload_min_g, payload_max_g=settings.payload_max_g,
                                      release_interval_s=settings.release_interval_s)
-    predictor = load_ecp_predictor(model) if model is not None else None
+    predictor = load_ecp_predictor(model, reserve=reserve) if model is not None else None
     return simulate(net, requests, approach_name=approach_name, settings=settings, predictor=predictor)

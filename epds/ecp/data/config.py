@@ -28,6 +28,7 @@ _DATA_SPEC = {
     "in_flight_phases": Field(list),
     "max_gap_s": Field(float, minimum=0.0),
     "airborne_height_m": Field(float, minimum=0.0),
+    "motors_off_thrust": Field(float, minimum=0.0, maximum=65535.0),
     "min_segment_samples": Field(int, minimum=2),
     "test_fraction": Field(float, minimum=0.0, exclusive_minimum=True, maximum=0.9),
     "val_fraction": Field(float, minimum=0.0, exclusive_minimum=True, maximum=0.9),
@@ -71,6 +72,20 @@ _ENERGY_SPEC = {
     "calibration_min_current_a": Field(float, minimum=0.0),
     "nominal_current_a": Field(float, minimum=0.0, exclusive_minimum=True, maximum=100.0),
 }
+_AUGMENT_SPEC = {
+    "fluctuation": Field(str),
+    "level_shift_v": Field(float, minimum=0.0, maximum=1.0),
+    "smooth_s": Field(float, minimum=0.0, exclusive_minimum=True, maximum=600.0),
+}
+_FINETUNE_SPEC = {
+    "lr": Field(float, minimum=0.0, exclusive_minimum=True, maximum=1.0),
+    "epochs": Field(int, minimum=1, maximum=100_000),
+    "patience": Field(int, minimum=1),
+    "max_train_windows": Field(int, minimum=1),
+}
+_INTERVAL_SPEC = {
+    "coverage": Field(float, minimum=0.5, maximum=0.999),
+}
 _REPORT_SPEC = {
     "folds": Field(int, minimum=2, maximum=50),
     "energy_prefix": Field(float, minimum=0.0, exclusive_minimum=True, maximum=0.95),
@@ -105,7 +120,8 @@ _QUICK_SPEC = {
 """``[report.quick]``: overrides checked like the fields they replace."""
 
 _SECTIONS = {"data": _DATA_SPEC, "features": _FEATURES_SPEC, "model": _MODEL_SPEC,
-             "train": _TRAIN_SPEC, "energy": _ENERGY_SPEC, "report": _REPORT_SPEC}
+             "train": _TRAIN_SPEC, "augment": _AUGMENT_SPEC, "finetune": _FINETUNE_SPEC,
+             "interval": _INTERVAL_SPEC, "energy": _ENERGY_SPEC, "report": _REPORT_SPEC}
 
 
 @dataclass(frozen=True)
@@ -116,6 +132,9 @@ class EcpConfig:
     features: dict
     model: dict
     train: dict
+    augment: dict
+    finetune: dict
+    interval: dict
     energy: dict
     report: dict
     source: str

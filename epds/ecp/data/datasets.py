@@ -17,7 +17,7 @@ import numpy as np
 
 from epds.core.dataset_files import FLIGHTS, TELEMETRY, check_not_orphaned, is_dataset, verified_dataset
 from epds.core.errors import ConfigError
-from epds.core.logs import read_columns, standardise_columns
+from epds.core.logs import flight_groups, read_columns, standardise_columns
 from epds.ecp.data.cleaning import Segment, clean_segment, in_flight_mask, segment_rows
 from epds.ecp.data.config import EcpConfig, load_config
 
@@ -81,9 +81,11 @@ def load_dataset(path: str | Path, config: EcpConfig | None = None, *,
     ``path`` may be a dataset directory (``telemetry.parquet`` with ``flights.parquet`` and
     ``manifest.json`` beside it, as ``skysim dataset`` writes), a bare telemetry file
     (Parquet or CSV, schema names or Crazyflie log names), or a directory of such files
-    (each file's flight ids kept apart). Segments whose flight did not end well (a crash, or
-    ``outcome`` other than ``ok`` in the flights table) and segments shorter than
-    ``min_samples`` (default ``min_segment_samples``) are left out and counted in ``report``.
+    (each file's flight ids kept apart; a log naming each row's test in ``source_file`` holds
+    one flight per test). Segments whose flight did not end well (a crash, or ``outcome``
+    other than ``ok`` in the flights table), flights of a log that never leave the ground, and
+    segments shorter than ``min_samples`` (default ``min_segment_samples``) are left out and
+    counted in ``report``; a log none of whose flights leaves the ground is an error.
     """
     config = config or load_config()
     shortest = config.data["min_segment_samples"] if min_samples is None else max(2, int(min_samples))
@@ -112,8 +114,8 @@ def load_dataset(path: str | Path, config: EcpConfig | None = None, *,
     segments, report = _read_files(tables, config, dt, shortest)
     if not segments:
         raise ConfigError(f"{path}: no usable in-flight segment (after leaving out {report['skipped_outcome']} "
-                          f"that did not end well and {report['skipped_short']} shorter than "
-                          f"{shortest} samples)")
+                          f"that did not end well, {report['skipped_ground']} that never left the ground and "
+                          f"{report['skipped_short']} shorter than {shortest} samples)")
     return Dataset(segments, str(path), report)
 
 
@@ -140,7 +142,8 @@ def _read_files(files: Sequence[tuple[Path, Path | None]], config: EcpConfig, dt
     of different files stay apart.
     """
     segments: list[Segment] = []
-    report = {"files": len(files), "skipped_outcome": 0, "skipped_short": 0, "rows_duplicated": 0}
+    report = {"files": len(files), "skipped_outcome": 0, "skipped_short": 0, "skipped_ground": 0,
+              "rows_duplicated": 0}
     offset = 0
     for telemetry, flights in files:
         found = _segments_of_file(telemetry, flights, config, dt, report, shortest)
@@ -153,68 +156,132 @@ def _read_files(files: Sequence[tuple[Path, Path | None]], config: EcpConfig, dt
     return segments, report
 
 
-def _airborne(table: dict[str, np.ndarray], height_m: float) -> np.ndarray:
-    """Rows of a log without flight phases from take-off to landing, judged by height."""
-    n = len(table["time_s"])
-    if "z" not in table:
-        return np.ones(n, dtype=bool)
-    z = np.asarray(table["z"], dtype=float)
-    finite = np.isfinite(z)
-    if not finite.any():
-        return np.ones(n, dtype=bool)
-    ground = float(z[np.flatnonzero(finite)[0]])
-    up = np.flatnonzero(finite & (z > ground + height_m))
-    mask = np.zeros(n, dtype=bool)
-    if len(up):
-        mask[up[0]:up[-1] + 1] = True
-    return mask
+def _airborne(table: dict[str, np.ndarray], idx: np.ndarray, data: dict) -> tuple[np.ndarray, str]:
+    """One flight's rows of a log without flight phases from take-off to landing, in time order.
+
+    Judged by height where the log has z (from the first to the last row more than
+    ``airborne_height_m`` above the flight's first height) and by the motors where it has a
+    thrust command (from the first to the last command above ``motors_off_thrust``); with both,
+    the rows both allow. Without either every row counts. No row airborne: an empty array and
+    what the flight never does.
+    """
+    times = np.asarray(table["time_s"], dtype=float)[idx]
+    idx = idx[np.argsort(times, kind="stable")]
+    start, end = 0, len(idx) - 1
+    if "z" in table:
+        z = np.asarray(table["z"], dtype=float)[idx]
+        finite = np.isfinite(z)
+        if finite.any():
+            height, ground = data["airborne_height_m"], float(z[finite][0])
+            up = np.flatnonzero(finite & (z > ground + height))
+            if not up.size:
+                return idx[:0], f"never rises more than {height:g} m above its first height ({ground:.2f} m)"
+            start, end = max(start, int(up[0])), min(end, int(up[-1]))
+    if "thrust" in table:
+        thrust = np.asarray(table["thrust"], dtype=float)[idx]
+        off = data["motors_off_thrust"]
+        on = np.flatnonzero(np.isfinite(thrust) & (thrust > off))
+        if not on.size:
+            return idx[:0], f"never runs its motors (no thrust command above motors_off_thrust = {off:g})"
+        if start > int(on[-1]) or end < int(on[0]):
+            return idx[:0], "is never above its first height while its motors run"
+        start, end = max(start, int(on[0])), min(end, int(on[-1]))
+    return idx[start:end + 1], ""
+
+
+def _test_names(table: dict[str, np.ndarray], path: Path) -> np.ndarray | None:
+    """Each row's test in a log gathering many (``source_file``), None for a log without."""
+    if "source_file" not in table:
+        return None
+    names = np.asarray([str(v).strip() if not _missing(v) else "" for v in table["source_file"]], dtype=object)
+    empty = np.flatnonzero(names == "")
+    if empty.size:
+        raise ConfigError(f"{path}: row {empty[0] + 1} (one of {empty.size}) names no source_file; every row of "
+                          "a log holding several tests must name its test: fill it in or drop those rows")
+    return names
+
+
+def _missing(value: Any) -> bool:
+    return value is None or (isinstance(value, float) and math.isnan(value))
 
 
 def _segments_of_file(path: Path, flights_path: Path | None, config: EcpConfig, dt: float | None,
                       report: dict, shortest: int) -> list[Segment]:
+    """Cleaned segments of one file.
+
+    The simulator's telemetry names each row's flight, segment and phase: the phases decide
+    which rows are in flight. A real log without phases is one flight, or one per test where
+    it names each row's test in ``source_file`` (numbered in order of first appearance, split
+    before sorting by time, since the tests' clocks may restart or overlap); the ground rows
+    before take-off and after landing are left out (:func:`_airborne`), and a file none of
+    whose flights leaves the ground is an error.
+    """
     table = standardise_columns(read_columns(path), str(path), dt)
     n = len(table["time_s"])
     period, gap = config.data["period_s"], config.data["max_gap_s"]
     flight_info = _read_flights(flights_path) if flights_path else {}
-    fid = np.asarray(table.get("flight_id", np.zeros(n)), dtype=float)
+    tests = _test_names(table, path)
+    if tests is not None:
+        fid = flight_groups(table).astype(float)
+    else:
+        fid = np.asarray(table.get("flight_id", np.zeros(n)), dtype=float)
     seg = np.asarray(table.get("segment", np.zeros(n)), dtype=float)
     if np.isnan(fid).any() or np.isnan(seg).any():
         raise ConfigError(f"{path}: flight_id or segment has missing values; every row needs both")
     phases = table.get("phase")
-    if phases is not None:
-        in_flight = in_flight_mask(phases, config.data["in_flight_phases"])
-    else:
-        in_flight = _airborne(table, config.data["airborne_height_m"])
+    in_flight = in_flight_mask(phases, config.data["in_flight_phases"]) if phases is not None else None
     keys = np.stack([fid, seg], axis=1)
     order = np.lexsort((seg, fid))
     keys_sorted = keys[order]
     bounds = np.flatnonzero(np.any(np.diff(keys_sorted, axis=0) != 0, axis=1)) + 1
-    found = []
-    for idx in np.split(order, bounds):
+    found, grounded = [], []
+    groups = np.split(order, bounds)
+    for idx in groups:
         f, s = int(keys[idx[0], 0]), int(keys[idx[0], 1])
         info = flight_info.get((f, s), {})
         crashed = phases is not None and np.any(np.asarray(phases, dtype=object)[idx] == "crashed")
         if crashed or info.get("outcome", "ok") != "ok":
             report["skipped_outcome"] += 1
             continue
-        idx = idx[in_flight[idx]]
+        test = str(tests[idx[0]]) if tests is not None else None
+        if in_flight is not None:
+            idx = idx[in_flight[idx]]
+        else:
+            idx, why = _airborne(table, idx, config.data)
+            if not len(idx):
+                report["skipped_ground"] += 1
+                grounded.append((test, why))
+                continue
         if len(idx) < 2:
             report["skipped_short"] += 1
             continue
         rows = {k: v[idx] for k, v in segment_rows(table).items()}
         report["rows_duplicated"] += int(len(idx) - len(np.unique(table["time_s"][idx])))
-        ids = {"flight_id": f, "segment": s, "source": path.name,
+        source = path.name if test is None else f"{path.name} [{test}]"
+        ids = {"flight_id": f, "segment": s, "source": source,
                "drone_id": int(table["drone_id"][idx[0]]) if "drone_id" in table else 0,
                "wind": info.get("wind") or _measured_wind(rows),
                "payload_g": info.get("payload_g", float(np.nanmedian(rows["payload_g"]))
                                      if "payload_g" in rows else 0.0)}
-        cleaned = clean_segment(rows, period_s=period, max_gap_s=gap,
-                                where=f"{path} flight {f} segment {s}", ids=ids)
+        where = f"{path} flight {f} segment {s}" if test is None else f"{path} test {test} (flight {f})"
+        cleaned = clean_segment(rows, period_s=period, max_gap_s=gap, where=where, ids=ids)
         if len(cleaned) < shortest:
             report["skipped_short"] += 1
             continue
         found.append(cleaned)
+    if grounded and len(grounded) == len(groups):
+        _refuse_ground(path, grounded, config)
     return found
+
+
+def _refuse_ground(path: Path, grounded: list[tuple[str | None, str]], config: EcpConfig) -> None:
+    """A file none of whose flights leaves the ground is not a flight log."""
+    settings = f"airborne_height_m and motors_off_thrust in [data] of {config.source}"
+    test, why = grounded[0]
+    if test is None:
+        raise ConfigError(f"{path} {why}; is it a flight log? (take-off is judged by {settings})")
+    raise ConfigError(f"{path}: none of its {len(grounded)} tests (source_file) leaves the ground; the first, {test}, "
+                      f"{why}; is it a flight log? (take-off is judged by {settings})")
 
 
 def _read_flights(path: Path) -> dict[tuple[int, int], dict]:
