@@ -25,6 +25,7 @@ test: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/skysim bench --drones 1,10,50 --seconds 20
 	$(BIN)/python -m epds.bench --seeds 10
+	$(BIN)/python -m epds.bench --model data/models/default --reservation-only --seeds 10
 	$(BIN)/python -m skysim.operation.bench --seeds 8
 	$(BIN)/python -m epds.ecp.bench --drones 50
 	@d=$$(mktemp -d) && $(BIN)/epds experiments --quick --quiet --out $$d/quick | tail -n 1 \

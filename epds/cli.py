@@ -343,12 +343,19 @@ def _predict(args) -> int:
                           f"not less than --segment-s {args.segment_s}; nothing is left to predict")
     energy = energy_model_from_config(config, args.energy)
     predictor = EnergyPredictor(ckpt.forecaster(), energy, ckpt.nominal, config)
-    vbat, mah = predictor.predict_energy(history, remaining)
+    interval = ckpt.interval
+    if interval is None:
+        vbat, mah = predictor.predict_energy(history, remaining)
+        low = high = None
+    else:
+        vbat, mah, low, high = predictor.predict_energy_interval(history, remaining)
     out = {"model": ckpt.name, "flight_id": history.flight_id, "segment": history.segment,
            "observed_samples": len(history), "observed_s": round(len(history) * period, 3),
            "predicted_samples": remaining, "period_s": period, "energy_mah": mah,
            "energy_method": energy.method, "state": energy.state_kind([history]),
-           "last_observed_vbat": float(history.vbat[-1]), "vbat": np.round(vbat, 5).tolist()}
+           "last_observed_vbat": float(history.vbat[-1]), "vbat": np.round(vbat, 5).tolist(),
+           "interval_coverage": None if interval is None else interval.coverage,
+           "energy_interval_mah": None if interval is None else [low, high]}
     if args.json:
         _print_json(out)
         return 0
@@ -356,6 +363,9 @@ def _predict(args) -> int:
           f"predicting {remaining} samples ({remaining * period:.1f} s)")
     print(f"vbat {history.vbat[-1]:.3f} V now -> {vbat[-1]:.3f} V at the end of the segment")
     print(f"energy for the rest of the segment: {mah:.3f} mAh ({energy.method} conversion, state from {out['state']})")
+    if interval is not None:
+        print(f"{100 * interval.coverage:.0f} % interval: {low:.3f} to {high:.3f} mAh "
+              f"(calibrated on {interval.source})")
     return 0
 
 

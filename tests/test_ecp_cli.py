@@ -58,6 +58,8 @@ def test_predict_gives_the_rest_of_the_segment(model, capsys):
     assert out["observed_samples"] == 31
     assert len(out["vbat"]) == out["predicted_samples"] == 200 - 31
     assert 5.0 < out["energy_mah"] < 15.0
+    low, high = out["energy_interval_mah"]
+    assert out["interval_coverage"] == 0.9 and low < out["energy_mah"] < high
 
 
 def test_bad_input_is_one_line_on_stderr_and_exit_2(model, tmp_path):
