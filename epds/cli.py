@@ -85,21 +85,13 @@ def _real_logs(folder: Path) -> tuple[list[Path], int]:
     import re
 
     from epds.core.errors import ConfigError
-    from epds.core.logs import read_columns, standardise_columns
+    from epds.core.logs import has_column
 
     if not folder.is_dir():
         raise ConfigError(f"--real {folder} is not a folder; give a folder of flight logs or use --csv FILE...")
     candidates = sorted((p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in (".csv", ".parquet")),
                         key=lambda p: [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", p.name)])
-    keep = []
-    for path in candidates:
-        try:
-            standardise_columns(read_columns(path), str(path), dt=1.0)
-        except ConfigError as exc:
-            if "no vbat column" in str(exc):
-                continue
-            raise
-        keep.append(path)
+    keep = [path for path in candidates if has_column(path, "vbat")]
     if not keep:
         raise ConfigError(f"{folder} holds no .csv or .parquet file with a battery voltage column")
     return keep, len(candidates) - len(keep)

@@ -114,6 +114,26 @@ def read_columns(path: str | Path) -> dict[str, np.ndarray]:
     return table
 
 
+def has_column(path: str | Path, name: str) -> bool:
+    """Whether a Parquet or CSV file has a column the schema calls ``name`` (its header alone is
+    read: a folder of logs is sorted without loading them twice)."""
+    path = Path(path)
+    if path.suffix.lower() == ".parquet":
+        import pyarrow.parquet as pq
+
+        try:
+            headers = pq.read_schema(path).names
+        except (OSError, ValueError) as exc:
+            raise ConfigError(f"{path} is not a readable Parquet file ({' '.join(str(exc).split())[:160]})") from exc
+    else:
+        try:
+            with open(path, newline="", encoding="utf-8") as fh:
+                headers = next(csv.reader(fh), None) or []
+        except (UnicodeDecodeError, csv.Error) as exc:
+            raise ConfigError(f"{path} is not a CSV text file ({' '.join(str(exc).split())[:160]})") from exc
+    return any(column_name(str(h), str(path))[0] == name for h in headers)
+
+
 def _parse_column(raw: list[str]) -> np.ndarray:
     values = np.empty(len(raw))
     for i, text in enumerate(raw):
