@@ -11,37 +11,33 @@
 - With ``--model``: EPDS reserving each pad for the model's predicted energy or for the upper
   end of its calibrated interval, 30 drones on cbd7 (``--reservation-only`` runs just that).
 
-``python -m epds.bench [--dataset DIR] [--seeds N] [--model MODEL] [--reservation-only] [--json]``;
-:func:`run_bench` is what a ``make bench`` target calls.
+``epds bench [--dataset DIR] [--seeds N] [--model MODEL] [--reservation-only] [--json] [--quiet]``
+(also ``python -m epds.bench``, the same options); :func:`run_bench` is what a ``make bench``
+target calls. With one seed there is no interval: the tables leave it out and the JSON has null.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import statistics
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from scipy import stats
-
-from epds.replay import ReplayBackend
-from epds.composition import (
-    RecordedEnergyPredictor,
-    SegmentPredictor,
-    load_ecp_predictor,
-)
+from epds.core.atomic import json_text
+from epds.core.commands import Parser, add_quiet, run_command, whole
 from epds.core.errors import SkywayError
-from epds.simulation import (
-    SimulationSettings,
-    dispatch_requests,
-    load_run,
-    load_settings,
-    simulate,
-)
 
+if TYPE_CHECKING:
+    from epds.composition import SegmentPredictor
+    from epds.simulation import SimulationSettings
+
+Tick = Callable[[], None] | None
+"""Told of each simulation run, for a progress bar."""
+
+MAX_SEEDS = 1000
 BASELINES = ("astar", "dijkstra")
 PLANNERS = ("epds", "astar", "dijkstra", "bellman-ford", "brute-force")
 SCALE_PLANNERS = ("epds", "astar", "dijkstra", "bellman-ford")
@@ -49,6 +45,8 @@ SCALE_PLANNERS = ("epds", "astar", "dijkstra", "bellman-ford")
 
 def interval95(values: Sequence[float]) -> tuple[float, float]:
     """Mean and half-width of its 95 % confidence interval (Student t)."""
+    from scipy import stats
+
     mean = statistics.fmean(values)
     if len(values) < 2:
         return mean, math.nan
@@ -56,7 +54,20 @@ def interval95(values: Sequence[float]) -> tuple[float, float]:
     return mean, float(half)
 
 
+def _pm(mean: float, half: float, width: int, digits: int, half_width: int) -> str:
+    """``mean +- half`` in fixed widths; without an interval (one seed) the mean alone, padded."""
+    interval = f" +- {half:{half_width}.{digits}f}" if math.isfinite(half) else " " * (4 + half_width)
+    return f"{mean:>{width}.{digits}f}{interval}"
+
+
+def _tick(tick: Tick) -> None:
+    if tick is not None:
+        tick()
+
+
 def _requests(network, settings: SimulationSettings, drones: int, seed: int):
+    from epds.simulation import dispatch_requests
+
     return dispatch_requests(network, drones, seed=seed, payload_min_g=settings.payload_min_g,
                              payload_max_g=settings.payload_max_g, release_interval_s=settings.release_interval_s)
 
@@ -64,6 +75,10 @@ def _requests(network, settings: SimulationSettings, drones: int, seed: int):
 def _run(network, settings: SimulationSettings, drones: int, seed: int, approach_name: str,
          predictor: str = "segment-mean", model: SegmentPredictor | None = None) -> dict:
     """One simulation; ``predictor`` is segment-mean, recorded (noise-free lookup) or model."""
+    from epds.composition import RecordedEnergyPredictor
+    from epds.replay import ReplayBackend
+    from epds.simulation import simulate
+
     run_settings = settings.with_values(seed=seed)
     backend = ReplayBackend(network, speed_mps=run_settings.speed_mps, seed=seed)
     chosen = {"segment-mean": None, "recorded": RecordedEnergyPredictor(backend), "model": model}[predictor]
@@ -72,7 +87,8 @@ def _run(network, settings: SimulationSettings, drones: int, seed: int, approach
 
 
 def delivery_comparison(settings: SimulationSettings, dataset: str | Path | None, *, networks=("cbd7", "cbd36"),
-                        drones=(10, 30, 50), seeds: int = 10, model: SegmentPredictor | None = None) -> list[dict]:
+                        drones=(10, 30, 50), seeds: int = 10, model: SegmentPredictor | None = None,
+                        tick: Tick = None) -> list[dict]:
     """One row per (network, drones, variant): delivery time and its parts over the seeds.
 
     Variants: EPDS predicting from the dataset's per-segment means (``epds``), from the
@@ -82,15 +98,14 @@ def delivery_comparison(settings: SimulationSettings, dataset: str | Path | None
     reduction against A* and Dijkstra is paired by seed. The pads run at the settings'
     recharge per stop on each network (:func:`epds.simulation.load_run`).
     """
-    variants = [("epds", "epds", "segment-mean"), ("epds[recorded]", "epds", "recorded")]
-    if model is not None:
-        variants.append(("epds[model]", "epds", "model"))
-    variants += [(name, name, "segment-mean") for name in (*BASELINES, "astar/pad-free", "astar/oracle")]
+    from epds.simulation import load_run
+
+    variants = _variants(model is not None)
     rows = []
     for name in networks:
         net_settings, network = load_run(name, settings, dataset)
         for count in drones:
-            runs = {label: [_run(network, net_settings, count, seed, approach_name, predictor, model)
+            runs = {label: [_ticked(tick, _run(network, net_settings, count, seed, approach_name, predictor, model))
                             for seed in range(seeds)]
                     for label, approach_name, predictor in variants}
             for label, summaries in runs.items():
@@ -111,8 +126,22 @@ def delivery_comparison(settings: SimulationSettings, dataset: str | Path | None
     return rows
 
 
+def _variants(with_model: bool) -> list[tuple[str, str, str]]:
+    """(label, approach, predictor) of each variant the delivery comparison runs."""
+    variants = [("epds", "epds", "segment-mean"), ("epds[recorded]", "epds", "recorded")]
+    if with_model:
+        variants.append(("epds[model]", "epds", "model"))
+    return variants + [(name, name, "segment-mean") for name in (*BASELINES, "astar/pad-free", "astar/oracle")]
+
+
+def _ticked(tick: Tick, value):
+    _tick(tick)
+    return value
+
+
 def reservation_comparison(settings: SimulationSettings, dataset: str | Path | None, model: str | Path, *,
-                           network_name: str = "cbd7", drones: int = 30, seeds: int = 10) -> list[dict]:
+                           network_name: str = "cbd7", drones: int = 30, seeds: int = 10,
+                           tick: Tick = None) -> list[dict]:
     """EPDS with a trained model reserving each pad for the predicted energy (``point``) or for
     the upper end of the model's calibrated interval (``upper``), paired by seed.
 
@@ -120,7 +149,10 @@ def reservation_comparison(settings: SimulationSettings, dataset: str | Path | N
     legs that left later than first granted (late against the plan they were given: a stay that
     ran past its reservation pushed them), and the take-offs moved later and earlier.
     """
+    from epds.composition import load_ecp_predictor
     from epds.core.events import EventKind
+    from epds.replay import ReplayBackend
+    from epds.simulation import load_run, simulate
 
     net_settings, network = load_run(network_name, settings, dataset)
     predictors = {reserve: load_ecp_predictor(model, reserve=reserve) for reserve in ("point", "upper")}
@@ -133,6 +165,7 @@ def reservation_comparison(settings: SimulationSettings, dataset: str | Path | N
             result = simulate(network, _requests(network, net_settings, drones, seed), approach_name="epds",
                               settings=run_settings, backend=backend, predictor=predictor)
             summaries.append(result.summary)
+            _tick(tick)
             moves = [e for e in result.log if e.kind == EventKind.TAKEOFF_MOVED]
             later.append(sum(1 for e in moves if " later:" in e.text))
             earlier.append(sum(1 for e in moves if " earlier:" in e.text))
@@ -158,31 +191,35 @@ def reservation_comparison(settings: SimulationSettings, dataset: str | Path | N
 def print_reservation(rows: list[dict], out: Callable[[str], None] = print) -> None:
     """The table of :func:`reservation_comparison`."""
     out("")
+    spread = "mean +- 95 % interval over seeds" if rows[0]["seeds"] > 1 else "one seed: no interval"
     out(f"EPDS with {rows[0]['predictor']}, {rows[0]['network']}, {rows[0]['drones']} drones, {rows[0]['seeds']} "
-        "seeds: each pad reserved for the predicted energy or for the upper end of its interval "
-        "(mean +- 95 % interval over seeds)")
+        f"seed(s): each pad reserved for the predicted energy or for the upper end of its interval ({spread})")
     out(f"{'reserve':<9}{'delivery s':>18}{'hovers':>14}{'hover s':>15}{'legs late vs grant':>22}"
         f"{'moved later':>16}{'moved earlier':>16}")
     for row in rows:
-        out(f"{row['reserve']:<9}{row['average_delivery_s']:>9.1f} +- {row['average_delivery_s_ci95']:5.1f}"
-            f"{row['hovers']:>6.1f} +- {row['hovers_ci95']:4.1f}{row['average_hover_s']:>8.2f} +- "
-            f"{row['average_hover_s_ci95']:4.2f}{row['late_legs']:>13.1f} +- {row['late_legs_ci95']:4.1f}"
-            f"{row['takeoffs_moved_later']:>8.1f} +- {row['takeoffs_moved_later_ci95']:4.1f}"
-            f"{row['takeoffs_moved_earlier']:>8.1f} +- {row['takeoffs_moved_earlier_ci95']:4.1f}")
+        out(f"{row['reserve']:<9}{_pm(row['average_delivery_s'], row['average_delivery_s_ci95'], 9, 1, 5)}"
+            f"{_pm(row['hovers'], row['hovers_ci95'], 6, 1, 4)}"
+            f"{_pm(row['average_hover_s'], row['average_hover_s_ci95'], 8, 2, 4)}"
+            f"{_pm(row['late_legs'], row['late_legs_ci95'], 13, 1, 4)}"
+            f"{_pm(row['takeoffs_moved_later'], row['takeoffs_moved_later_ci95'], 8, 1, 4)}"
+            f"{_pm(row['takeoffs_moved_earlier'], row['takeoffs_moved_earlier_ci95'], 8, 1, 4)}")
     upper = rows[1]
-    out(f"upper against point: delivery {upper['delivery_change_vs_point_pct']:+.2f} +- "
-        f"{upper['delivery_change_vs_point_pct_ci95']:.2f} % (paired by seed)")
+    change, half = upper["delivery_change_vs_point_pct"], upper["delivery_change_vs_point_pct_ci95"]
+    interval = f" +- {half:.2f}" if math.isfinite(half) else ""
+    out(f"upper against point: delivery {change:+.2f}{interval} % (paired by seed)")
 
 
 def planning_times(settings: SimulationSettings, dataset: str | Path | None, network_name: str, drones: int,
-                   planners: Sequence[str], seeds: int) -> list[dict]:
+                   planners: Sequence[str], seeds: int, tick: Tick = None) -> list[dict]:
     """Planning time (paths + initial time plan) of each planner, median and max over seeds."""
+    from epds.simulation import load_run
+
     settings, network = load_run(network_name, settings, dataset)
     rows = []
     for approach_name in planners:
         times, scheduling = [], []
         for seed in range(seeds):
-            summary = _run(network, settings, drones, seed, approach_name)
+            summary = _ticked(tick, _run(network, settings, drones, seed, approach_name))
             times.append(summary["planning_s"])
             scheduling.append(summary["scheduling_s"])
         rows.append({"network": network.name, "drones": drones, "approach": approach_name, "seeds": seeds,
@@ -191,9 +228,24 @@ def planning_times(settings: SimulationSettings, dataset: str | Path | None, net
     return rows
 
 
+def bench_runs(seeds: int, *, with_model: bool) -> int:
+    """How many simulations :func:`run_bench` runs (the total of its progress bar)."""
+    delivery = len(("cbd7", "cbd36")) * len((10, 30, 50)) * len(_variants(with_model)) * seeds
+    reservation = 2 * seeds if with_model else 0
+    return delivery + reservation + len(PLANNERS) * seeds + len(SCALE_PLANNERS) * _scale_seeds(seeds)
+
+
+def _scale_seeds(seeds: int) -> int:
+    return max(1, min(seeds, 3))
+
+
 def run_bench(dataset: str | Path | None = None, seeds: int = 10, out: Callable[[str], None] = print,
-              settings: SimulationSettings | None = None, model: str | Path | None = None) -> dict:
+              settings: SimulationSettings | None = None, model: str | Path | None = None,
+              tick: Tick = None) -> dict:
     """Run every benchmark, print a table of each, and return the numbers."""
+    from epds.composition import load_ecp_predictor
+    from epds.simulation import load_settings
+
     settings = settings or load_settings()
     source = dataset or settings.dataset
     pace = (f"a stop recharging {settings.stop_recharge_s:g} s on average over each network's segments"
@@ -201,65 +253,103 @@ def run_bench(dataset: str | Path | None = None, seeds: int = 10, out: Callable[
     out(f"dataset {source}; speed {settings.speed_mps} m/s, {pace}, "
         f"prediction after {100 * settings.prediction_share:g} % of a segment; {seeds} seeds")
     predictor = load_ecp_predictor(model) if model is not None else None
-    delivery = delivery_comparison(settings, dataset, seeds=seeds, model=predictor)
-    out("")
-    out("average delivery time, s (mean +- 95 % interval over seeds); gain = EPDS's reduction against A*")
-    out(f"{'network':<8}{'drones':>7}  {'variant':<15}{'delivery':>18}{'ground wait':>14}{'hover':>8}"
-        f"{'flight':>9}{'charging':>10}{'makespan':>10}{'gain %':>16}")
-    for row in delivery:
-        gain = "" if "reduction_vs_astar_pct" not in row else \
-            f"{row['reduction_vs_astar_pct']:6.1f} +- {row['reduction_vs_astar_pct_ci95']:4.1f}"
-        out(f"{row['network']:<8}{row['drones']:>7}  {row['variant']:<15}"
-            f"{row['average_delivery_s']:>9.1f} +- {row['average_delivery_s_ci95']:5.1f}"
-            f"{row['average_ground_wait_s']:>14.1f}{row['average_hover_s']:>8.2f}{row['average_flight_s']:>9.1f}"
-            f"{row['average_charging_s']:>10.1f}{row['makespan_s']:>10.1f}{gain:>16}")
+    delivery = delivery_comparison(settings, dataset, seeds=seeds, model=predictor, tick=tick)
+    for line in delivery_lines(delivery, seeds):
+        out(line)
     reservation = []
     if model is not None:
-        reservation = reservation_comparison(settings, dataset, model, seeds=seeds)
+        reservation = reservation_comparison(settings, dataset, model, seeds=seeds, tick=tick)
         print_reservation(reservation, out)
-    planning = planning_times(settings, dataset, "cbd36", 50, PLANNERS, seeds)
-    scale = planning_times(settings, dataset, "random:200", 1000, SCALE_PLANNERS, max(1, min(seeds, 3)))
+    planning = planning_times(settings, dataset, "cbd36", 50, PLANNERS, seeds, tick=tick)
+    scale = planning_times(settings, dataset, "random:200", 1000, SCALE_PLANNERS, _scale_seeds(seeds), tick=tick)
     for title, rows in (("planning time, 50 drones on cbd36", planning),
                         ("planning time, 1,000 drones on random:200", scale)):
         out("")
-        out(f"{title} (paths + initial FCFS time plan), ms")
-        out(f"{'approach':<14}{'median':>10}{'max':>10}{'execution scheduling':>22}")
-        for row in rows:
-            out(f"{row['approach']:<14}{row['planning_ms_median']:>10.2f}{row['planning_ms_max']:>10.2f}"
-                f"{row['scheduling_ms_median']:>22.2f}")
+        for line in planning_lines(title, rows):
+            out(line)
     return {"dataset": str(source), "seeds": seeds, "delivery": delivery, "reservation": reservation,
             "planning_cbd36_50": planning,
             "planning_random200_1000": scale}
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m epds.bench", description=__doc__.splitlines()[0])
-    parser.add_argument("--dataset", type=Path, default=None, help="dataset folder (default data/sample_dataset)")
-    parser.add_argument("--seeds", type=int, default=10)
-    parser.add_argument("--model", type=Path, default=None, help="trained energy model to add an EPDS variant with")
+def delivery_lines(rows: list[dict], seeds: int) -> list[str]:
+    """The delivery-time table of :func:`delivery_comparison`."""
+    spread = "mean +- 95 % interval over seeds" if seeds > 1 else "one seed: no interval"
+    lines = ["", f"average delivery time, s ({spread}); gain = EPDS's reduction against A*",
+             f"{'network':<8}{'drones':>7}  {'variant':<15}{'delivery':>18}{'ground wait':>14}{'hover':>8}"
+             f"{'flight':>9}{'charging':>10}{'makespan':>10}{'gain %':>16}"]
+    for row in rows:
+        gain = "" if "reduction_vs_astar_pct" not in row else \
+            _pm(row["reduction_vs_astar_pct"], row["reduction_vs_astar_pct_ci95"], 6, 1, 4)
+        lines.append(f"{row['network']:<8}{row['drones']:>7}  {row['variant']:<15}"
+                     f"{_pm(row['average_delivery_s'], row['average_delivery_s_ci95'], 9, 1, 5)}"
+                     f"{row['average_ground_wait_s']:>14.1f}{row['average_hover_s']:>8.2f}"
+                     f"{row['average_flight_s']:>9.1f}{row['average_charging_s']:>10.1f}{row['makespan_s']:>10.1f}"
+                     f"{gain:>16}")
+    return lines
+
+
+def planning_lines(title: str, rows: list[dict]) -> list[str]:
+    """A planning-time table of :func:`planning_times`: with one seed, its one time per column."""
+    several = rows[0]["seeds"] > 1 if rows else False
+    lines = [f"{title} (paths + initial FCFS time plan; scheduling: the control center while the plan runs), ms"]
+    if several:
+        lines.append(f"{'approach':<14}{'planning median':>16}{'planning max':>14}{'scheduling median':>19}")
+        lines += [f"{r['approach']:<14}{r['planning_ms_median']:>16.2f}{r['planning_ms_max']:>14.2f}"
+                  f"{r['scheduling_ms_median']:>19.2f}" for r in rows]
+    else:
+        lines.append(f"{'approach':<14}{'planning':>10}{'scheduling':>12}")
+        lines += [f"{r['approach']:<14}{r['planning_ms_median']:>10.2f}{r['scheduling_ms_median']:>12.2f}"
+                  for r in rows]
+    return lines
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``epds bench`` and of ``python -m epds.bench``."""
+    parser.add_argument("--dataset", type=Path, default=None,
+                        help="dataset folder the replay serves (default: the simulation config's, "
+                             "data/sample_dataset)")
+    parser.add_argument("--seeds", type=whole(1, MAX_SEEDS), default=10,
+                        help=f"seeds per configuration (0 to N-1, each new requests and flights; at most {MAX_SEEDS})")
+    parser.add_argument("--model", type=Path, default=None,
+                        help="trained energy model folder to add an EPDS variant with (default: none)")
     parser.add_argument("--reservation-only", action="store_true",
                         help="only the comparison of reserving from the point or the interval's upper end "
                              "(needs --model)")
     parser.add_argument("--json", action="store_true", help="print the numbers as one JSON object at the end")
-    args = parser.parse_args(argv)
-    try:
-        if args.seeds < 1:
-            raise SkywayError(f"--seeds must be at least 1, got {args.seeds}")
-        out = (lambda line: None) if args.json else print
+    add_quiet(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the benchmarks the options name; a progress bar counts the simulations on stderr."""
+    from epds.core.progress import ProgressBar
+    from epds.simulation import load_settings
+
+    if args.reservation_only and args.model is None:
+        raise SkywayError("--reservation-only compares two uses of a trained model; give --model")
+    total = 2 * args.seeds if args.reservation_only else bench_runs(args.seeds, with_model=args.model is not None)
+    with ProgressBar(total, "simulations", enabled=not args.quiet) as bar:
+        def out(line: str) -> None:
+            if not args.json:
+                bar.clear()
+                print(line, flush=True)
+
         if args.reservation_only:
-            if args.model is None:
-                raise SkywayError("--reservation-only compares two uses of a trained model; give --model")
-            rows = reservation_comparison(load_settings(), args.dataset, args.model, seeds=args.seeds)
+            rows = reservation_comparison(load_settings(), args.dataset, args.model, seeds=args.seeds, tick=bar.advance)
             print_reservation(rows, out)
             result = {"reservation": rows}
         else:
-            result = run_bench(args.dataset, args.seeds, out=out, model=args.model)
-    except SkywayError as exc:
-        print(f"epds bench: error: {exc}", file=sys.stderr)
-        return 2
+            result = run_bench(args.dataset, args.seeds, out=out, model=args.model, tick=bar.advance)
     if args.json:
-        print(json.dumps(result, indent=1))
+        print(json_text(result, indent=1, sort_keys=False))
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = Parser(prog="python -m epds.bench", description=__doc__.splitlines()[0])
+    add_arguments(parser)
+    parser.set_defaults(command="")
+    return run_command(parser, argv, run)
 
 
 if __name__ == "__main__":

@@ -14,7 +14,9 @@ import time
 from pathlib import Path
 
 from epds.core.atomic import json_text
-from epds.core.commands import Parser, number, run_command, whole
+from epds import __version__
+from epds.core.commands import Parser, add_version, number, run_command, whole
+from epds.core.figures import add_format_option
 from epds.core.limits import MAX_SEED, MAX_SEGMENT_S
 from epds.core.outputs import OutputFolder
 
@@ -63,7 +65,8 @@ def _add_sources(p, what: str, required: bool = True) -> None:
     src.add_argument("--real", type=Path, help=f"{what}: a folder of real flight logs (its files with a vbat "
                                                "column; others are left out and counted)")
     p.add_argument("--dt", type=number(0.001, 10.0), default=None,
-                   help="sampling interval (s) of logs without a time column (Crazyflie 2.0 battery flights: 0.01)")
+                   help="sampling interval, s, of logs without a time column (Crazyflie 2.0 battery flights: 0.01; "
+                        "default: none, such a log is refused)")
 
 
 def _load_sources(args, config, min_samples: int | None = None):
@@ -101,24 +104,32 @@ def _add_train(sub) -> None:
     p = sub.add_parser("train", help="train a Bi-LSTM or RNN energy predictor, or fine-tune one on real logs")
     _add_sources(p, "flights to train on")
     p.add_argument("--init", type=Path, default=None,
-                   help="a trained model folder to fine-tune (its shape and normalisation kept, [finetune] rate)")
+                   help="a trained model folder to fine-tune (its shape and normalisation kept, [finetune] rate; "
+                        "default: none, a new model)")
     p.add_argument("--no-augment", action="store_true",
                    help="train on the simulated flights as they are, without the [augment] randomisations")
-    p.add_argument("--model", choices=("bilstm", "rnn"), default=None, help="model kind (default from config)")
+    p.add_argument("--model", choices=("bilstm", "rnn"), default=None,
+                   help="model kind: bilstm or rnn (default: the config's [model] kind)")
     p.add_argument("--features", choices=("vbat", "all", "pca"), default=None,
-                   help="feature selection (default from config)")
-    p.add_argument("--len-in", type=whole(1, 10_000), default=None, help="input window, samples of 100 ms")
-    p.add_argument("--len-pred", type=whole(1, 10_000), default=None, help="prediction length, samples of 100 ms")
+                   help="feature selection: vbat, all or pca (default: the config's [model] features)")
+    p.add_argument("--len-in", type=whole(1, 10_000), default=None,
+                   help="input window, samples of 100 ms (default: the config's [model] len_in)")
+    p.add_argument("--len-pred", type=whole(1, 10_000), default=None,
+                   help="prediction length, samples of 100 ms (default: the config's [model] len_pred)")
     p.add_argument("--out", type=Path, required=True, help="model folder to write")
-    p.add_argument("--hidden", type=whole(1, 4096), default=None, help="hidden size (paper: 32-512)")
-    p.add_argument("--layers", type=whole(1, 16), default=None)
+    p.add_argument("--hidden", type=whole(1, 4096), default=None,
+                   help="hidden units per layer (paper: 32-512; default: the config's [model] hidden)")
+    p.add_argument("--layers", type=whole(1, 16), default=None,
+                   help="recurrent layers (default: the config's [model] layers)")
     p.add_argument("--lr", type=number(0.0, 1.0, exclusive_minimum=True), default=None,
-                   help="learning rate (paper: 0.001-0.1)")
+                   help="learning rate (paper: 0.001-0.1; default: the config's [train] lr)")
     p.add_argument("--epochs", type=whole(1, 100_000), default=None,
-                   help="maximum epochs (early stopping may end sooner)")
-    p.add_argument("--seed", type=whole(0, MAX_SEED), default=None)
+                   help="maximum epochs, early stopping may end sooner (default: the config's [train] epochs)")
+    p.add_argument("--seed", type=whole(0, MAX_SEED), default=None,
+                   help="seed of the weights, the batches and the randomisations (default: the config's [train] seed)")
     p.add_argument("--target", choices=("delta", "absolute"), default=None,
-                   help="predict offsets from the last vbat (delta) or vbat itself (absolute)")
+                   help="predict offsets from the last vbat (delta) or vbat itself (absolute) "
+                        "(default: the config's [model] target)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--quiet", action="store_true", help="no per-epoch progress on stderr")
     _add_config(p)
@@ -205,7 +216,7 @@ def _add_fluctuation(sub) -> None:
     p = sub.add_parser("fluctuation", help="measure vbat's wander in real logs, for training that transfers")
     _add_sources(p, "real flights to measure")
     p.add_argument("--out", type=Path, required=True, help="JSON file to write (e.g. data/ecp/vbat_fluctuation.json)")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help="print the measurement as one JSON object")
     _add_config(p)
     p.set_defaults(handler=_fluctuation)
 
@@ -234,8 +245,9 @@ def _add_evaluate(sub) -> None:
     p.add_argument("--model", type=Path, required=True, help="model folder")
     _add_sources(p, "flights to score")
     p.add_argument("--energy", choices=("battery", "paper"), default=None,
-                   help="voltage-to-current conversion for the energy figures (default from config)")
-    p.add_argument("--json", action="store_true")
+                   help="voltage-to-current conversion for the energy figures: battery or paper "
+                        "(default: the config's [energy] method)")
+    p.add_argument("--json", action="store_true", help="print the scores as one JSON object")
     _add_config(p)
     p.set_defaults(handler=_evaluate)
 
@@ -293,9 +305,10 @@ def _add_predict(sub) -> None:
     p.add_argument("--flight", type=whole(0), default=None, help="flight id (default: the last one in the file)")
     p.add_argument("--segment", type=whole(0), default=None, help="segment index (default: the flight's last)")
     p.add_argument("--dt", type=number(0.001, 10.0), default=None,
-                   help="sampling interval (s) of a log without a time column")
-    p.add_argument("--energy", choices=("battery", "paper"), default=None)
-    p.add_argument("--json", action="store_true")
+                   help="sampling interval, s, of a log without a time column (default: none, such a log is refused)")
+    p.add_argument("--energy", choices=("battery", "paper"), default=None,
+                   help="voltage-to-current conversion: battery or paper (default: the config's [energy] method)")
+    p.add_argument("--json", action="store_true", help="print the prediction as one JSON object")
     _add_config(p)
     p.set_defaults(handler=_predict)
 
@@ -369,7 +382,9 @@ def _add_ecp_report(sub) -> None:
     p.add_argument("--out", type=Path, default=Path("results/ecp"), help="output folder")
     p.add_argument("--quick", action="store_true", help="a small, fast run ([report.quick] in the config)")
     p.add_argument("--real-data", type=Path, default=None,
-                   help="folder holding cf20-battery-flights/Real_path_N.csv (skipped when absent)")
+                   help="folder holding cf20-battery-flights/Real_path_N.csv (default: none; the real-log "
+                        "part is skipped)")
+    add_format_option(p)
     _add_config(p)
     p.set_defaults(handler=_ecp_report)
 
@@ -379,7 +394,8 @@ def _ecp_report(args) -> int:
 
     config = _config(args)
     return _write_report("epds ecp-report", args.out, lambda log: run_report(
-        args.dataset, args.out, config, quick=args.quick, real_data=args.real_data, log=log))
+        args.dataset, args.out, config, quick=args.quick, real_data=args.real_data, log=log,
+        figure_format=args.figure_format))
 
 
 def _write_report(command: str, out: Path, run) -> int:
@@ -402,6 +418,7 @@ def _add_transfer_report(sub) -> None:
     _add_sources(p, "real flights")
     p.add_argument("--out", type=Path, default=Path("results/transfer"), help="output folder")
     p.add_argument("--quick", action="store_true", help="a small, fast run ([report.quick] in the config)")
+    add_format_option(p)
     _add_config(p)
     p.set_defaults(handler=_transfer_report)
 
@@ -412,16 +429,37 @@ def _transfer_report(args) -> int:
     config = _config(args)
     real, _ = _load_sources(args, config)
     return _write_report("epds transfer-report", args.out,
-                         lambda log: run_transfer(args.sim, real, args.out, config, quick=args.quick, log=log))
+                         lambda log: run_transfer(args.sim, real, args.out, config, quick=args.quick, log=log,
+                                                  figure_format=args.figure_format))
 
 
-SUBCOMMANDS = (_add_train, _add_evaluate, _add_predict, _add_fluctuation, _add_ecp_report, _add_transfer_report)
+# -- bench, bench-ecp -----------------------------------------------------------------------
+
+def _add_bench(sub) -> None:
+    from epds.bench import add_arguments, run
+
+    p = sub.add_parser("bench", help="delivery and planning times of EPDS against the baselines, over seeds")
+    add_arguments(p)
+    p.set_defaults(handler=run)
+
+
+def _add_bench_ecp(sub) -> None:
+    from epds.ecp.bench import add_arguments, run
+
+    p = sub.add_parser("bench-ecp", help="inference time of a trained energy model for a batch of drones")
+    add_arguments(p)
+    p.set_defaults(handler=run)
+
+
+SUBCOMMANDS = (_add_train, _add_evaluate, _add_predict, _add_fluctuation, _add_ecp_report, _add_transfer_report,
+               _add_bench, _add_bench_ecp)
 """Each adds one subcommand to the parser; add a new one here."""
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = Parser(
         prog="epds", description="Energy-predictive drone delivery planning: energy prediction models and reports.")
+    add_version(parser, __version__)
     sub = parser.add_subparsers(dest="command", required=True)
     for add in SUBCOMMANDS:
         add(sub)

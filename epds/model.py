@@ -352,9 +352,17 @@ class Node:
 
 def _insertion_index(timeline: tuple[Interval, ...], interval: Interval) -> int | None:
     """Where ``interval`` fits in ``timeline`` without overlapping anything, or None."""
-    key = (interval.start_s, math.inf if interval.end_s is None else interval.end_s)
-    index = sum(1 for other in timeline
-                if (other.start_s, math.inf if other.end_s is None else other.end_s) <= key)
+    end = math.inf if interval.end_s is None else interval.end_s
+
+    def comes_before(other: Interval) -> bool:
+        # Starts within the tolerance count as equal: a landing computed as take-off plus flight
+        # can fall one rounding step before the end of a zero-length stay it follows.
+        other_end = math.inf if other.end_s is None else other.end_s
+        if abs(other.start_s - interval.start_s) <= 1e-9:
+            return other_end <= end + 1e-9
+        return other.start_s < interval.start_s
+
+    index = sum(1 for other in timeline if comes_before(other))
     if index > 0:
         before = timeline[index - 1]
         if before.end_s is None or before.end_s > interval.start_s + 1e-9:

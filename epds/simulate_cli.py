@@ -5,15 +5,17 @@
     epds simulate --network cbd7|cbd36|full:N|random:N[:SEED] --drones N
                   --approach epds|astar|dijkstra|bellman-ford|brute-force|PLANNER/REGIME
                   [--speed 0.06] [--stop-recharge-s 150 | --charge-time-scale 1] [--seed S] [--share 0.2]
-                  [--dataset DIR] [--model MODEL] [--config FILE] [--json]
+                  [--dataset DIR] [--model MODEL|none] [--config FILE] [--json]
 
 Defaults come from ``configs/simulation.toml`` (the cruise speed from ``assets/flight/plan.toml``;
 a stop recharges 150 s on average over the network's segments, the paper's recharging
 time). An approach is an alias of the paper's (``epds`` predicts, the others learn a stay
 at the landing report) or ``PLANNER/REGIME`` with a regime of pad-free, landing-report,
-predicted or oracle (:mod:`epds.composition.approaches`). ``--model`` names a trained energy model
-(``epds train``) for EPDS's predictions; without it EPDS predicts each segment's energy from
-the dataset's per-segment means. Exit status: 0 when every request was delivered, 1 when
+predicted or oracle (:mod:`epds.composition.approaches`). A predicting approach (``epds``,
+``PLANNER/predicted``) predicts with the shipped model ``data/models/default`` unless ``--model``
+names another trained energy model (``epds train``); ``--model none`` predicts each segment's
+energy from the dataset's per-segment means instead. The summary names the predictor and the
+model used. Exit status: 0 when every request was delivered, 1 when
 some failed (the summary says why), 2 on bad input (one line on stderr).
 """
 
@@ -23,13 +25,16 @@ import argparse
 import sys
 from pathlib import Path
 
-from epds.composition import ALIASES, APPROACHES, PLANNERS, Regime
+from epds.composition.approaches import APPROACHES, approach, describe_approaches
 from epds.core.atomic import json_text
 from epds.core.commands import Parser, number, run_command, whole
 from epds.core.errors import ConfigError
 from epds.core.limits import MAX_DRONES, MAX_SEED
 
 EXIT_SOME_FAILED = 1
+DEFAULT_MODEL = ("data", "models", "default")
+"""The model a predicting approach uses unless --model names another (data/models/README.md)."""
+NO_MODEL = "none"
 
 
 def register(subparsers) -> argparse.ArgumentParser:
@@ -38,28 +43,32 @@ def register(subparsers) -> argparse.ArgumentParser:
                               description=__doc__.splitlines()[0])
     p.add_argument("--network", default="cbd7", help="cbd7, cbd36, full:N (7-36) or random:N[:SEED]")
     p.add_argument("--drones", type=whole(1, MAX_DRONES), default=None,
-                   help=f"drones, one request each (paper: 10-50; at most {MAX_DRONES})")
+                   help=f"drones, one request each (paper: 10-50; at most {MAX_DRONES}; default: the config's "
+                        "[simulation] drones)")
     p.add_argument("--approach", choices=list(APPROACHES), default="epds", metavar="APPROACH",
-                   help=f"an alias ({', '.join(ALIASES)}) or PLANNER/REGIME, a planner of {', '.join(PLANNERS)} with "
-                        f"a regime of {', '.join(str(r) for r in Regime)}")
+                   help=describe_approaches())
     p.add_argument("--speed", type=number(0.0, exclusive_minimum=True, unit="m/s"), default=None,
-                   help="cruise speed, m/s (paper: 0.02-0.10; limits in assets/flight/plan.toml)")
+                   help="cruise speed, m/s (paper: 0.02-0.10; default: the config's, else the flight plan's "
+                        "cruise speed and limits in assets/flight/plan.toml)")
     p.add_argument("--charge-time-scale", type=number(0.0, 1000.0, exclusive_minimum=True), default=None,
                    help="speed the pads' chargers up by this factor (1.0: real time, assets/charging.toml); "
-                        "instead of --stop-recharge-s")
+                        "instead of --stop-recharge-s (default: none, the pace comes from the recharge per stop)")
     p.add_argument("--stop-recharge-s", type=number(1.0, 100000.0, unit="s"), default=None,
                    help="set the pads' pace so that a stop recharges this long on average over the "
                         "network's segments, in proportion to the energy it puts back (the paper's "
                         "recharging time: 50-150 s; default from the config, 150 s)")
     p.add_argument("--seed", type=whole(0, MAX_SEED), default=None,
-                   help="seed of the requests and of the replayed flights")
+                   help="seed of the requests and of the replayed flights (default: the config's [simulation] seed)")
     p.add_argument("--share", type=number(0.0, 0.95, exclusive_minimum=True), default=None,
-                   help="share of a segment flown before its energy is predicted (paper: 0.2)")
+                   help="share of a segment flown before its energy is predicted (paper: 0.2; default: the "
+                        "config's [simulation] prediction_share)")
     p.add_argument("--dataset", type=Path, default=None, help="dataset folder (default data/sample_dataset)")
-    p.add_argument("--model", type=Path, default=None, help="trained energy model folder for EPDS")
+    p.add_argument("--model", type=Path, default=None,
+                   help="trained energy model folder a predicting approach uses, or 'none' for the dataset's "
+                        "per-segment means (default: data/models/default, the shipped model)")
     p.add_argument("--reserve-from", choices=("point", "upper"), default="point",
-                   help="with --model: reserve each pad for the predicted energy (point) or for the upper "
-                        "end of the model's calibrated interval (upper)")
+                   help="reserve each pad for the predicted energy (point) or for the upper end of the "
+                        "model's calibrated interval (upper; not with --model none)")
     p.add_argument("--config", type=Path, default=None, help="simulation TOML (default configs/simulation.toml)")
     p.add_argument("--json", action="store_true",
                    help="print one JSON object (the same bytes for the same seed, unless --timings)")
@@ -78,17 +87,19 @@ def run(args: argparse.Namespace) -> int:
 
     if args.stop_recharge_s is not None and args.charge_time_scale is not None:
         raise ConfigError("give --stop-recharge-s or --charge-time-scale, not both: each sets the pads' pace")
-    if args.reserve_from != "point" and args.model is None:
-        raise ConfigError("--reserve-from upper reads the trained model's interval; give --model too")
+    model, model_name = chosen_model(args.model, args.approach)
+    if args.reserve_from != "point" and model is None:
+        raise ConfigError("--reserve-from upper reads a trained model's interval; leave out --model none")
     settings = load_settings(args.config)
     overrides = {"drones": args.drones, "speed_mps": args.speed, "charge_time_scale": args.charge_time_scale,
                  "stop_recharge_s": args.stop_recharge_s, "seed": args.seed, "prediction_share": args.share}
     settings = settings.with_values(**{k: v for k, v in overrides.items() if v is not None})
     settings, network = load_run(args.network, settings, args.dataset)
     result = run_simulation(network=args.network, approach_name=args.approach, settings=settings,
-                            dataset=args.dataset, model=args.model, reserve=args.reserve_from)
+                            dataset=args.dataset, model=model, reserve=args.reserve_from)
     summary = dict(result.summary)
     header = {"network": result.network, "approach": result.approach, "predictor": result.predictor,
+              "model": model_name if result.predictor is not None else None,
               "backend": result.backend, "dataset": str(args.dataset or settings.dataset),
               "speed_mps": settings.speed_mps, "charge_time_scale": settings.charge_time_scale,
               "mean_stop_recharge_s": mean_stop_recharge_s(network, settings),
@@ -106,13 +117,28 @@ def run(args: argparse.Namespace) -> int:
     return 0 if summary["failed"] == 0 else EXIT_SOME_FAILED
 
 
+def chosen_model(given: Path | None, approach_name: str) -> tuple[Path | None, str | None]:
+    """The model folder the run predicts with, and how the summary names it: the shipped
+    default for a predicting approach unless ``given`` names another or ``none``."""
+    from epds.core.paths import shipped
+
+    if given is not None and str(given).lower() == NO_MODEL:
+        return None, None
+    if given is not None:
+        return given, str(given)
+    if approach_name in APPROACHES and approach(approach_name).regime.predictive:
+        return shipped(*DEFAULT_MODEL), "/".join(DEFAULT_MODEL)
+    return None, None
+
+
 def _seconds(value) -> str:
     return "-" if value is None else f"{value:.2f} s"
 
 
 def format_summary(header: dict, summary: dict) -> list[str]:
     """The human-readable summary lines."""
-    predictor = f", predictions from {header['predictor']}" if header["predictor"] else ""
+    model = f" ({header['model']})" if header.get("model") else ""
+    predictor = f", predictions from {header['predictor']}{model}" if header["predictor"] else ""
     lines = [
         (f"{header['approach']} on {header['network']}: {summary['requests']} requests, "
          f"{summary['delivered']} delivered, {summary['failed']} failed{predictor}"),

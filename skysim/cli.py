@@ -12,30 +12,55 @@ import time
 from pathlib import Path
 
 from epds.core.atomic import check_writable, json_text
-from epds.core.commands import Parser, number, run_command, whole
+from epds.core.commands import Parser, add_quiet, add_version, number, run_command, whole
 from epds.core.errors import ConfigError
+from epds.core.events import Outcome
+from epds.core.figures import add_format_option
 from epds.core.limits import MAX_BENCH_DRONES, MAX_BENCH_S, MAX_SEED
+from epds.core.progress import ProgressBar
+from skysim.output.viewer import add_recording_options, recording_target
 
 SEED = whole(0, MAX_SEED)
 PAYLOAD_G = number(0.0, 100.0, unit="g")
 SPEED = number(0.0, exclusive_minimum=True, unit="m/s")
 DT_S = number(0.001, 10.0, unit="s")
+WINDS = "none, a preset of assets/wind/presets.toml (N6.1, S6.1, E6.1, N7.6, S7.6, E7.6) or const:vx,vy,vz in m/s"
+"""The wind specs an option takes (skysim.world.wind.wind_from_spec)."""
+
+
+def _cruise_speed() -> str:
+    """The default cruise speed in words, read from the flight plan."""
+    from epds.core.errors import SkywayError
+    from epds.core.flight_plan import load_plan_settings
+
+    try:
+        plan = load_plan_settings()
+    except SkywayError:
+        return "the flight plan's, assets/flight/plan.toml"
+    return (f"{plan.cruise_speed_mps:g}, the flight plan's; limits {plan.min_cruise_speed_mps:g} to "
+            f"{plan.max_cruise_speed_mps:g} in assets/flight/plan.toml")
 
 
 def _parser() -> Parser:
+    from skysim import __version__
+    from skysim.operation import approaches_help
+
     parser = Parser(prog="skysim", description=__doc__.splitlines()[0])
+    add_version(parser, __version__)
+    speed = _cruise_speed()
     sub = parser.add_subparsers(dest="command", required=True)
 
     fly = sub.add_parser("fly", help="fly one drone along a route and print a summary")
     fly.add_argument("--route", required=True, help="comma-separated node ids, e.g. N1,N4,N7")
-    fly.add_argument("--speed", type=SPEED, default=None,
-                     help="cruise speed, m/s (default and limits: assets/flight/plan.toml)")
+    fly.add_argument("--speed", type=SPEED, default=None, help=f"cruise speed, m/s (default: {speed})")
     fly.add_argument("--seed", type=SEED, default=0, help="seed of the gusts and the sensor noise")
-    fly.add_argument("--wind", default="none", help="none, N6.1, S7.6, E6.1, ... or const:vx,vy,vz")
+    fly.add_argument("--wind", default="none", help=f"wind: {WINDS}")
     fly.add_argument("--payload-g", type=PAYLOAD_G, default=0.0, help="package mass, grams")
-    fly.add_argument("--layout", type=Path, default=None, help="city layout TOML (default cbd7)")
-    fly.add_argument("--telemetry", type=Path, default=None, help="write .parquet or .csv")
-    fly.add_argument("--record", type=Path, default=None, help="write a Rerun .rrd recording")
+    fly.add_argument("--layout", type=Path, default=None,
+                     help="city layout TOML (default: assets/cities/cbd7.toml)")
+    fly.add_argument("--telemetry", type=Path, default=None,
+                     help="write the telemetry to this .parquet or .csv file (default: none written)")
+    add_recording_options(fly, "the flight")
     fly.add_argument("--json", action="store_true", help="print one JSON object")
 
     dataset = sub.add_parser("dataset", help="run a multi-drone dataset campaign")
@@ -43,46 +68,57 @@ def _parser() -> Parser:
                          help="campaign TOML (default configs/campaign.toml)")
     dataset.add_argument("--out", type=Path, required=True, help="output folder")
     dataset.add_argument("--csv", action="store_true", help="also write CSV tables")
-    dataset.add_argument("--record", type=Path, default=None, help="write a Rerun .rrd")
+    add_recording_options(dataset, "the whole campaign (its sessions one after another)")
     dataset.add_argument("--plot-current", type=Path, default=None,
-                         help="PNG of the first flight's current draw profile")
+                         help="figure of the first flight's current draw profile (.png, .pdf or .svg; "
+                              "default: none)")
     dataset.add_argument("--workers", type=whole(1, 64), default=None,
                          help="parallel processes (default: one per core)")
-    dataset.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_quiet(dataset)
 
     demo = sub.add_parser("demo", help="fly a few drones on the default city, write outputs")
-    demo.add_argument("--out", type=Path, default=Path("runs/flight-demo"), help="output folder")
+    demo.add_argument("--out", type=Path, default=Path("runs/flight-demo"),
+                      help="output folder for telemetry.parquet, the recording and summary.json")
     demo.add_argument("--seed", type=SEED, default=0, help="seed of the gusts and the sensor noise")
+    add_recording_options(demo, "the demo flights", default_save="demo.rrd in the output folder")
 
     run = sub.add_parser("run", help="fly a delivery scenario in physics with the scheduler and prediction")
-    run.add_argument("scenario", type=Path, help="scenario TOML, e.g. configs/scenarios/demo.toml")
-    run.add_argument("--approach", default=None, help="approach to fly (default: the scenario's first)")
+    run.add_argument("scenario", type=Path,
+                     help="scenario TOML file, or the name of a shipped scenario (demo), found from any folder")
+    run.add_argument("--approach", default=None,
+                     help=f"approach to fly: {approaches_help()}; the oracle regime needs the replay "
+                          "(epds simulate) (default: the scenario's first)")
     run.add_argument("--compare", action="store_true", help="fly every approach the scenario lists")
-    run.add_argument("--record", type=Path, default=None,
-                     help="write a Rerun .rrd (with --compare: one per approach, NAME_<approach>.rrd)")
+    add_recording_options(run, "the approach flown", note="with --compare one file per approach, "
+                          "NAME_<approach>.rrd, all one application in the viewer")
     run.add_argument("--out", type=Path, default=None, help="output folder (default runs/<scenario name>)")
     run.add_argument("--json", action="store_true", help="print the summary JSON instead of the table")
+    add_quiet(run)
+    add_format_option(run)
 
     fit = sub.add_parser("fit-battery", help="fit the battery model to real Crazyflie logs")
     fit.add_argument("--data", type=Path, required=True,
                      help="folder with cf21-hover-steps/ (and optionally cf20-battery-flights/)")
     fit.add_argument("--out", type=Path, required=True, help="parameter file to write (.json)")
     fit.add_argument("--cf20-out", type=Path, default=None,
-                     help="also write the Crazyflie 2.0 cell fitted to cf20-battery-flights/ (.json)")
+                     help="also write the Crazyflie 2.0 cell fitted to cf20-battery-flights/ (.json; "
+                          "default: not fitted)")
 
     replay = sub.add_parser("replay-log", help="fly a logged real trajectory, compare vbat")
     replay.add_argument("log", type=Path, nargs="?", default=None, help="CSV with x, y, z (and vbat)")
-    replay.add_argument("--log", type=Path, dest="log_option", default=None, help="the log, as an option")
+    replay.add_argument("--log", type=Path, dest="log_option", default=None,
+                        help="the log, as an option (give it as LOG or as --log, once)")
     replay.add_argument("--airframe", default=None,
                         help="the logged drone's build: cf20, cf21 or a build of assets/drones/builds.toml "
                              "(default: the default build)")
     replay.add_argument("--payload-g", type=PAYLOAD_G, default=0.0, help="package mass, grams")
     replay.add_argument("--dt", type=DT_S, default=None,
-                        help="sampling interval (s) of a log without a time column")
+                        help="sampling interval, s, of a log without a time column (default: none, such a "
+                             "log is refused)")
     replay.add_argument("--seed", type=SEED, default=0, help="seed of the sensor noise")
     replay.add_argument("--out", type=Path, default=None,
-                        help="CSV of simulated beside logged vbat")
-    replay.add_argument("--json", action="store_true")
+                        help="CSV of simulated beside logged vbat (default: none written)")
+    replay.add_argument("--json", action="store_true", help="print the comparison as one JSON object")
 
     check = sub.add_parser("validate", help="replay every real battery log of a folder, compare vbat with the logs")
     check.add_argument("--data", type=Path, required=True,
@@ -92,19 +128,25 @@ def _parser() -> Parser:
                        help="folder for report.md, metrics.json and a PNG per log (default: none written)")
     check.add_argument("--jobs", type=whole(1, 64), default=None, help="parallel replays (default: CPU count)")
     check.add_argument("--json", action="store_true", help="print the metrics as JSON")
+    add_quiet(check)
 
-    plot = sub.add_parser("plot-current", help="current draw profile of a flight as PNG")
-    plot.add_argument("--telemetry", type=Path, required=True, help=".parquet or .csv")
-    plot.add_argument("--out", type=Path, required=True, help="PNG to write")
-    plot.add_argument("--drone", type=whole(0), default=None, help="drone id (default: the first)")
-    plot.add_argument("--flight", type=whole(0), default=None, help="flight id (default: the drone's first)")
+    plot = sub.add_parser("plot-current", help="current draw profile of a flight as PNG, PDF or SVG")
+    plot.add_argument("--telemetry", type=Path, required=True,
+                      help="telemetry file, .parquet or .csv (skysim fly --telemetry, a dataset's telemetry.parquet)")
+    plot.add_argument("--out", type=Path, required=True,
+                      help="figure to write; its suffix (.png, .pdf, .svg) picks the file type")
+    plot.add_argument("--drone", type=whole(0), default=None,
+                      help="drone id in the telemetry (default: the first drone in the file)")
+    plot.add_argument("--flight", type=whole(0), default=None,
+                      help="flight id of that drone (default: the drone's first flight)")
 
     energy = sub.add_parser("segment-energy",
                             help="energy of one segment under the paper's wind conditions")
     energy.add_argument("--segment", default="N3,N5", help="two node ids, e.g. N3,N5")
     energy.add_argument("--wind", default=None,
-                        help="comma-separated wind specs (default: the paper's seven)")
-    energy.add_argument("--speed", type=SPEED, default=None, help="cruise speed, m/s")
+                        help=f"comma-separated winds, each {WINDS} (default: the paper's seven, none and "
+                             "the six presets; with --all the campaign's)")
+    energy.add_argument("--speed", type=SPEED, default=None, help=f"cruise speed, m/s (default: {speed})")
     energy.add_argument("--payload-g", type=PAYLOAD_G, default=0.0, help="package mass, grams")
     energy.add_argument("--seed", type=SEED, default=0, help="seed of the gusts and the sensor noise")
     energy.add_argument("--all", action="store_true",
@@ -117,28 +159,36 @@ def _parser() -> Parser:
                         help="with --all: processes in parallel (default: one per CPU)")
     energy.add_argument("--detail", action="store_true",
                         help="with --all: also one line per flight with the air it met")
-    energy.add_argument("--json", action="store_true")
+    energy.add_argument("--json", action="store_true", help="print the rows as JSON")
+    add_quiet(energy)
 
     endurance = sub.add_parser("endurance", help="hover until the battery is empty")
     endurance.add_argument("--payload-g", type=PAYLOAD_G, default=0.0, help="package mass, grams")
     endurance.add_argument("--cutoff-v", type=number(2.5, 4.1, unit="V"), default=3.0,
                            help="loaded voltage that ends the hover, V (firmware critical 3.0 V)")
     endurance.add_argument("--seed", type=SEED, default=0, help="seed of the sensor noise")
+    add_quiet(endurance)
 
     fidelity = sub.add_parser("fidelity", help="measure the drone's energy in wind, downdraft, ground effect "
                               "and downwash, beside the expected ranges")
     fidelity.add_argument("--seed", type=SEED, default=0,
                           help="seed of the sensor noise (the drone and its cell are nominal)")
-    fidelity.add_argument("--json", action="store_true")
+    fidelity.add_argument("--json", action="store_true", help="print the measurements as one JSON object")
 
     bench = sub.add_parser("bench", help="real-time factor of the flight stack")
     bench.add_argument("--drones", default="1,10,50",
                        help=f"comma-separated fleet sizes, 1 to {MAX_BENCH_DRONES} each")
     bench.add_argument("--seconds", type=number(1.0, MAX_BENCH_S, unit="s"), default=20.0,
-                       help="simulated seconds each")
+                       help="simulated time per fleet size, s")
     bench.add_argument("--wind", default="const:0,-1.694,0",
                        help="wind during the benchmark (default 6.1 km/h from the North)")
-    bench.add_argument("--json", action="store_true")
+    bench.add_argument("--json", action="store_true", help="print the rows as one JSON object")
+
+    operation = sub.add_parser("bench-operation", help="delivery scenarios over seeds: physics against replay, "
+                               "EPDS against A*, real-time factor (about 21 s a seed)")
+    from skysim.operation.bench import add_arguments as add_operation_bench
+
+    add_operation_bench(operation)
     return parser
 
 
@@ -154,7 +204,7 @@ def _fly(args) -> int:
         raise ConfigError(f"--route {args.route!r} has an empty node name; give node ids between the commas")
     summary = fly_route(route, speed=args.speed, seed=args.seed, wind=args.wind,
                         payload_g=args.payload_g, layout_path=args.layout,
-                        telemetry_path=args.telemetry, record_path=args.record)
+                        telemetry_path=args.telemetry, record_path=recording_target(args))
     if args.json:
         print(json_text(summary, indent=None))
     else:
@@ -172,7 +222,7 @@ def _print_fly_summary(summary: dict) -> None:
         print(f"{seg['src'] + '-' + seg['dst']:<10}{flight:>10}{seg['distance_m']:>12.3f}"
               f"{seg['energy_mah']:>12.3f}{seg['charge_s']:>10.1f}  {seg['outcome']}"
               f" {seg['detail']}")
-    for key in ("telemetry", "recording"):
+    for key in ("telemetry", "recording", "viewer"):
         if summary.get(key):
             print(f"{key}: {summary[key]}")
 
@@ -184,8 +234,7 @@ def _dataset(args) -> int:
     
     config_path = args.config or shipped("configs", "campaign.toml")
     config = load_campaign(config_path)
-    if args.record:
-        check_writable(args.record, (".rrd",), "recording")
+    target = recording_target(args)
     if args.plot_current:
         check_figure_path(args.plot_current)
     start = time.perf_counter()
@@ -200,11 +249,12 @@ def _dataset(args) -> int:
     for wind, e in manifest["energy_by_wind"].items():
         print(f"{wind:>6} {e['segments']:>9} {e['mean']:>9.3f} {e['std']:>7.3f} "
               f"{e['min']:>7.3f} {e['p50']:>7.3f} {e['max']:>7.3f}")
-    if args.record:
+    if target:
         record_start = time.perf_counter()
-        path = campaign_recording(args.out, args.record, config)
-        print(f"recording: {path} ({path.stat().st_size / 1e6:.1f} MB, "
-              f"{time.perf_counter() - record_start:.1f} s)")
+        path = campaign_recording(args.out, target, config)
+        where = [] if path is None else [f"{path} ({path.stat().st_size / 1e6:.1f} MB)"]
+        where += [] if target.url is None else [f"streamed to {target.url}"]
+        print(f"recording: {', '.join(where)} ({time.perf_counter() - record_start:.1f} s)")
     if args.plot_current:
         from epds.core.dataset_files import TELEMETRY, verified
         from epds.core.telemetry import read_table
@@ -254,7 +304,9 @@ def _validate(args) -> int:
 
     if args.out is not None and args.out.exists() and not args.out.is_dir():
         raise ConfigError(f"--out {args.out} is a file; name a folder for the report")
-    report = validate(args.data, args.out, jobs=args.jobs)
+    with ProgressBar(0, "logs", enabled=not args.quiet) as bar:
+        report = validate(args.data, args.out, jobs=args.jobs,
+                          progress=lambda done, total: bar.update(done, total=total))
     if args.json:
         print(json_text(report, indent=None, sort_keys=False))
         return 0
@@ -291,8 +343,9 @@ def _segment_energy(args) -> int:
         if args.speed is not None or args.payload_g:
             raise ConfigError("--all flies at the campaign's speed and payload; set them in "
                               "the campaign file (--campaign), not with --speed / --payload-g")
-        result = campaign_segment_energy(args.campaign, winds=winds, seed=args.seed,
-                                         workers=args.workers)
+        with ProgressBar(0, "flights", enabled=not args.quiet) as bar:
+            result = campaign_segment_energy(args.campaign, winds=winds, seed=args.seed, workers=args.workers,
+                                             progress=lambda done, total: bar.update(done, total=total))
         if args.json:
             print(json_text(result, indent=None))
         else:
@@ -303,8 +356,10 @@ def _segment_energy(args) -> int:
     nodes = [n.strip() for n in args.segment.split(",")]
     if len(nodes) != 2 or not all(nodes):
         raise ConfigError(f"--segment needs two node ids, got {args.segment!r}")
-    rows = segment_energy_table(*nodes, winds=winds or PAPER_WIND_CONDITIONS, seed=args.seed,
-                                speed=args.speed, payload_g=args.payload_g)
+    winds = winds or PAPER_WIND_CONDITIONS
+    with ProgressBar(len(winds), "flights", enabled=not args.quiet) as bar:
+        rows = segment_energy_table(*nodes, winds=winds, seed=args.seed, speed=args.speed,
+                                    payload_g=args.payload_g, progress=bar.advance)
     if args.json:
         print(json_text(rows, indent=None))
         return 0
@@ -334,7 +389,7 @@ def _print_segment_energy_grid(result: dict, detail: bool) -> None:
         line = f"{seg:<8}{cell[(seg, winds[0])]['length_m']:>6.2f}"
         for w in winds:
             r = cell[(seg, w)]
-            text = f"{r['energy_mah']:.2f}" + ("" if r["outcome"] == "landed" else "!")
+            text = f"{r['energy_mah']:.2f}" + ("" if r["outcome"] == Outcome.OK else "!")
             if r["vs_calm_pct"] is not None and r["wind"] != "none":
                 text += f" ({r['vs_calm_pct']:+.1f}%)"
             line += f"{text:>16}"
@@ -342,9 +397,9 @@ def _print_segment_energy_grid(result: dict, detail: bool) -> None:
     means = [sum(cell[(seg, w)]["energy_mah"] for seg in result["segments"]) / len(result["segments"])
              for w in winds]
     print(f"{'mean':<14}" + "".join(f"{m:>16.3f}" for m in means))
-    if any(r["outcome"] != "landed" for r in rows):
-        print("! the flight did not land: " + ", ".join(
-            f"{r['segment']} {r['wind']} {r['outcome']}" for r in rows if r["outcome"] != "landed"))
+    if any(r["outcome"] != Outcome.OK for r in rows):
+        print("! the flight did not end on its pad: " + ", ".join(
+            f"{r['segment']} {r['wind']} {r['outcome']}" for r in rows if r["outcome"] != Outcome.OK))
     if detail:
         print()
         _print_segment_energy_rows(rows)
@@ -353,7 +408,11 @@ def _print_segment_energy_grid(result: dict, detail: bool) -> None:
 def _endurance(args) -> int:
     from skysim.campaign.studies import hover_endurance
 
-    print(json_text(hover_endurance(payload_g=args.payload_g, cutoff_v=args.cutoff_v, seed=args.seed)))
+    with ProgressBar(0, f"mV fallen to the {args.cutoff_v:g} V cutoff", enabled=not args.quiet) as bar:
+        result = hover_endurance(payload_g=args.payload_g, cutoff_v=args.cutoff_v, seed=args.seed,
+                                 progress=lambda fallen, fall, now_s: bar.update(
+                                     max(fallen, bar.done), note=f"{now_s:.0f} s hovered", total=fall))
+    print(json_text(result))
     return 0
 
 
@@ -373,8 +432,9 @@ def _demo(args) -> int:
     from skysim.campaign.studies import run_demo
 
     start = time.perf_counter()
+    target = recording_target(args, default_save=args.out / "demo.rrd")
     with OutputFolder(args.out, "skysim demo"):
-        result = run_demo(args.out, seed=args.seed)
+        result = run_demo(args.out, seed=args.seed, record=target)
     for line in result["lines"]:
         print(line)
     print(f"wall time {time.perf_counter() - start:.1f} s")
@@ -385,19 +445,32 @@ def _run(args) -> int:
     from skysim.operation.report import comparison_rows, format_table
     from skysim.operation.run import run_scenario
     from skysim.operation.scenario import approaches_to_fly, load_scenario
-    
+
     start = time.perf_counter()
     scenario = load_scenario(args.scenario)
     approaches = approaches_to_fly(scenario, args.approach, args.compare)
     out = args.out or Path("runs") / scenario.name
-    if args.record is not None:
-        check_writable(args.record, (".rrd",), "recording")
+    target = recording_target(args)
 
-    def announce(name: str) -> None:
+    bars: list[ProgressBar] = []
+
+    def announce(name: str):
+        """Say which approach flies next, and give the bar that follows its requests."""
+        if bars:
+            bars[-1].close()
         if not args.json:
             print(f"flying {scenario.name} with {name} ...", flush=True)
+        bar = ProgressBar(scenario.drones, "requests done", enabled=not args.quiet,
+                          label=f"{name} ({len(bars) + 1}/{len(approaches)})")
+        bars.append(bar)
+        return lambda ended, now_s: bar.update(ended, note=f"{now_s:.0f} s simulated")
 
-    run = run_scenario(scenario, approaches, out_dir=out, record=args.record, on_approach=announce)
+    try:
+        run = run_scenario(scenario, approaches, out_dir=out, record=target, on_approach=announce,
+                           figure_format=args.figure_format)
+    finally:
+        if bars:
+            bars[-1].close()
     if args.json:
         print(json_text({"scenario": run["scenario"], "outputs": run["outputs"],
                          "summaries": {k: v["summary"] for k, v in run["approaches"].items()}}, indent=1,
@@ -410,7 +483,9 @@ def _run(args) -> int:
             if delivery["status"] != "delivered":
                 print(f"{name}: request {delivery['request']} failed ({delivery['reason']}): {delivery['message']}")
     print(f"outputs in {out}: report.md, summary.json, plots, telemetry"
-          + (", recordings" if args.record else ""))
+          + (", recordings" if target.save else ""))
+    if target.url:
+        print(f"recordings streamed to the Rerun Viewer at {target.url}")
     for key, path in run["outputs"].items():
         if key.startswith("recording"):
             print(f"  {path}")
@@ -441,11 +516,17 @@ def _bench(args) -> int:
     return 0
 
 
+def _bench_operation(args) -> int:
+    from skysim.operation.bench import run
+
+    return run(args)
+
+
 HANDLERS = {"dataset": _dataset, "fly": _fly, "demo": _demo, "run": _run, "bench": _bench,
             "fit-battery": _fit_battery, "replay-log": _replay_log, "validate": _validate,
             "plot-current": _plot_current,
             "segment-energy": _segment_energy, "endurance": _endurance,
-            "fidelity": _fidelity}
+            "fidelity": _fidelity, "bench-operation": _bench_operation}
 """Command name -> its handler, one entry per command."""
 
 if __name__ == "__main__":

@@ -93,6 +93,20 @@ def test_a_late_stay_pushes_back_the_stays_after_it():
     assert node.interval(3).start_s == 33.0 and node.interval(3).end_s == 38.0
 
 
+def test_a_stay_landing_one_rounding_step_before_a_zero_length_stay_ends_follows_it():
+    # A drone with no recharge at its destination holds the pad for no time; the next landing,
+    # computed as (available - flight) + flight, can fall one float step before that instant.
+    arrival = 118.45149352729341
+    node = Node("X", 1)
+    node, _ = node.reserve(1, 58.4, 58.4)
+    node, _ = node.reserve(2, arrival, arrival)
+    landing = math.nextafter(arrival, 0.0)
+    node, pad = node.reserve(3, landing, None)
+    assert pad == 0 and [i.drone for i in node.status[0]] == [1, 2, 3]
+    with pytest.raises(ReservationError, match="no pad is free"):
+        node.reserve(4, arrival - 1e-6, arrival + 5.0)
+
+
 def test_an_unknown_end_blocks_its_pad_until_it_is_known():
     node = Node("X", 1)
     node, _ = node.reserve(1, 10.0, None)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 import subprocess
 import sys
 
@@ -86,12 +87,18 @@ def test_ecp_report_writes_json_and_figures(tmp_path, capsys):
     assert report["bench"]["drones"] == 5
     for name in ("heatmap.png", "ci.png", "energy.png"):
         assert (out / name).read_bytes()[:4] == b"\x89PNG"
-    assert "Findings" in (out / "report.md").read_text()
-    assert "beat" in capsys.readouterr().out
+    text = (out / "report.md").read_text()
+    printed = capsys.readouterr().out
+    assert "Findings" in text and "beat" in printed
+    assert "2 folds:" in text, "two folds give their values, not a t-interval"
+    assert not re.search(r"(CI|folds:|and|to) -\d", text + printed), "a negative bound of an RMSE was printed"
     no_real = main(["ecp-report", "--dataset", str(SAMPLE), "--out", str(tmp_path / "r2"), "--quick",
-                    "--config", str(tiny_config_path())])
+                    "--config", str(tiny_config_path()), "--format", "pdf"])
     assert no_real == 0
     assert "skipped" in json.loads((tmp_path / "r2" / "report.json").read_text())["real"]
+    for name in ("heatmap.pdf", "ci.pdf", "energy.pdf"):
+        assert (tmp_path / "r2" / name).read_bytes()[:4] == b"%PDF"
+    assert not list((tmp_path / "r2").glob("*.png"))
 
 
 def _real_like_logs(folder, count):

@@ -194,7 +194,7 @@ def test_simulation_reserving_from_the_upper_end_runs_and_says_so(trained):
 def test_transfer_report_scores_every_variant_on_held_out_flights(tmp_path, capsys):
     out = tmp_path / "transfer"
     assert main(["transfer-report", "--sim", str(SAMPLE), "--dataset", str(SAMPLE), "--out", str(out), "--quick",
-                 "--config", str(tiny_config_path())]) == 0
+                 "--config", str(tiny_config_path()), "--format", "svg"]) == 0
     report = json.loads((out / "transfer.json").read_text())
     assert {"sim as is", "sim + both", "fine-tuned on real", "trained on real", "persistence", "physics"} <= set(
         report["rmse"])
@@ -202,7 +202,9 @@ def test_transfer_report_scores_every_variant_on_held_out_flights(tmp_path, caps
     assert report["energy"]["all"]["segments"] > 0, "the simulated 'real' flights log current"
     for fold in report["folds"]:
         assert not set(fold["split"]["test"]) & set(fold["split"]["train"] + fold["split"]["val"])
-    assert (out / "transfer.png").stat().st_size > 10_000
+    assert (out / "transfer.svg").stat().st_size > 10_000
+    assert (out / "transfer.svg").read_bytes().startswith(b"<?xml")
+    assert "`transfer.svg`" in (out / "transfer.md").read_text()
     assert "Ablation" in capsys.readouterr().out
 
 

@@ -287,6 +287,29 @@ def test_the_process_pool_gives_the_same_results_and_runs_only_what_is_asked(tin
     assert "Not run into this folder (`epds experiments --only rmse_table`" in report
 
 
+def test_only_writes_the_files_of_the_experiments_it_names_in_the_format_asked(tiny_run, tiny_config, tmp_path):
+    reference, _ = tiny_run
+    out = tmp_path / "only"
+    shutil.copytree(reference, out)
+    for old in [*out.glob("*.png"), *out.glob("*.csv")]:
+        old.unlink()
+    summary = run_experiments(out, config_path=tiny_config, dataset=SAMPLE, workers=1, progress=False, log=_quiet,
+                              only=["rmse_table", "delivery_time"], figure_format="svg")
+    assert summary["units_computed"] == 0
+    written = sorted(p.name for p in out.iterdir() if p.suffix in (".png", ".pdf", ".svg", ".csv"))
+    assert written == ["delivery_time.csv", "delivery_time.svg", "rmse_table.csv", "rmse_table.svg"]
+    assert (out / "rmse_table.svg").read_bytes().lstrip()[:5] in (b"<?xml", b"<svg ")
+    report = (out / "report.md").read_text()
+    assert "](rmse_table.svg)" in report and "](delivery_time.svg)" in report
+
+
+def test_an_unknown_figure_format_is_refused_before_any_work(tmp_path, tiny_config):
+    with pytest.raises(ConfigError, match="png, pdf, svg"):
+        run_experiments(tmp_path / "x", config_path=tiny_config, dataset=SAMPLE, progress=False, log=_quiet,
+                        figure_format="jpg")
+    assert not (tmp_path / "x").exists()
+
+
 @pytest.mark.parametrize(("edit", "message"), [
     (("seeds = 2", "seeds = 1"), r"\[run\]: field 'seeds' is 1; it must be >= 2"),
     (("hidden = 8", "hidden = 8\ndropout = 0.1"), r"unknown field\(s\) \['dropout'\]"),

@@ -104,6 +104,8 @@ def test_a_small_scenario_runs_end_to_end_with_every_output(tmp_path, capsys):
     assert {EventKind.RESERVATION, EventKind.TAKEOFF, EventKind.PREDICTION, EventKind.LANDED} <= kinds
     astar = read_recording_summary(out / "run_astar.rrd")
     assert not any(e.endswith("_predicted") for e in astar["entities"])
+    assert recording["application_id"] == astar["application_id"] == "skysim-run-small"
+    assert recording["recording_id"] != astar["recording_id"] and recording["up_axis"] == "+Z"
 
 
 def test_pads_never_hold_two_drones_and_flying_drones_keep_apart(busy_run):

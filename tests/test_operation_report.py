@@ -10,6 +10,10 @@ from matplotlib.image import imread
 from epds.core.errors import ConfigError
 from skysim.operation.report import (
     FAILED_COLOUR,
+    NEUTRAL_COLOUR,
+    RESERVATION_LABEL,
+    STAY_LABEL,
+    _request_labels,
     approach_names,
     comparison_rows,
     format_table,
@@ -173,7 +177,7 @@ def test_report_folder_holds_readable_pngs_and_no_temp_files(written):
         assert path.read_bytes()[:8] == PNG_MAGIC
         pixels = imread(path)
         height, width = pixels.shape[:2]
-        assert 250 <= height <= 2500 and 700 <= width <= 3000, f"{path.name} is {width}x{height}"
+        assert 750 <= height <= 5000 and 2000 <= width <= 7500, f"{path.name} is {width}x{height}"
         assert pixels[..., :3].std() > 0.03, f"{path.name} is nearly blank"
     text = paths["report"].read_text()
     for file_name in expected - {"report.md"}:
@@ -204,7 +208,39 @@ def test_gantt_without_intervals_is_an_empty_chart_not_a_crash(run, tmp_path):
     only_stays = plot_pad_gantt(run, "astar", tmp_path / "stays.png")
     for path in (empty, only_stays):
         assert path.read_bytes()[:8] == PNG_MAGIC
-        assert imread(path).shape[1] >= 700
+        assert imread(path).shape[1] >= 2000
+
+
+@pytest.mark.parametrize(("fmt", "magic"), [("pdf", (b"%PDF",)), ("svg", (b"<?xml", b"<svg "))])
+def test_report_figures_in_the_format_asked_and_linked_so(run, tmp_path, fmt, magic):
+    paths = write_report(run, tmp_path, fmt)
+    figures = {name: path for name, path in paths.items() if name != "report"}
+    assert {path.suffix for path in figures.values()} == {f".{fmt}"}
+    for path in figures.values():
+        assert path.read_bytes().lstrip()[:len(magic[0])] in magic, path.name
+    text = paths["report"].read_text()
+    assert f"](delivery_times.{fmt})" in text and f"](pads_epds.{fmt})" in text
+    assert not list(tmp_path.glob("*.png"))
+
+
+def test_an_unknown_report_format_is_refused_before_anything_is_written(run, tmp_path):
+    with pytest.raises(ConfigError, match="png, pdf, svg"):
+        write_report(run, tmp_path / "out", "gif")
+    assert not (tmp_path / "out").exists()
+
+
+def test_reservation_swatch_is_drawn_as_the_reservation_bars_are(run, tmp_path):
+    path = plot_pad_gantt(run, "epds", tmp_path / "pads.png")
+    neutral = np.array(to_rgb(NEUTRAL_COLOUR))
+    assert _has_colour(path, tuple(0.75 + 0.25 * neutral), tolerance=0.02)
+    assert RESERVATION_LABEL.startswith("pred_recharging: ") and STAY_LABEL.startswith("recharging: ")
+
+
+def test_request_ticks_name_a_drone_only_where_it_is_not_the_requests_own():
+    own = {"epds": {0: {"drone": 0}, 1: {"drone": 1}}}
+    assert _request_labels([0, 1], own) == (["0", "1"], True)
+    other = {"epds": {0: {"drone": 0}, 1: {"drone": 5}}}
+    assert _request_labels([0, 1], other) == (["0\ndrone 0", "1\ndrone 5"], False)
 
 
 def test_an_unknown_pad_status_is_refused_before_anything_is_written(run, tmp_path):

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import argparse
 import math
 import shutil
+import socket
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -15,7 +18,12 @@ from epds.core.errors import ConfigError
 from epds.core.events import EventKind
 from epds.core.layout import load_layout
 from epds.core.telemetry import concat_tables, validate_table
+from epds.simulation import ScheduleEvent
+from skysim.operation.run import ApproachRun, record_approach, recording_path, run_application_id
+from skysim.output import viewer
 from skysim.output.recording import (
+    PAD_LABELS,
+    PAD_STATUSES,
     STYLE,
     Event,
     PadStatusChange,
@@ -23,6 +31,7 @@ from skysim.output.recording import (
     read_recording_summary,
     write_recording,
 )
+from skysim.output.viewer import RecordingTarget, add_recording_options, recording_target, viewer_url
 
 CRUISE_ROWS = {0: 40, 1: 55}
 """Different cruise lengths so each drone has its own row count."""
@@ -140,24 +149,23 @@ def _rerun_cli() -> str | None:
 
 
 def _final_pad_colors(path: Path) -> dict[str, tuple[int, int, int]]:
-    """Pad label -> RGB at the last status row, decoded from the file with Rerun's reader."""
+    """Pad label -> RGB at the last status row: each pad's class id coloured by the file's
+    annotation context, as the viewer shows it, decoded with Rerun's reader."""
     from rerun.chunk import RrdReader
 
-    labels, last_time, last_colors = None, None, None
+    classes = read_recording_summary(path)["annotations"]["world/pads"]
+    labels, last_time, last_ids = None, None, None
     for chunk in RrdReader(path).store().stream().to_chunks():
         if chunk.entity_path != "/world/pads":
             continue
         batch = chunk.to_record_batch().to_pydict()
         if chunk.is_static:
-            labels = batch["Points3D:labels"][0]
+            labels = batch.get("Points3D:labels", [labels])[0]
             continue
-        for time, colors in zip(batch["sim_time"], batch["Points3D:colors"]):
+        for time, ids in zip(batch["sim_time"], batch["Points3D:class_ids"]):
             if last_time is None or time >= last_time:
-                last_time, last_colors = time, colors
-    return {
-        label: ((packed >> 24) & 255, (packed >> 16) & 255, (packed >> 8) & 255)
-        for label, packed in zip(labels, last_colors)
-    }
+                last_time, last_ids = time, ids
+    return {label: classes[class_id][1] for label, class_id in zip(labels, last_ids)}
 
 
 def _event_levels(path: Path, entity: str) -> list[str]:
@@ -311,3 +319,133 @@ def test_attitude_quaternions_rotate_body_axes():
     assert np.allclose(yawed, [0.0, 0.0, math.sin(quarter / 2), math.cos(quarter / 2)])
     rolled = _quaternions(np.array([quarter]), np.array([0.0]), np.array([0.0]))[0]
     assert np.allclose(rolled, [math.sin(quarter / 2), 0.0, 0.0, math.cos(quarter / 2)])
+
+
+def _texts(path: Path, entity: str) -> list[str]:
+    from rerun.chunk import RrdReader
+
+    texts = []
+    for chunk in RrdReader(path).store().stream().to_chunks():
+        if chunk.entity_path == f"/{entity}":
+            texts += [row[0] for row in chunk.to_record_batch().to_pydict()["TextLog:text"]]
+    return texts
+
+
+def test_a_compare_run_is_one_z_up_app_with_labelled_pad_states(tmp_path, layout, telemetry):
+    """The files `skysim run --compare --save run.rrd` writes, each approach through the run's
+    own recording code, read back from disk."""
+    log = [
+        ScheduleEvent(0.1, 0, EventKind.RESERVATION, "pad N2/0 reserved, take-off at 0.5 s", "N2", 0),
+        ScheduleEvent(0.5, 0, EventKind.TAKEOFF, "take-off N1 -> N2", "N1"),
+        ScheduleEvent(3.0, 0, EventKind.PREDICTION, "predicted 1.20 mAh on arrival at N2", "N2", 0),
+        ScheduleEvent(8.0, 0, EventKind.LANDED, "landed on N2/0", "N2", 0),
+    ]
+    summaries, paths = {}, {}
+    for name in ("epds", "astar/pad-free"):
+        flown = ApproachRun(name, SimpleNamespace(log=log, forecasts=[]), telemetry, 10.0, 1.0, ())
+        target = RecordingTarget(save=recording_path(tmp_path / "run.rrd", name, 2))
+        paths[name] = record_approach(target, layout, flown, "tiny city")
+        summaries[name] = read_recording_summary(paths[name])
+    epds, astar = summaries["epds"], summaries["astar/pad-free"]
+    assert paths["astar/pad-free"].name == "run_astar_pad-free.rrd"
+
+    assert epds["application_id"] == astar["application_id"] == run_application_id("tiny city")
+    assert epds["application_id"] == "skysim-run-tiny_city"
+    assert epds["recording_id"] != astar["recording_id"]
+    assert (epds["recording_name"], astar["recording_name"]) == ("tiny city: epds", "tiny city: astar/pad-free")
+    for summary in (epds, astar):
+        assert summary["view_coordinates"] == {"/": "RFU"}
+        assert summary["up_axis"] == "+Z"
+        assert summary["annotations"]["world/pads"] == {
+            0: (PAD_LABELS["free"], STYLE.pad_free_color),
+            1: (PAD_LABELS["charging"], STYLE.pad_charging_color),
+            2: (PAD_LABELS["reserved"], STYLE.pad_reserved_color),
+        }
+    assert [PAD_LABELS[status] for status in PAD_STATUSES] == [
+        "free", "recharging (drone on the pad)", "reserved (pad granted, drone not landed yet)"]
+    assert _final_pad_colors(paths["epds"])["N2/0"] == STYLE.pad_charging_color
+
+    texts = _texts(paths["epds"], "events/drone_0")
+    assert texts[0] == "recharging pad reserved: pad N2/0 reserved, take-off at 0.5 s"
+    assert texts[2].startswith("energy consumption prediction (ECP): ")
+    assert [text.split(":")[0] for text in texts] == [
+        "recharging pad reserved", "takeoff", "energy consumption prediction (ECP)", "landing"]
+
+
+def test_the_scene_opens_on_the_city_and_plots_hold_five_drones_each(tmp_path, layout, telemetry):
+    fleet = concat_tables([
+        {**telemetry, "drone_id": telemetry["drone_id"] + 2 * copy} for copy in range(6)
+    ])
+    summary = read_recording_summary(write_recording(tmp_path / "fleet.rrd", layout, fleet))
+    plots = [name for kind, name, origin in summary["views"] if origin == "plots/vbat"]
+    assert plots == ["battery voltage (V), drones 0-4", "battery voltage (V), drones 10-11",
+                     "battery voltage (V), drones 5-9"]
+    assert sum(kind == "TimeSeries" for kind, _, _ in summary["views"]) == 9
+
+    xmin, xmax, ymin, ymax = layout.bounds()
+    roofs = max(b.height for b in layout.buildings.values())
+    eye = summary["eye"]
+    assert eye["eye_up"] == [0.0, 0.0, 1.0]
+    assert xmin <= eye["look_target"][0] <= xmax and ymin <= eye["look_target"][1] <= ymax
+    assert eye["position"][2] > roofs
+
+
+def _options(*argv: str):
+    parser = argparse.ArgumentParser()
+    add_recording_options(parser, "the flight")
+    return parser, parser.parse_args(list(argv))
+
+
+def test_recording_options_state_defaults_and_record_is_save(tmp_path):
+    parser, args = _options("--record", str(tmp_path / "a.rrd"))
+    assert args.save == tmp_path / "a.rrd" and not args.spawn and args.connect is None
+    for action in parser._actions:
+        if action.dest in ("save", "spawn", "connect"):
+            assert "default" in action.help, action.dest
+    with pytest.raises(SystemExit):
+        _options("--spawn", "--connect", "127.0.0.1:9876")
+    assert recording_target(_options()[1]) == RecordingTarget()
+    with pytest.raises(ConfigError, match="must end in .rrd"):
+        recording_target(_options("--save", str(tmp_path / "a.mp4"))[1])
+
+
+def test_viewer_addresses_are_grpc_urls():
+    assert viewer_url("127.0.0.1:9876") == "rerun+http://127.0.0.1:9876/proxy"
+    assert viewer_url("rerun+https://viewer.example:443/proxy") == "rerun+https://viewer.example:443/proxy"
+    for bad in ("127.0.0.1", "http://127.0.0.1:9876/proxy", "rerun+http://127.0.0.1:9876/", "host:port"):
+        with pytest.raises(ConfigError, match="not a viewer address"):
+            viewer_url(bad)
+
+
+def _free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def test_connect_streams_to_a_listening_viewer_and_refuses_a_silent_one(tmp_path, layout, telemetry):
+    import rerun as rr
+
+    port = _free_port()
+    listener = rr.RecordingStream("viewer-stand-in")
+    listener.serve_grpc(grpc_port=port)
+    try:
+        target = recording_target(_options("--connect", f"127.0.0.1:{port}", "--save", str(tmp_path / "b.rrd"))[1])
+        assert target == RecordingTarget(save=tmp_path / "b.rrd", url=f"rerun+http://127.0.0.1:{port}/proxy")
+        assert write_recording(target, layout, telemetry) == tmp_path / "b.rrd"
+        assert write_recording(RecordingTarget(url=target.url), layout, telemetry) is None
+    finally:
+        listener.disconnect()
+    assert read_recording_summary(tmp_path / "b.rrd")["up_axis"] == "+Z"
+    with pytest.raises(ConfigError, match="no Rerun Viewer answers"):
+        recording_target(_options("--connect", f"127.0.0.1:{_free_port()}")[1])
+
+
+def test_spawn_starts_a_viewer_once_and_streams_to_it(monkeypatch):
+    import rerun as rr
+
+    calls = []
+    monkeypatch.setattr(rr, "spawn", lambda **kwargs: calls.append(kwargs))
+    target = recording_target(_options("--spawn")[1])
+    assert target == RecordingTarget(url=f"rerun+http://127.0.0.1:{viewer.VIEWER_PORT}/proxy")
+    assert len(calls) == 1 and calls[0]["connect"] is False and calls[0]["port"] == viewer.VIEWER_PORT

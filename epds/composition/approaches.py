@@ -73,6 +73,13 @@ APPROACHES: dict[str, Approach] = {
 }
 """Every approach by name: the aliases and each planner with each regime."""
 
+
+def describe_approaches() -> str:
+    """Every approach name in a few words, for a command line's help."""
+    return (f"an alias ({', '.join(ALIASES)}) or PLANNER/REGIME, a planner of {', '.join(PLANNERS)} with a regime "
+            f"of {', '.join(str(r) for r in Regime)}")
+
+
 REASON_UNREACHABLE = "unreachable within battery range"
 REASON_PAYLOAD = "payload too heavy"
 REASON_INVALID = "invalid request"

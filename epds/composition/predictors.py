@@ -179,7 +179,8 @@ def load_ecp_predictor(model_path: str | Path, threads: int = 1, reserve: str = 
         from epds.ecp.predict import EnergyPredictor
     except ImportError as exc:
         raise ConfigError(
-            f"the energy prediction module cannot be loaded ({exc}); run without --model to "
+            f"the energy prediction module cannot be loaded ({exc}); install torch "
+            "(pip install torch==2.13.0), or give --model none (epds simulate; model = \"\" in a scenario) to "
             "predict each segment's energy from the dataset's per-segment means"
         ) from exc
     torch.set_num_threads(threads)

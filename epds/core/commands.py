@@ -2,7 +2,8 @@
 
 - Every numeric option goes through :func:`number` or :func:`whole`: finite, within its
   range, with its unit in the message (``--speed nan`` and ``--seed -1`` are refused there).
-- :class:`Parser` prints argparse's complaints as one line, with exit status 2.
+- :class:`Parser` prints argparse's complaints as one line, with exit status 2, and its help
+  (:class:`HelpFormatter`) states each option's default and shows no reST markup.
 - :func:`run_guarded` turns bad input (:class:`~epds.core.errors.SkywayError`, and the
   operating system's refusals to read or write a path) into one line on stderr and exit 2,
   Ctrl-C into one line and exit 130, and a closed output pipe (``| head``) into a quiet end.
@@ -14,6 +15,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import re
 import sys
 from collections.abc import Callable
 
@@ -23,11 +25,74 @@ EXIT_INPUT_ERROR = 2
 EXIT_INTERRUPTED = 130
 
 
+_ROLE = re.compile(r":[\w:]+:`(~?)([^`]+)`")
+
+
+def plain(text: str) -> str:
+    """Text taken from a docstring without its reST markup (``x`` and :mod:`x` become x)."""
+    def role(match: re.Match) -> str:
+        target = match.group(2)
+        return target.rsplit(".", 1)[-1] if match.group(1) else target
+
+    return _ROLE.sub(role, text).replace("``", "")
+
+
+class HelpFormatter(argparse.HelpFormatter):
+    """Help that states an option's default where its text does not, in plain text.
+
+    A default of None or False means "not given" and is left to the help text to explain.
+    """
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        default = action.default
+        unstated = default is None or default is False or (isinstance(default, str) and default == argparse.SUPPRESS)
+        if text and action.option_strings and not unstated and "default" not in text.lower():
+            text += " (default: %(default)s)"
+        return text
+
+    def _expand_help(self, action: argparse.Action) -> str:
+        return plain(super()._expand_help(action))
+
+    def _format_text(self, text: str) -> str:
+        return super()._format_text(plain(text))
+
+
+class _Subcommands(argparse._SubParsersAction):
+    """Subcommands whose own --help opens with the line the command list shows for them."""
+
+    def add_parser(self, name: str, **kwargs):
+        if kwargs.get("description") is None and kwargs.get("help"):
+            kwargs["description"] = kwargs["help"]
+        return super().add_parser(name, **kwargs)
+
+
 class Parser(argparse.ArgumentParser):
     """An argument parser whose errors are one line: ``prog: error: what is wrong``."""
 
+    def __init__(self, *args, formatter_class=HelpFormatter, **kwargs):
+        super().__init__(*args, formatter_class=formatter_class, **kwargs)
+        self.register("action", "parsers", _Subcommands)
+
     def error(self, message: str):
         self.exit(EXIT_INPUT_ERROR, f"{self.prog}: error: {message}; see {self.prog} --help\n")
+
+
+def package_version(fallback: str) -> str:
+    """The installed distribution's version; ``fallback`` (the package's __version__) when run
+    from a tree that is not installed."""
+    from importlib import metadata
+
+    try:
+        return metadata.version("skyway-epds")
+    except metadata.PackageNotFoundError:
+        return fallback
+
+
+def add_version(parser: argparse.ArgumentParser, fallback: str) -> None:
+    """``--version``: print the program's name and version, and exit 0."""
+    parser.add_argument("--version", action="version", version=f"%(prog)s {package_version(fallback)}",
+                        help="print the version and exit")
 
 
 def number(minimum: float | None = None, maximum: float | None = None, *, unit: str = "",
@@ -75,6 +140,12 @@ def _checked(value, text: str, minimum, maximum, unit: str, exclusive_minimum: b
     if maximum is not None and value > maximum:
         raise argparse.ArgumentTypeError(f"{text}{suffix} is too large; it must be <= {maximum}{suffix}")
     return value
+
+
+def add_quiet(parser: argparse.ArgumentParser) -> None:
+    """``--quiet`` of a long command: its progress bar (on stderr, on a terminal only) is off."""
+    parser.add_argument("--quiet", action="store_true",
+                        help="no progress bar on stderr (one is drawn only when stderr is a terminal)")
 
 
 def run_command(parser: argparse.ArgumentParser, argv: list[str] | None,

@@ -1,16 +1,25 @@
 """Where the project's shipped assets, configurations and data live.
 
-The project is installed in editable mode, so the shipped ``assets/``, ``configs/`` and
-``data/`` folders sit next to the packages. ``SKYWAY_ROOT`` overrides the location for
-relocated installs. Every default file is found through :func:`shipped`, and every path a
-configuration file names through :func:`resolve`.
+In a checkout (and an editable install) the ``assets/``, ``configs/`` and ``data/`` folders
+sit next to the packages. An installed wheel carries them as package data under
+``epds/_shipped``, found with :mod:`importlib.resources`. ``SKYWAY_ROOT`` overrides both.
+Every default file is found through :func:`shipped`, and every path a configuration file
+names through :func:`resolve`.
 """
 
 from __future__ import annotations
 
 import os
 import re
+from functools import cache
+from importlib import resources
 from pathlib import Path
+
+SHIPPED_FOLDERS = ("assets", "configs", "data")
+"""The folders the project ships; a root must hold all of them."""
+
+PACKAGED_ROOT = "_shipped"
+"""Where a wheel puts those folders inside the ``epds`` package (see pyproject.toml)."""
 
 
 def project_root() -> Path:
@@ -18,7 +27,20 @@ def project_root() -> Path:
     override = os.environ.get("SKYWAY_ROOT")
     if override:
         return Path(override)
+    return _installed_root()
+
+
+@cache
+def _installed_root() -> Path:
+    """The wheel's packaged copy when there is one, else the checkout beside the packages."""
+    packaged = Path(str(resources.files("epds").joinpath(PACKAGED_ROOT)))
+    if _holds_shipped_folders(packaged):
+        return packaged
     return Path(__file__).resolve().parents[2]
+
+
+def _holds_shipped_folders(folder: Path) -> bool:
+    return all((folder / name).is_dir() for name in SHIPPED_FOLDERS)
 
 
 def shipped(*parts: str) -> Path:

@@ -6,23 +6,27 @@ one batched forward pass (``len_in`` samples in, ``len_pred`` out, for every dro
 prediction of the batch, and the same drones predicted one by one. One torch thread, as the
 scheduler runs it.
 
-``python -m epds.ecp.bench [--model data/models/default] [--dataset data/sample_dataset]
-[--drones 50] [--share 0.2] [--repeats 20] [--json]``
+``epds bench-ecp [--model data/models/default] [--dataset data/sample_dataset]
+[--drones 50] [--share 0.2] [--repeats 20] [--json]`` (also ``python -m epds.ecp.bench``, the
+same options).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import statistics
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
+from epds.core.atomic import json_text
+from epds.core.commands import Parser, number, run_command, whole
+from epds.core.errors import ConfigError, SkywayError
+from epds.core.paths import shipped
 
-from epds.core.errors import SkywayError
+MAX_DRONES = 10_000
+MAX_REPEATS = 10_000
 
 
 def _median_s(call, repeats: int) -> float:
@@ -36,6 +40,7 @@ def _median_s(call, repeats: int) -> float:
 
 
 def measure(model: Path, dataset: Path, drones: int, share: float, repeats: int) -> dict:
+    import numpy as np
     import torch
 
     from epds.ecp.data import load_config, load_dataset
@@ -83,24 +88,31 @@ def measure(model: Path, dataset: Path, drones: int, share: float, repeats: int)
     }
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m epds.ecp.bench", description=__doc__.splitlines()[0])
-    parser.add_argument("--model", type=Path, default=Path("data/models/default"))
-    parser.add_argument("--dataset", type=Path, default=Path("data/sample_dataset"))
-    parser.add_argument("--drones", type=int, default=50)
-    parser.add_argument("--share", type=float, default=0.2, help="share of each segment observed")
-    parser.add_argument("--repeats", type=int, default=20)
-    parser.add_argument("--json", action="store_true")
-    args = parser.parse_args(argv)
-    try:
-        if args.drones < 1 or args.repeats < 1 or not 0 < args.share < 1:
-            raise SkywayError("--drones and --repeats must be at least 1 and --share within (0, 1)")
-        result = measure(args.model, args.dataset, args.drones, args.share, args.repeats)
-    except SkywayError as exc:
-        print(f"epds.ecp.bench: error: {exc}", file=sys.stderr)
-        return 2
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``epds bench-ecp`` and of ``python -m epds.ecp.bench``."""
+    parser.add_argument("--model", type=Path, default=None,
+                        help="trained energy model folder to time (default: the shipped data/models/default)")
+    parser.add_argument("--dataset", type=Path, default=None,
+                        help="dataset folder whose segments the drones observe (default: the shipped "
+                             "data/sample_dataset)")
+    parser.add_argument("--drones", type=whole(1, MAX_DRONES), default=50,
+                        help=f"drones predicted in one batch (at most {MAX_DRONES})")
+    parser.add_argument("--share", type=number(0.0, 1.0, exclusive_minimum=True), default=0.2,
+                        help="share of each segment observed before the rest is predicted, below 1")
+    parser.add_argument("--repeats", type=whole(1, MAX_REPEATS), default=20,
+                        help="timed repetitions; the median is reported (one by one: a tenth as many)")
+    parser.add_argument("--json", action="store_true", help="print the timings as one JSON object")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Time the model as the options say and print the timings."""
+    if args.share >= 1.0:
+        raise ConfigError(f"--share {args.share:g} leaves nothing to predict; give a share below 1")
+    model = args.model if args.model is not None else shipped("data", "models", "default")
+    dataset = args.dataset if args.dataset is not None else shipped("data", "sample_dataset")
+    result = measure(model, dataset, args.drones, args.share, args.repeats)
     if args.json:
-        print(json.dumps(result, indent=1))
+        print(json_text(result, indent=1, sort_keys=False))
         return 0
     print(f"energy model {result['model']} (input {result['len_in']}, prediction {result['len_pred']} samples), "
           f"{result['drones']} drones, {result['samples_predicted_mean']:.0f} samples predicted each on average")
@@ -112,6 +124,13 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  vbat to current (inversion) {result['inversion_ms']:8.2f} ms")
     print(f"whole prediction, one by one  {result['one_by_one_ms']:8.2f} ms")
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = Parser(prog="python -m epds.ecp.bench", description=__doc__.splitlines()[0])
+    add_arguments(parser)
+    parser.set_defaults(command="")
+    return run_command(parser, argv, run)
 
 
 if __name__ == "__main__":

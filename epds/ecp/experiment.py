@@ -18,7 +18,7 @@ real flights, with and without the randomisations, is :mod:`epds.ecp.transfer`'s
 
 Folds give the spread: every figure is reported as the mean over folds with a 95 %
 confidence interval (Student t). Outputs: ``report.json``, ``report.md``, ``heatmap.png``,
-``ci.png``, ``energy.png``, each written atomically.
+``ci.png``, ``energy.png`` (or .pdf/.svg), each written atomically.
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ import numpy as np
 from epds import __version__
 from epds.core.atomic import write_json, write_with
 from epds.core.dataset_files import is_dataset, read_manifest
-from epds.core.figures import save_figure
+from epds.core.figures import figure_suffix, save_figure, text_colour_on
 from epds.ecp.baselines import fit_nominal_current
 from epds.ecp.checkpoint import train_checkpoint
 from epds.ecp.data import (Dataset, EcpConfig, Split, kfold_flights, load_dataset, load_logs,
@@ -57,24 +57,46 @@ REAL_PERIOD_S = 0.01
 """The real Crazyflie 2.0 logs have no time column; they were logged every 10 ms."""
 
 
-def confidence_interval(values: Sequence[float]) -> dict:
-    """Mean and 95 % Student-t interval of per-fold values."""
+def confidence_interval(values: Sequence[float], lowest: float | None = 0.0, highest: float | None = None) -> dict:
+    """Mean and 95 % Student-t interval of per-fold values, with the folds' range.
+
+    Every quantity scored over folds here (an RMSE, a ratio of RMSEs, a coverage) is
+    non-negative, so the interval is cut at ``lowest`` (None: not cut), and a share at
+    ``highest`` 1: with few folds the t-interval is wider than the quantity's range and would
+    otherwise print a negative bound.
+    """
     from scipy import stats
 
     v = np.asarray([x for x in values if x is not None and math.isfinite(x)], dtype=float)
     if len(v) == 0:
-        return {"mean": None, "low": None, "high": None, "n": 0}
+        return {"mean": None, "low": None, "high": None, "n": 0, "min": None, "max": None}
     mean = float(v.mean())
+    spread = {"min": float(v.min()), "max": float(v.max())}
     if len(v) < 2:
-        return {"mean": mean, "low": None, "high": None, "n": 1}
+        return {"mean": mean, "low": None, "high": None, "n": 1, **spread}
     half = float(stats.t.ppf(0.975, len(v) - 1) * v.std(ddof=1) / math.sqrt(len(v)))
-    return {"mean": mean, "low": mean - half, "high": mean + half, "n": int(len(v))}
+    low = mean - half if lowest is None else max(mean - half, lowest)
+    high = mean + half if highest is None else min(mean + half, highest)
+    return {"mean": mean, "low": low, "high": high, "n": int(len(v)), **spread}
+
+
+def interval_text(ci: dict, scale: float, digits: int, unit: str) -> str:
+    """``mean unit (95 % CI low to high, n folds)``; the folds' range instead with 2 folds,
+    where the t-interval (t = 12.7) says less than the two values themselves."""
+    if ci["mean"] is None:
+        return "n/a"
+    text = f"{scale * ci['mean']:.{digits}f} {unit}".rstrip()
+    if ci["low"] is None:
+        return text
+    if ci["n"] == 2:
+        return f"{text} (2 folds: {scale * ci['min']:.{digits}f} and {scale * ci['max']:.{digits}f})"
+    return f"{text} (95 % CI {scale * ci['low']:.{digits}f} to {scale * ci['high']:.{digits}f}, {ci['n']} folds)"
 
 
 def _save_figure(fig, path: Path) -> Path:
     import matplotlib.pyplot as plt
 
-    out = save_figure(fig, path, dpi=130, tight=True)
+    out = save_figure(fig, path, tight=True)
     plt.close(fig)
     return out
 
@@ -83,10 +105,11 @@ class Report:
     """Runs the experiments on one dataset; see the module docstring."""
 
     def __init__(self, dataset: Dataset, config: EcpConfig, out_dir: Path, *,
-                 real_data: Path | None = None, log: Callable[[str], None] = print):
+                 real_data: Path | None = None, log: Callable[[str], None] = print, figure_format: str | None = None):
         self.dataset = dataset
         self.config = config
         self.out = Path(out_dir)
+        self.suffix = figure_suffix(figure_format)
         self.real_data = real_data
         self.log = log
         self.energy = energy_model_from_config(config)
@@ -326,10 +349,12 @@ class Report:
         report["findings"] = findings(report)
         self.out.mkdir(parents=True, exist_ok=True)
         files = {"report.json": write_json(self.out / "report.json", report, indent=1, sort_keys=False)}
-        files["heatmap.png"] = plot_heatmap(report["sweep"], self.out / "heatmap.png")
-        files["ci.png"] = plot_ci(report["sweep"], self.out / "ci.png")
-        files["energy.png"] = plot_energy(report["models"]["energy"]["by_wind"], self.out / "energy.png")
-        files["report.md"] = write_with(self.out / "report.md", lambda tmp: tmp.write_text(markdown(report)))
+        for stem, draw in (("heatmap", lambda path: plot_heatmap(report["sweep"], path)),
+                           ("ci", lambda path: plot_ci(report["sweep"], path)),
+                           ("energy", lambda path: plot_energy(report["models"]["energy"]["by_wind"], path))):
+            files[f"{stem}{self.suffix}"] = draw(self.out / f"{stem}{self.suffix}")
+        files["report.md"] = write_with(self.out / "report.md",
+                                        lambda tmp: tmp.write_text(markdown(report, self.suffix)))
         report["files"] = {k: str(v) for k, v in files.items()}
         return report
 
@@ -341,22 +366,21 @@ def _pool(folds: list[dict]) -> dict:
 
 
 def run_report(dataset_path: str | Path, out_dir: str | Path, config: EcpConfig, *, quick: bool = False,
-               real_data: str | Path | None = None, log: Callable[[str], None] = print) -> dict:
-    """Load the dataset and run :class:`Report` (``quick`` applies ``[report.quick]``)."""
+               real_data: str | Path | None = None, log: Callable[[str], None] = print,
+               figure_format: str | None = None) -> dict:
+    """Load the dataset and run :class:`Report` (``quick`` applies ``[report.quick]``), its
+    figures written as ``figure_format`` (png, pdf or svg)."""
+    figure_suffix(figure_format)
     config = config.quick() if quick else config
     dataset = load_dataset(dataset_path, config)
     return Report(dataset, config, Path(out_dir), real_data=Path(real_data) if real_data else None,
-                  log=log).run()
+                  log=log, figure_format=figure_format).run()
 
 
 # -- plain-language findings -----------------------------------------------------------------
 
 def _mv(ci: dict) -> str:
-    if ci["mean"] is None:
-        return "n/a"
-    if ci["low"] is None:
-        return f"{1000 * ci['mean']:.2f} mV"
-    return f"{1000 * ci['mean']:.2f} mV (95 % CI {1000 * ci['low']:.2f}-{1000 * ci['high']:.2f})"
+    return interval_text(ci, 1000, 2, "mV")
 
 
 def findings(report: dict) -> list[str]:
@@ -472,7 +496,7 @@ def _sweep_findings(sweep: dict) -> list[str]:
             "cell (the ratio panel) rather than across rows."]
 
 
-def markdown(report: dict) -> str:
+def markdown(report: dict, suffix: str = ".png") -> str:
     models = report["models"]
     lines = ["# Energy consumption prediction report", "",
              f"Dataset `{report['dataset']}` ({report['data']['flights']} flights, "
@@ -500,8 +524,8 @@ def markdown(report: dict) -> str:
         for title, key in (("trained on simulation", "trained_on_simulation"), ("trained on real flights", "trained_on_real")):
             for name, row in real[key].items():
                 lines.append(f"- {title}: {name} {_mv(row['rmse_v'])}")
-    lines += ["", "Figures: `heatmap.png` (sequence-length sweep), `ci.png` (95 % CI over input length), "
-              "`energy.png` (energy error per wind).", ""]
+    lines += ["", f"Figures: `heatmap{suffix}` (sequence-length sweep), `ci{suffix}` (95 % CI over input length), "
+              f"`energy{suffix}` (energy error per wind).", ""]
     return "\n".join(lines)
 
 
@@ -531,7 +555,7 @@ def plot_heatmap(sweep: dict, path: Path) -> Path:
     mean, low, high = _grid(sweep, "bilstm-vbat")
     ratio, _, _ = _grid(sweep, "ratio_to_physics")
     fig, axes = plt.subplots(1, 2, figsize=(13, 5.2))
-    panels = ((mean * 1000, "Bi-LSTM vbat RMSE (mV), mean and 95 % CI half-width", "viridis", None),
+    panels = ((mean * 1000, "Bi-LSTM vbat RMSE (mV), mean ± 95 % CI over folds", "viridis", None),
               (ratio, "Bi-LSTM RMSE / physics-baseline RMSE (<1: Bi-LSTM better)", "RdBu_r",
                TwoSlopeNorm(vcenter=1.0, vmin=min(np.nanmin(ratio), 0.99) if np.isfinite(ratio).any() else 0.5,
                             vmax=max(np.nanmax(ratio), 1.01) if np.isfinite(ratio).any() else 1.5)))
@@ -546,15 +570,15 @@ def plot_heatmap(sweep: dict, path: Path) -> Path:
         for i in range(values.shape[0]):
             for j in range(values.shape[1]):
                 if not np.isfinite(values[i, j]):
-                    ax.text(j, i, "n/a", ha="center", va="center", fontsize=7)
+                    ax.text(j, i, "n/a", ha="center", va="center", fontsize=8)
                     continue
                 if values is panels[0][0]:
-                    half = (high[i, j] - low[i, j]) / 2 * 1000 if np.isfinite(low[i, j]) else float("nan")
+                    half = (high[i, j] - values[i, j] / 1000) * 1000 if np.isfinite(low[i, j]) else float("nan")
                     text = f"{values[i, j]:.2f}\n±{half:.2f}"
                 else:
                     text = f"{values[i, j]:.2f}"
-                light = cmap == "viridis" and values[i, j] < np.nanmean(values)
-                ax.text(j, i, text, ha="center", va="center", fontsize=7, color="white" if light else "black")
+                colour = text_colour_on(image.cmap(image.norm(values[i, j])))
+                ax.text(j, i, text, ha="center", va="center", fontsize=8, color=colour)
     fig.suptitle(f"Sequence-length sweep: Bi-LSTM on vbat (hidden {sweep['hidden']}, {sweep['layers']} layer(s), "
                  f"{sweep['epochs']} epochs max), mean over folds", fontsize=11)
     return _save_figure(fig, path)
@@ -584,9 +608,9 @@ def plot_ci(sweep: dict, path: Path) -> Path:
         ax.plot(x[ok], 1000 * phys[ok, j], "--", color=colour, alpha=0.8, label=f"physics baseline, {actual} samples")
     ax.set_xlabel("input length (samples of 100 ms)")
     ax.set_ylabel("vbat RMSE (mV)")
-    ax.set_title("95 % confidence intervals of RMSE over folds, by prediction length")
+    ax.set_title("vbat RMSE vs input length, Bi-LSTM and physics baseline, mean ± 95 % CI over folds", fontsize=10)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=9)
     return _save_figure(fig, path)
 
 
@@ -606,10 +630,10 @@ def plot_energy(by_wind: dict, path: Path) -> Path:
             values = [by_wind[w][name]["mape_pct"] for w in winds]
             ax.bar(np.arange(len(winds)) + (k - len(names) / 2 + 0.5) * width, values, width, label=name)
         ax.set_xticks(range(len(winds)), winds)
-        ax.set_yscale("log")
-        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
-    ax.set_ylabel("mean absolute energy error (%), log scale")
+        ax.set_ylim(bottom=0)
+        ax.legend(fontsize=9, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    ax.set_ylabel("mean absolute energy error (%)")
     ax.set_xlabel("wind condition")
-    ax.set_title("Energy of the rest of a segment predicted from its first part")
+    ax.set_title("Error of the energy of a segment's rest, predicted from its first part, by wind")
     ax.grid(alpha=0.3, axis="y")
     return _save_figure(fig, path)

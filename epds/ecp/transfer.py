@@ -29,14 +29,14 @@ import numpy as np
 
 from epds import __version__
 from epds.core.atomic import write_json, write_with
-from epds.core.figures import save_figure
+from epds.core.figures import figure_suffix, save_figure
 from epds.ecp.augment import measure
 from epds.ecp.baselines import fit_nominal_current
 from epds.ecp.checkpoint import Checkpoint, finetune_checkpoint, train_checkpoint
 from epds.ecp.data import Dataset, EcpConfig, Split, kfold_flights, split_flights, split_train_val
 from epds.ecp.energy import energy_model_from_config
 from epds.ecp.evaluate import baselines, segment_energy, summarise_energy, window_rmse
-from epds.ecp.experiment import confidence_interval
+from epds.ecp.experiment import confidence_interval, interval_text
 from epds.ecp.intervals import calibrate, coverage
 from epds.ecp.predict import EnergyPredictor
 
@@ -58,8 +58,9 @@ class TransferReport:
     """See the module docstring."""
 
     def __init__(self, sim: Dataset, real: Dataset, config: EcpConfig, out_dir: Path, *,
-                 log: Callable[[str], None] = print):
+                 log: Callable[[str], None] = print, figure_format: str | None = None):
         self.sim, self.real, self.config, self.out, self.log = sim, real, config, Path(out_dir), log
+        self.suffix = figure_suffix(figure_format)
         d = config.data
         self.sim_split = split_flights(sim, d["test_fraction"], d["val_fraction"], d["split_seed"])
         self.energy = replace(energy_model_from_config(config), state_source="vbat")
@@ -138,7 +139,8 @@ class TransferReport:
         rmse = {n: {"rmse_v": confidence_interval([fd["rmse"][n]["rmse_v"] for fd in folds]),
                     "per_fold_rmse_v": [fd["rmse"][n]["rmse_v"] for fd in folds],
                     "windows": sum(fd["rmse"][n]["windows"] for fd in folds)} for n in names}
-        cover = {row: {"coverage": confidence_interval([fd["coverage"][row]["coverage"] for fd in folds]),
+        cover = {row: {"coverage": confidence_interval([fd["coverage"][row]["coverage"] for fd in folds],
+                                                       highest=1.0),
                        "per_fold": [fd["coverage"][row]["coverage"] for fd in folds],
                        "mean_half_width_v": float(np.mean([fd["coverage"][row]["mean_half_width_v"] for fd in folds])),
                        "samples": sum(fd["coverage"][row]["samples"] for fd in folds)} for row in COVERAGE_ROWS}
@@ -157,22 +159,19 @@ class TransferReport:
         report["findings"] = findings(report)
         self.out.mkdir(parents=True, exist_ok=True)
         files = {"transfer.json": write_json(self.out / "transfer.json", report, indent=1, sort_keys=False),
-                 "transfer.png": plot(report, self.out / "transfer.png"),
-                 "transfer.md": write_with(self.out / "transfer.md", lambda tmp: tmp.write_text(markdown(report)))}
+                 f"transfer{self.suffix}": plot(report, self.out / f"transfer{self.suffix}"),
+                 "transfer.md": write_with(self.out / "transfer.md",
+                                           lambda tmp: tmp.write_text(markdown(report, self.suffix)))}
         report["files"] = {k: str(v) for k, v in files.items()}
         return report
 
 
 def _mv(ci: dict) -> str:
-    if ci["low"] is None:
-        return f"{1000 * ci['mean']:.1f} mV"
-    return f"{1000 * ci['mean']:.1f} mV (95 % CI {1000 * ci['low']:.1f}-{1000 * ci['high']:.1f})"
+    return interval_text(ci, 1000, 1, "mV")
 
 
 def _pct(ci: dict) -> str:
-    if ci["low"] is None:
-        return f"{100 * ci['mean']:.1f} %"
-    return f"{100 * ci['mean']:.1f} % ({100 * ci['low']:.1f}-{100 * ci['high']:.1f})"
+    return interval_text(ci, 100, 1, "%")
 
 
 def findings(report: dict) -> list[str]:
@@ -200,7 +199,7 @@ def findings(report: dict) -> list[str]:
     return out
 
 
-def markdown(report: dict) -> str:
+def markdown(report: dict, suffix: str = ".png") -> str:
     lines = ["# Transfer from simulation to real flights", "",
              f"Simulated training flights `{report['sim']}`; real flights `{report['real']}` "
              f"({report['real_flights']} flights, {report['real_samples']} samples at 100 ms), "
@@ -215,7 +214,7 @@ def markdown(report: dict) -> str:
               "| interval | coverage | mean half-width |", "|---|---|---|"]
     for name, row in report["coverage"].items():
         lines.append(f"| {name} | {_pct(row['coverage'])} | {1000 * row['mean_half_width_v']:.1f} mV |")
-    lines += ["", "Figure: `transfer.png`.", ""]
+    lines += ["", f"Figure: `transfer{suffix}`.", ""]
     return "\n".join(lines)
 
 
@@ -229,37 +228,53 @@ def plot(report: dict, path: Path) -> Path:
     fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.2), gridspec_kw={"width_ratios": [2.2, 1]})
     names = list(report["rmse"])
     means = [1000 * report["rmse"][n]["rmse_v"]["mean"] for n in names]
-    errs = [0.0 if report["rmse"][n]["rmse_v"]["low"] is None else
-            1000 * (report["rmse"][n]["rmse_v"]["high"] - report["rmse"][n]["rmse_v"]["mean"]) for n in names]
+    errs = [(0.0, 0.0) if report["rmse"][n]["rmse_v"]["low"] is None else
+            (1000 * (report["rmse"][n]["rmse_v"]["mean"] - report["rmse"][n]["rmse_v"]["low"]),
+             1000 * (report["rmse"][n]["rmse_v"]["high"] - report["rmse"][n]["rmse_v"]["mean"])) for n in names]
     colours = ["tab:blue" if n in VARIANTS else "tab:green" if n in (FINE_TUNED, REAL_TRAINED) else "tab:grey"
                for n in names]
     for row, (mean, err, colour) in enumerate(zip(means, errs, colours)):
-        left.errorbar(mean, row, xerr=err, fmt="o", color=colour, capsize=3)
+        left.errorbar(mean, row, xerr=[[err[0]], [err[1]]], fmt="o", color=colour, capsize=3)
     left.set_yticks(range(len(names)), names)
     left.invert_yaxis()
-    left.set_xscale("log")
+    _plain_log_x(left)
     left.grid(axis="x", which="both", alpha=0.3)
     left.set_xlabel("vbat RMSE on held-out real flights, mV (log scale; mean over folds, 95 % interval)")
-    left.set_title("Trained in simulation (blue), on real flights (green), baselines (grey)", fontsize=9)
+    left.set_title("vbat RMSE on held-out real flights: trained in simulation (blue),\n"
+                   "on real flights (green), baselines (grey)", fontsize=10)
     rows = list(report["coverage"])
     cov = [100 * report["coverage"][r]["coverage"]["mean"] for r in rows]
     right.bar(range(len(rows)), cov, color="tab:purple")
     right.axhline(100 * report["nominal_coverage"], color="black", linestyle="--", label="nominal")
     right.axhspan(85, 95, color="tab:green", alpha=0.15, label="85-95 %")
-    right.set_xticks(range(len(rows)), [r.replace(" on ", "\non ") for r in rows], fontsize=8)
+    right.set_xticks(range(len(rows)), [r.replace(" on ", "\non ") for r in rows], fontsize=9)
     right.set_ylim(0, 100)
     right.set_ylabel("share of held-out samples inside, %")
-    right.legend(fontsize=8, loc="lower right")
+    right.set_title("Coverage of the calibrated vbat intervals", fontsize=10)
+    right.legend(fontsize=9, loc="lower right")
     fig.tight_layout()
-    out = save_figure(fig, path, dpi=130, tight=True)
+    out = save_figure(fig, path, tight=True)
     plt.close(fig)
     return out
 
 
+def _plain_log_x(ax) -> None:
+    """A log x axis labelled 2, 5, 10, 20 ... instead of powers of ten."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    ax.set_xscale("log")
+    ax.xaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    ax.xaxis.set_minor_formatter(NullFormatter())
+
+
 def run_transfer(sim_dataset, real: Dataset, out_dir, config: EcpConfig, *, quick: bool = False,
-                 log: Callable[[str], None] = print) -> dict:
-    """Load the simulated dataset and run :class:`TransferReport` (``quick``: ``[report.quick]``)."""
+                 log: Callable[[str], None] = print, figure_format: str | None = None) -> dict:
+    """Load the simulated dataset and run :class:`TransferReport` (``quick``: ``[report.quick]``),
+    its figure written as ``figure_format`` (png, pdf or svg)."""
     from epds.ecp.data import load_dataset
 
+    figure_suffix(figure_format)
     config = config.quick() if quick else config
-    return TransferReport(load_dataset(sim_dataset, config), real, config, Path(out_dir), log=log).run()
+    return TransferReport(load_dataset(sim_dataset, config), real, config, Path(out_dir), log=log,
+                          figure_format=figure_format).run()

@@ -3,7 +3,7 @@
 ::
 
     epds experiments [--out results/] [--quick] [--only NAME ...] [--workers N]
-                     [--dataset DIR] [--config FILE] [--quiet]
+                     [--dataset DIR] [--config FILE] [--quiet] [--format png|pdf|svg]
 
 An interrupted run picks up where it stopped when the same command is run again; a folder
 made with another configuration is refused. Exit status 0 on success, 2 on bad input
@@ -17,6 +17,7 @@ import sys
 from pathlib import Path
 
 from epds.core.commands import whole
+from epds.core.figures import add_format_option
 from epds.experiments.units import EXPERIMENTS
 
 
@@ -28,13 +29,14 @@ def register(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true",
                    help="fewer seeds and points ([quick.*] in the configuration): a check, not results")
     p.add_argument("--only", nargs="+", choices=list(EXPERIMENTS), default=None, metavar="NAME",
-                   help=f"run only these experiments: {', '.join(EXPERIMENTS)}")
+                   help=f"run only these experiments and write only their files: {', '.join(EXPERIMENTS)}")
     p.add_argument("--workers", type=whole(1, 64), default=None, help="worker processes (default [run] workers)")
     p.add_argument("--dataset", type=Path, default=None,
                    help="use this dataset folder instead of generating the campaign into OUT/dataset")
     p.add_argument("--config", type=Path, default=None,
                    help="experiments configuration (default configs/experiments.toml)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_format_option(p)
     p.set_defaults(handler=run)
     return p
 
@@ -45,7 +47,8 @@ def run(args: argparse.Namespace) -> int:
 
     log = (lambda line: None) if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
     summary = run_experiments(args.out, config_path=args.config, quick=args.quick, only=args.only,
-                              workers=args.workers, dataset=args.dataset, progress=not args.quiet, log=log)
+                              workers=args.workers, dataset=args.dataset, progress=not args.quiet, log=log,
+                              figure_format=args.figure_format)
     print(f"{summary['units_computed']} of {summary['units_total']} units computed in {summary['wall_s']:.0f} s; "
           f"report: {summary['files'].get('report')}")
     return 0

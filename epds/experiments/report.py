@@ -216,9 +216,9 @@ def _run_section(config: dict, scheduler: dict | None, run: dict, history: list[
 ZERO_PCT = Estimate.exact("", 0.0, "%")
 
 
-def _figure(name: str, alt: str, description: str = "", data_note: str = "") -> list[str]:
-    """A section's figure, its data file and what its table shows."""
-    lines = [f"![{alt}]({name}.png)", "", f"Data: `{name}.csv`{data_note}.", ""]
+def _figure(built: dict, name: str, alt: str, description: str = "", data_note: str = "") -> list[str]:
+    """A section's figure (the file type this run wrote), its data file and what its table shows."""
+    lines = [f"![{alt}]({built.get('figure', name + '.png')})", "", f"Data: `{name}.csv`{data_note}.", ""]
     return lines + [description, ""] if description else lines
 
 
@@ -287,7 +287,7 @@ RMSE_CLAIMS = (("The Bi-LSTM is better than the vanilla RNN (on vbat)", "bilstm-
 def _rmse_section(config: dict, built: dict, settings: dict) -> list[str]:
     rows, wins = built["rows"], built["wins"]
     t = config["rmse_table"]
-    lines = _figure("rmse_table", "RMSE by model", (
+    lines = _figure(built, "rmse_table", "RMSE by model", (
         "Each seed splits the flights into training, validation and test flights and draws the initial "
         f"weights; input {t['len_in']} samples ({_seconds(t['len_in'])}), prediction {t['len_pred']} samples "
         f"({_seconds(t['len_pred'])}), at most {t['epochs']} epochs; every predictor is scored on the same "
@@ -326,7 +326,7 @@ def _length_rmse_section(config: dict, built: dict, settings: dict) -> list[str]
     rows, steps = built["rows"], built["steps"]
     sweep = config["length_sweep"]
     lens_in, lens_pred = sorted(sweep["len_in"]), sorted(sweep["len_pred"])
-    lines = _figure("length_rmse", "RMSE over sequence lengths", (
+    lines = _figure(built, "length_rmse", "RMSE over sequence lengths", (
         f"One Bi-LSTM on vbat a (input length, prediction length, seed), at most {sweep['epochs']} epochs, "
         "scored on its seed's test flights beside the physics baseline on the same windows. Bi-LSTM RMSE "
         "in mV, mean ± 95 % half-width (rows: input length, columns: prediction length, seconds):"))
@@ -388,7 +388,7 @@ def _execution_section(config: dict, built: dict, settings: dict) -> list[str]:
     rows, network, head = built["rows"], built["network"], built["headline"]
     drones = sorted(config["drones"]["drones"])
     approaches = ("bellman-ford", "dijkstra", "astar", "epds")
-    lines = _figure("execution_time", "Execution time", (
+    lines = _figure(built, "execution_time", "Execution time", (
         f"Execution time on {network}: every request's path plus the initial FCFS time plan, the work the "
         "paper's planners do, in ms (for each seed the median of 5 repetitions; mean ± 95 % over seeds). "
         "EPDS's rescheduling while the drones fly and its Bi-LSTM inference are measured apart (last columns)."),
@@ -462,7 +462,7 @@ def _delivery_section(config: dict, built: dict, settings: dict) -> list[str]:
     drones = sorted(config["drones"]["drones"])
     variants = ("epds", "epds[segment-mean]", "epds[recorded]", "astar", "dijkstra")
     paper = config["paper"]["delivery_reduction_pct"]
-    lines = _figure("delivery_time", "Delivery time", data_note=" (with the parts of the delivery time: ground "
+    lines = _figure(built, "delivery_time", "Delivery time", data_note=" (with the parts of the delivery time: ground "
                     "wait, hover, flight, charging)")
     for network in networks:
         body = []
@@ -562,7 +562,7 @@ def _length_delivery_section(config: dict, built: dict, settings: dict) -> list[
     sweep = config["length_sweep"]
     lens_in, lens_pred = sorted(sweep["len_in"]), sorted(sweep["len_pred"])
     astar = _find(rows, variant="astar")
-    lines = _figure("length_delivery", "Sequence length and delivery time", (
+    lines = _figure(built, "length_delivery", "Sequence length and delivery time", (
         f"EPDS on {sweep['network']} with {sweep['drones']} drones, predicting with the Bi-LSTM of each "
         "(input, prediction) cell of experiment 2 (the same units). Average delivery time, s (mean ± 95 %), "
         "and in brackets the predictions over the seeds: made / of them late (waiting for a full input window) / "
@@ -680,7 +680,7 @@ def _speed_recharge_section(config: dict, built: dict, settings: dict) -> list[s
     speeds, recharges = sorted(grid["speed_mps"]), sorted(grid["stop_recharge_s"])
     fixed_speed, fixed_recharge, corner = built["fixed_speed"], built["fixed_recharge"], built["corner"]
     paper = config["paper"]["long_distance_fast_recharge_reduction_pct"]
-    lines = _figure("speed_recharge", "Speed and recharging time", (
+    lines = _figure(built, "speed_recharge", "Speed and recharging time", (
         f"EPDS, A* and Dijkstra on {grid['network']} with {grid['drones']} drones at every speed and full "
         "recharging time. EPDS's reduction of the average delivery time against A*, % (mean ± 95 %, paired "
         "by seed):"))
@@ -759,7 +759,7 @@ def _network_size_section(config: dict, built: dict, settings: dict) -> list[str
     size = config["network_size"]
     nodes = sorted(size["nodes"])
     approaches = ("epds", "astar", "dijkstra", "bellman-ford")
-    lines = _figure("network_size", "Network size", (
+    lines = _figure(built, "network_size", "Network size", (
         f"Fully connected networks of the first N nodes of cbd36, {size['drones']} drones. Average delivery "
         "time (s) and execution time (ms), mean ± 95 %:"))
 
@@ -851,7 +851,7 @@ def _regimes_section(config: dict, built: dict, settings: dict) -> list[str]:
     rows, effects = built["rows"], built["effects"]
     paper, paper_long = (config["paper"]["delivery_reduction_pct"],
                          config["paper"]["long_distance_fast_recharge_reduction_pct"])
-    lines = _figure("regimes", "Information regimes", (
+    lines = _figure(built, "regimes", "Information regimes", (
         "When a waiting drone learns how long the drone ahead will hold its pad: `pad-free` when that drone has "
         "recharged to 4.15 V and left (the paper's testbed), `landing-report` when it lands (the paper's "
         "reactive baseline), `predicted` from the Bi-LSTM's prediction during its flight (Algorithm 2), "

@@ -21,6 +21,7 @@ import sys
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from multiprocessing import get_context
 from pathlib import Path
@@ -28,6 +29,7 @@ from pathlib import Path
 from epds.core.atomic import atomic_path, write_json
 from epds.core.dataset_files import verified_dataset
 from epds.core.errors import ConfigError, SkywayError
+from epds.core.figures import figure_suffix
 from epds.core.outputs import OutputFolder
 from epds.core.processes import die_with_parent
 from epds.experiments import delivery, plots, prediction, report
@@ -55,13 +57,16 @@ def choose(only: Sequence[str] | None) -> tuple[str, ...]:
 def run_experiments(out: str | Path, *, config_path: str | Path | None = None, quick: bool = False,
                     only: Sequence[str] | None = None, workers: int | None = None,
                     dataset: str | Path | None = None, progress: bool = True,
-                    log: Callable[[str], None] = print, stop_after: int | None = None) -> dict:
+                    log: Callable[[str], None] = print, stop_after: int | None = None,
+                    figure_format: str | None = None) -> dict:
     """Run (or finish) the experiments into ``out``; return the run's summary.
 
     ``stop_after`` ends the run after that many units have been computed, as an
-    interruption would (what is saved stays, and a rerun computes the rest).
+    interruption would (what is saved stays, and a rerun computes the rest). The figures are
+    written as ``figure_format`` (png, pdf or svg); only the chosen experiments' files are written.
     """
     started = time.perf_counter()
+    suffix = figure_suffix(figure_format)
     config = load_config(config_path, quick=quick)
     experiments = choose(only)
     workers = config["run"]["workers"] if workers is None else workers
@@ -70,14 +75,14 @@ def run_experiments(out: str | Path, *, config_path: str | Path | None = None, q
     out = Path(out)
     with OutputFolder(out, "epds experiments", digest(config, {"quick": quick})):
         return _run_locked(Store(out), config, experiments, workers, quick, dataset, progress, log, stop_after,
-                           started)
+                           started, suffix)
 
 
 def _run_locked(store: Store, config: ExperimentsConfig, experiments: tuple[str, ...], workers: int, quick: bool,
                 dataset: str | Path | None, progress: bool, log: Callable[[str], None], stop_after: int | None,
-                started: float) -> dict:
+                started: float, suffix: str = ".png") -> dict:
     out = store.out
-    data_dir, identity = prepare_dataset(out, config, dataset, workers, log)
+    data_dir, identity = prepare_dataset(out, config, dataset, workers, log, progress=progress)
     store.open(digest(config, identity), {"config": config.values(), "quick": quick, "dataset": identity})
     context = {"out": str(out), "dataset": str(data_dir), "model": str(out / MODEL_DIR),
                "config": config.values()}
@@ -94,14 +99,15 @@ def _run_locked(store: Store, config: ExperimentsConfig, experiments: tuple[str,
     if computed < len(missing):
         store.record_run({**run, "complete": False})
         return {**run, "complete": False, "files": {}}
-    summary = write_outputs(out, config, store, run, log)
+    summary = write_outputs(out, config, store, run, log, experiments, suffix)
     store.record_run({**run, "complete": True, "wall_s": summary["wall_s"]})
     return summary
 
 
 def prepare_dataset(out: Path, config: ExperimentsConfig, dataset: str | Path | None, workers: int,
-                    log: Callable[[str], None]) -> tuple[Path, dict]:
-    """The dataset folder and what identifies it (its files' checksums)."""
+                    log: Callable[[str], None], *, progress: bool = False) -> tuple[Path, dict]:
+    """The dataset folder and what identifies it (its files' checksums). With ``progress`` on a
+    terminal, the campaign's own progress bar shows on stderr while it is generated."""
     if dataset is not None:
         folder = Path(dataset)
         return folder.resolve(), {"dataset": str(folder.resolve()), "checksums": _checksums(folder)}
@@ -111,13 +117,16 @@ def prepare_dataset(out: Path, config: ExperimentsConfig, dataset: str | Path | 
         raise ConfigError(f"campaign configuration {campaign} does not exist; fix [run] campaign")
     if not (folder / "manifest.json").is_file():
         log(f"generating the dataset campaign {campaign.name} into {folder} (skysim dataset)")
+    from epds.core.progress import is_terminal
+
+    shown = progress and is_terminal(sys.stderr)
     command = [sys.executable, "-m", "skysim.cli", "dataset", "--config", str(campaign), "--out", str(folder),
-               "--quiet", "--workers", str(workers)]
+               "--workers", str(workers)] + ([] if shown else ["--quiet"])
     parent = os.getpid()
-    done = subprocess.run(command, capture_output=True, text=True, check=False,
-                          preexec_fn=lambda: die_with_parent(parent))
+    done = subprocess.run(command, stdout=subprocess.PIPE, stderr=None if shown else subprocess.PIPE, text=True,
+                          check=False, preexec_fn=lambda: die_with_parent(parent))
     if done.returncode != 0:
-        tail = (done.stderr or done.stdout).strip().splitlines()[-1:] or ["no output"]
+        tail = (done.stderr or done.stdout or "").strip().splitlines()[-1:] or ["see the lines above"]
         raise SkywayError(f"generating the dataset into {folder} failed (exit {done.returncode}): {tail[0]}; "
                           "run the command `skysim dataset` alone to see why, or pass --dataset")
     return folder.resolve(), {"campaign": hashlib.sha256(campaign.read_bytes()).hexdigest(),
@@ -223,9 +232,30 @@ def _result(future: Future, unit: Unit) -> dict:
 
 # -- outputs -------------------------------------------------------------------------------
 
+@dataclass(frozen=True)
+class Outputs:
+    """Where an experiment's data file and figure go, and whether this invocation writes them
+    (``--only`` names the experiments whose files are written; the others are only reported)."""
+
+    out: Path
+    suffix: str = ".png"
+    write: bool = True
+
+    def csv(self, name: str, rows: Sequence[dict]) -> dict:
+        """``{name.csv: path}`` once written; nothing when this experiment is not written."""
+        return {f"{name}.csv": str(write_csv(self.out / f"{name}.csv", rows))} if self.write else {}
+
+    def figure(self, name: str, draw: Callable[[Path], Path]) -> dict:
+        """``{name.<suffix>: path}`` once ``draw(path)`` has written it; nothing when not written."""
+        file_name = f"{name}{self.suffix}"
+        return {file_name: str(draw(self.out / file_name))} if self.write else {}
+
+
 def write_outputs(out: Path, config: ExperimentsConfig, store: Store, run: dict,
-                  log: Callable[[str], None]) -> dict:
-    """Data file, figure and report section of every experiment whose units are all saved."""
+                  log: Callable[[str], None], experiments: Sequence[str] | None = None,
+                  suffix: str = ".png") -> dict:
+    """Data file and figure of each chosen experiment (every one when ``experiments`` is None)
+    whose units are all saved, and ``report.md`` with a section for every experiment saved."""
     values = config.values()
     sections, files = {}, {}
     for name in EXPERIMENTS:
@@ -233,7 +263,8 @@ def write_outputs(out: Path, config: ExperimentsConfig, store: Store, run: dict,
         records = [store.load(u.key) for u in units]
         if any(r is None for r in records):
             continue
-        built = BUILDERS[name](out, values, records, store)
+        outputs = Outputs(out, suffix, experiments is None or name in experiments)
+        built = {**BUILDERS[name](outputs, values, records, store), "figure": f"{name}{suffix}"}
         sections[name] = built
         files.update(built["files"])
     scheduler = store.load(SCHEDULER_KEY)
@@ -287,27 +318,26 @@ def _cell(value):
     return value
 
 
-def _rmse_table(out: Path, config: dict, records: list[dict], store: Store) -> dict:
+def _rmse_table(out: Outputs, config: dict, records: list[dict], store: Store) -> dict:
     rows = prediction.rmse_table(records, config)
-    files = {"rmse_table.csv": str(write_csv(out / "rmse_table.csv", rows)),
-             "rmse_table.png": str(plots.rmse_table(rows, out / "rmse_table.png"))}
+    files = {**out.csv("rmse_table", rows), **out.figure("rmse_table", lambda path: plots.rmse_table(rows, path))}
     return {"rows": rows, "files": files, "wins": prediction.paired_wins(records)}
 
 
-def _length_rmse(out: Path, config: dict, records: list[dict], store: Store) -> dict:
+def _length_rmse(out: Outputs, config: dict, records: list[dict], store: Store) -> dict:
     rows = prediction.length_rmse_table(records, config)
     ci = config["length_sweep"]["ci_len_pred"]
-    files = {"length_rmse.csv": str(write_csv(out / "length_rmse.csv", rows)),
-             "length_rmse.png": str(plots.length_rmse(rows, ci, out / "length_rmse.png"))}
+    files = {**out.csv("length_rmse", rows),
+             **out.figure("length_rmse", lambda path: plots.length_rmse(rows, ci, path))}
     return {"rows": rows, "files": files, "steps": prediction.input_steps(records, config)}
 
 
-def _execution_time(out: Path, config: dict, records: list[dict], store: Store) -> dict:
+def _execution_time(out: Outputs, config: dict, records: list[dict], store: Store) -> dict:
     networks = config["drones"]["networks"]
     order = [config["drones"]["timing_network"], *[n for n in networks if n != config["drones"]["timing_network"]]]
     rows = delivery.execution_rows(records, ("network", "drones"), delivery.PLANNERS)
-    files = {"execution_time.csv": str(write_csv(out / "execution_time.csv", rows)),
-             "execution_time.png": str(plots.execution_time(rows, order, out / "execution_time.png"))}
+    files = {**out.csv("execution_time", rows),
+             **out.figure("execution_time", lambda path: plots.execution_time(rows, order, path))}
     timing = config["drones"]["timing_network"]
     chosen = [r for r in records if r["params"]["network"] == timing]
     expanded = {a: interval([delivery.value(r, a, "expanded") / delivery.value(r, a, "requests")
@@ -316,11 +346,11 @@ def _execution_time(out: Path, config: dict, records: list[dict], store: Store) 
             "headline": delivery.headline(chosen, ("network", "drones"), "execution_s")}
 
 
-def _delivery_time(out: Path, config: dict, records: list[dict], store: Store) -> dict:
+def _delivery_time(out: Outputs, config: dict, records: list[dict], store: Store) -> dict:
     networks = config["drones"]["networks"]
     rows = delivery.delivery_rows(records, ("network", "drones"), delivery.ALL_VARIANTS)
-    files = {"delivery_time.csv": str(write_csv(out / "delivery_time.csv", rows)),
-             "delivery_time.png": str(plots.delivery_time(rows, networks, out / "delivery_time.png"))}
+    files = {**out.csv("delivery_time", rows),
+             **out.figure("delivery_time", lambda path: plots.delivery_time(rows, networks, path))}
     headlines = {n: delivery.headline([r for r in records if r["params"]["network"] == n], ("network", "drones"))
                  for n in networks}
     return {"rows": rows, "files": files, "headlines": headlines,
@@ -328,14 +358,16 @@ def _delivery_time(out: Path, config: dict, records: list[dict], store: Store) -
             "astar_same_paths": delivery.same_paths(records, "astar", "dijkstra")}
 
 
-def _length_delivery(out: Path, config: dict, records: list[dict], store: Store) -> dict:
+def _length_delivery(out: Outputs, config: dict, records: list[dict], store: Store) -> dict:
     rows = delivery.delivery_rows(records, ("len_in", "len_pred"), delivery.COMPARED)
-    files = {"length_delivery.csv": str(write_csv(out / "length_delivery.csv", rows)),
-             "length_delivery.png": str(plots.length_delivery(rows, out / "length_delivery.png"))}
+    sweep = config["length_sweep"]
+    setting = f"{sweep['network']}, {sweep['drones']} drones"
+    files = {**out.csv("length_delivery", rows),
+             **out.figure("length_delivery", lambda path: plots.length_delivery(rows, path, setting=setting))}
     return {"rows": rows, "files": files, "headline": delivery.headline(records, ("len_in", "len_pred"))}
 
 
-def _speed_recharge(out: Path, config: dict, records: list[dict], store: Store) -> dict:
+def _speed_recharge(out: Outputs, config: dict, records: list[dict], store: Store) -> dict:
     from epds.simulation import load_settings
 
     grid = config["speed_recharge"]
@@ -343,8 +375,8 @@ def _speed_recharge(out: Path, config: dict, records: list[dict], store: Store) 
     speed = min(grid["speed_mps"], key=lambda v: abs(v - defaults.speed_mps))
     recharge = max(grid["stop_recharge_s"])
     rows = delivery.delivery_rows(records, ("speed_mps", "stop_recharge_s"), delivery.COMPARED)
-    files = {"speed_recharge.csv": str(write_csv(out / "speed_recharge.csv", rows)),
-             "speed_recharge.png": str(plots.speed_recharge(rows, speed, recharge, out / "speed_recharge.png"))}
+    files = {**out.csv("speed_recharge", rows),
+             **out.figure("speed_recharge", lambda path: plots.speed_recharge(rows, speed, recharge, path))}
     corner = (min(grid["speed_mps"]), min(grid["stop_recharge_s"]))
     names = ("speed_mps", "stop_recharge_s")
     return {"rows": rows, "files": files, "fixed_speed": speed, "fixed_recharge": recharge, "corner": corner,
@@ -352,14 +384,14 @@ def _speed_recharge(out: Path, config: dict, records: list[dict], store: Store) 
             "corner_headline": delivery.headline(records, names, select=lambda p: p == corner)}
 
 
-def _network_size(out: Path, config: dict, records: list[dict], store: Store) -> dict:
+def _network_size(out: Outputs, config: dict, records: list[dict], store: Store) -> dict:
     names = ("nodes",)
     rows = delivery.delivery_rows(records, names, delivery.PLANNERS)
     execution = delivery.execution_rows(records, names, delivery.PLANNERS)
     merged = [{**r, **{k: v for k, v in e.items() if k.startswith(("execution_ms", "prediction_ms"))}}
               for r in rows for e in execution if e["nodes"] == r["nodes"] and e["approach"] == r["variant"]]
-    files = {"network_size.csv": str(write_csv(out / "network_size.csv", merged)),
-             "network_size.png": str(plots.network_size(rows, execution, out / "network_size.png"))}
+    files = {**out.csv("network_size", merged),
+             **out.figure("network_size", lambda path: plots.network_size(rows, execution, path))}
     largest = [r for r in records if r["params"]["nodes"] == max(config["network_size"]["nodes"])]
     expanded = {a: interval([delivery.value(r, a, "expanded") / delivery.value(r, a, "requests")
                              for r in largest])["mean"] for a in delivery.PLANNERS}
@@ -367,13 +399,12 @@ def _network_size(out: Path, config: dict, records: list[dict], store: Store) ->
             "execution_headline": delivery.headline(records, names, "execution_s")}
 
 
-def _regimes(out: Path, config: dict, records: list[dict], store: Store) -> dict:
+def _regimes(out: Outputs, config: dict, records: list[dict], store: Store) -> dict:
     names = delivery.REGIME_NAMES
     rows = delivery.delivery_rows(records, names, delivery.REGIME_VARIANTS, delivery.REGIME_BASELINES)
     effects = delivery.regime_effects(records)
-    files = {"regimes.csv": str(write_csv(out / "regimes.csv", rows)),
-             "regime_effects.csv": str(write_csv(out / "regime_effects.csv", effects)),
-             "regimes.png": str(plots.regimes(rows, out / "regimes.png"))}
+    files = {**out.csv("regimes", rows), **out.csv("regime_effects", effects),
+             **out.figure("regimes", lambda path: plots.regimes(rows, path))}
     grid = config["regimes"]
     corner = (min(grid["speed_mps"]), min(grid["stop_recharge_s"]))
     overall = {f"{ours} vs {base}": delivery.reduction_over_points(records, ours, base)

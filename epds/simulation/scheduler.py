@@ -292,7 +292,8 @@ class Scheduler:
         interval = self.center.nodes[v].interval(drone.id)
         self.reservations.append(Reservation(v, pad, drone.id, interval.start_s, interval.end_s, now_s))
         self.note(now_s, drone.id, EventKind.PREDICTION, f"predicted {energy:.2f} mAh on arrival at {v}: "
-                  f"pad {v}/{pad} pred_recharging {interval.start_s:.1f}-{interval.end_s:.1f} s", v, pad)
+                  f"pad {v}/{pad} reserved for the predicted recharging {interval.start_s:.1f}-{interval.end_s:.1f} s",
+                  v, pad)
         self.apply(changes, now_s)
 
     def on_empty(self, drone: DroneState, now_s: float, token: int) -> None:

@@ -40,6 +40,7 @@ from skysim.campaign.routes import RouteOrder, RouteResult, fly_routes
 from epds.core.flight_plan import load_plan_settings
 from epds.core.progress import ProgressBar
 from skysim.world.wind import wind_from_spec
+from skysim.output.viewer import RecordingTarget
 from epds.core.events import EventKind
 
 FORMAT = "skysim-dataset/2"
@@ -449,8 +450,9 @@ def _run_claimed(config: CampaignConfig, out: Path, csv: bool, workers: int | No
     return manifest
 
 
-def campaign_recording(out: Path, record: Path, config: CampaignConfig) -> Path:
-    """A recording of the whole campaign: sessions one after another on one timeline."""
+def campaign_recording(out: Path, record: Path | RecordingTarget, config: CampaignConfig) -> Path | None:
+    """A recording of the whole campaign: sessions one after another on one timeline, to an
+    ``.rrd`` file or a :class:`~skysim.output.viewer.RecordingTarget`; the file written, if any."""
     from skysim.output.recording import Event, write_recording
 
     manifest = read_manifest(out)
@@ -481,4 +483,5 @@ def campaign_recording(out: Path, record: Path, config: CampaignConfig) -> Path:
     order = np.lexsort((shifted["drone_id"], shifted["time_ms"]))
     shifted = {k: v[order] for k, v in shifted.items()}
     return write_recording(record, config.load_layout(), shifted,
-                           events=sorted(events, key=lambda e: e.time_ms))
+                           events=sorted(events, key=lambda e: e.time_ms), app_id="skysim-dataset",
+                           name=f"dataset {Path(out).name}")

@@ -207,7 +207,7 @@ class RouteRunner:
         segment.hold_s = event.hold_s
         segment.energy_mah = event.energy_mah
         segment.distance_m = float(self.fleet.distance[drone])
-        segment.outcome, segment.detail = "ok", event.detail
+        segment.outcome, segment.detail = str(Outcome.OK), event.detail
         self.progress[drone] += 1
         if self.progress[drone] >= len(result.order.route) - 1:
             result.outcome = "delivered"

@@ -2,16 +2,18 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
 from epds.core.atomic import check_writable, write_json
-from epds.core.events import EventKind
+from epds.core.events import EventKind, Outcome
 from epds.core.layout import CityLayout, load_layout
 from epds.core.telemetry import check_table_path, write_table
 from skysim.campaign.routes import RouteOrder, RouteResult, fly_routes
 from skysim.flight.fleet import Fleet, FleetEvent
+from skysim.output.viewer import RECORDING_SUFFIXES, RecordingTarget, as_target
 from skysim.world.city_flow import CityFlow
 from skysim.world.wind import wind_from_spec
 
@@ -21,14 +23,16 @@ DEMO_ROUTES = (("N1", "N2", "N3"), ("N7", "N5", "N6"), ("N3", "N5", "N4"))
 
 def fly_route(route: list[str], *, speed: float | None = None, seed: int = 0,
               wind: str = "none", payload_g: float = 0.0, layout_path: Path | None = None,
-              telemetry_path: Path | None = None, record_path: Path | None = None) -> dict:
-    """Fly one drone along ``route``; return a JSON-ready summary."""
+              telemetry_path: Path | None = None, record_path: Path | RecordingTarget | None = None) -> dict:
+    """Fly one drone along ``route``; return a JSON-ready summary. ``record_path`` is an
+    ``.rrd`` file or a :class:`RecordingTarget` (file, live viewer, or both)."""
     layout = load_layout(layout_path)
     layout.route_edges(route)
     if telemetry_path:
         check_writable(check_table_path(telemetry_path))
-    if record_path:
-        check_writable(record_path, (".rrd",), "recording")
+    target = as_target(record_path)
+    if target.save is not None:
+        check_writable(target.save, RECORDING_SUFFIXES, "recording")
     orders = [RouteOrder(0, tuple(route), speed=speed, payload_g=payload_g)]
     summary, fleet_events, telemetry = _fly(layout, orders, wind, seed)
     result = summary["routes"][0]
@@ -37,20 +41,28 @@ def fly_route(route: list[str], *, speed: float | None = None, seed: int = 0,
            "segments": result["segments"], "telemetry_rows": len(telemetry["time_ms"])}
     if telemetry_path:
         out["telemetry"] = str(write_table(telemetry, telemetry_path))
-    if record_path:
-        out["recording"] = str(_record(record_path, layout, telemetry, fleet_events))
+    if target:
+        recorded = _record(target, layout, telemetry, fleet_events, "skysim-fly", "fly " + " -> ".join(route))
+        if recorded is not None:
+            out["recording"] = str(recorded)
+        if target.url is not None:
+            out["viewer"] = target.url
     return out
 
 
-def run_demo(out_dir: Path, seed: int = 0, wind: str = "N6.1") -> dict:
-    """Fly the demo routes at once on the default city; write telemetry, recording, summary."""
+def run_demo(out_dir: Path, seed: int = 0, wind: str = "N6.1", record: RecordingTarget | None = None) -> dict:
+    """Fly the demo routes at once on the default city; write telemetry, recording (to
+    ``record``, by default ``demo.rrd`` in ``out_dir``), summary."""
     layout = load_layout()
     orders = [RouteOrder(i, r, flight_id=i) for i, r in enumerate(DEMO_ROUTES)]
     summary, events, telemetry = _fly(layout, orders, wind, seed)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     telemetry_file = write_table(telemetry, out_dir / "telemetry.parquet")
-    recording = _record(out_dir / "demo.rrd", layout, telemetry, events)
+    target = record if record else RecordingTarget(save=out_dir / "demo.rrd")
+    recording = _record(target, layout, telemetry, events, "skysim-demo", f"demo, seed {seed}")
+    if target.url is not None:
+        recording = f"{recording or 'no file'}, streamed to {target.url}"
     summary_file = write_json(out_dir / "summary.json", summary)
     lines = [f"demo: {len(orders)} drones on {layout.name}, wind {wind}, seed {seed}"]
     for r in summary["routes"]:
@@ -93,12 +105,13 @@ def _route_summary(result: RouteResult) -> dict:
     }
 
 
-def _record(path: Path, layout: CityLayout, telemetry: dict, events: list[FleetEvent]) -> Path:
+def _record(target: RecordingTarget, layout: CityLayout, telemetry: dict, events: list[FleetEvent],
+            app_id: str, name: str) -> Path | None:
     from skysim.output.recording import Event, write_recording
 
     logged = [Event(round(e.time_s * 1000), e.drone, e.kind,
                     f"{e.node or ''} {e.detail}".strip()) for e in events]
-    return write_recording(path, layout, telemetry, events=logged)
+    return write_recording(target, layout, telemetry, events=logged, app_id=app_id, name=name)
 
 
 PAPER_WIND_CONDITIONS = ("none", "N6.1", "S6.1", "E6.1", "N7.6", "S7.6", "E7.6")
@@ -119,8 +132,10 @@ def _fly_segment(layout: CityLayout, src: str, dst: str, wind: str, seed: int,
         events = fleet.run(stop_on=frozenset({EventKind.LANDED, EventKind.CRASHED}))
         table = fleet.telemetry()
         energy = fleet.segment_energy_mah(0)
+    end = events[-1]
+    outcome = Outcome.OK if end.kind == EventKind.LANDED else (end.outcome or Outcome.CRASH)
     row = {"segment": f"{src}-{dst}", "src": src, "dst": dst, "length_m": round(edge.length, 3),
-           "wind": wind, "outcome": events[-1].kind,
+           "wind": wind, "outcome": str(outcome),
            "flight_s": round(events[-1].time_s - events[0].time_s, 2),
            "energy_mah": round(energy, 4)}
     row.update(_air_on_the_way(layout, field, table))
@@ -169,11 +184,17 @@ def _air_on_the_way(layout: CityLayout, field, table: dict) -> dict:
 
 def segment_energy_table(src: str, dst: str, *, winds=PAPER_WIND_CONDITIONS, seed: int = 0,
                          speed: float | None = None, payload_g: float = 0.0,
-                         layout_path: Path | None = None) -> list[dict]:
-    """Energy (mAh) and flight time of one segment flown under each wind condition."""
+                         layout_path: Path | None = None, progress: Callable[[], None] | None = None) -> list[dict]:
+    """Energy (mAh) and flight time of one segment flown under each wind condition; the
+    outcome is an :class:`~epds.core.events.Outcome`, as ``fly`` reports it. ``progress`` is
+    told of each flight flown."""
     layout = load_layout(layout_path)
     layout.edge(src, dst)
-    rows = [_fly_segment(layout, src, dst, wind, seed, speed, payload_g, 4.15) for wind in winds]
+    rows = []
+    for wind in winds:
+        rows.append(_fly_segment(layout, src, dst, wind, seed, speed, payload_g, 4.15))
+        if progress is not None:
+            progress()
     return _relative_to_calm(rows)
 
 
@@ -215,9 +236,11 @@ def _segment_job(args) -> dict:
 
 
 def campaign_segment_energy(config_path: Path | str | None = None, *, winds=None, seed: int = 0,
-                            workers: int | None = None) -> dict:
+                            workers: int | None = None,
+                            progress: Callable[[int, int], None] | None = None) -> dict:
     """Every directed segment of a campaign flown once per wind condition (default: the
-    campaign's), one drone from a rested cell, with the campaign's speed and payload."""
+    campaign's), one drone from a rested cell, with the campaign's speed and payload.
+    ``progress`` is told the flights flown and their total, first with none flown."""
     import multiprocessing
     import os
 
@@ -229,22 +252,33 @@ def campaign_segment_energy(config_path: Path | str | None = None, *, winds=None
     jobs = [(src, dst, wind, seed, config.speed_mps, config.payload_g, config.initial_voltage_v)
             for src, dst in segments for wind in winds]
     workers = max(1, min(workers or os.cpu_count() or 1, len(jobs)))
+    tell = progress or (lambda _done, _total: None)
+    rows: list[dict] = []
+    tell(0, len(jobs))
     if workers == 1:
         layout = load_layout(layout_path)
-        rows = [_fly_segment(layout, *job) for job in jobs]
+        for job in jobs:
+            rows.append(_fly_segment(layout, *job))
+            tell(len(rows), len(jobs))
     else:
         ctx = multiprocessing.get_context("spawn")
         with ctx.Pool(workers, initializer=_start_segment_worker,
                       initargs=(str(layout_path), os.getpid())) as pool:
-            rows = pool.map(_segment_job, jobs)
+            for row in pool.imap(_segment_job, jobs):
+                rows.append(row)
+                tell(len(rows), len(jobs))
     return {"layout": config.layout, "seed": seed, "winds": list(winds),
             "segments": [f"{a}-{b}" for a, b in segments], "rows": _relative_to_calm(rows)}
 
 
 def hover_endurance(*, payload_g: float = 0.0, initial_voltage: float = 4.15,
                     cutoff_v: float = 3.0, seed: int = 0, max_s: float = 1800.0,
-                    build: str | None = None, nominal: bool = False) -> dict:
+                    build: str | None = None, nominal: bool = False,
+                    progress: Callable[[int, int, float], None] | None = None) -> dict:
     """Take off and hover until the loaded terminal voltage falls to ``cutoff_v``.
+
+    ``progress`` is told, each simulated second, how far the voltage has fallen towards the
+    cutoff (mV fallen, mV to fall in all) and the seconds flown.
 
     ``build`` names the drone (``assets/drones/builds.toml``; default: its default build).
     ``nominal`` flies the nominal drone instead of the one ``seed`` draws: no motor spread and
@@ -269,8 +303,11 @@ def hover_endurance(*, payload_g: float = 0.0, initial_voltage: float = 4.15,
         fleet.place(0, src)
         fleet.set_payload(0, payload_g)
         fleet.schedule(0, layout.edges[0].b, 0.0)
+        fall_mv = round(1000 * (initial_voltage - cutoff_v))
         while fleet.now < max_s and fleet.v_terminal[0] > cutoff_v:
             fleet.run(until_s=fleet.now + 1.0, stop_on=frozenset({EventKind.CRASHED}))
+            if progress is not None:
+                progress(round(1000 * (initial_voltage - float(fleet.v_terminal[0]))), fall_mv, fleet.now)
         table = fleet.telemetry()
         endurance = fleet.now
     hover = table["phase"] == "hover"

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import csv
 import os
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -285,28 +286,37 @@ def check_targets(summary: dict[str, Any], references: dict[str, dict[str, Any]]
             for name, value, target, ok in rows]
 
 
-def validate(data: str | Path, out: str | Path | None = None, *, jobs: int | None = None) -> dict[str, Any]:
+def validate(data: str | Path, out: str | Path | None = None, *, jobs: int | None = None,
+             progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
     """Replay every log under ``data``; with ``out`` (an output folder, :class:`OutputFolder`),
     write a PNG per log, ``metrics.json`` and ``report.md`` there, each atomically. Returns the
-    metrics."""
+    metrics. ``progress`` is told the logs replayed and their total, first with none replayed."""
     settings = load_validation_settings()
     found, skipped = find_logs(Path(data))
     if out is None:
-        return _validate(data, found, skipped, settings, None, jobs)
+        return _validate(data, found, skipped, settings, None, jobs, progress)
     with OutputFolder(out, "skysim validate"):
-        return _validate(data, found, skipped, settings, Path(out), jobs)
+        return _validate(data, found, skipped, settings, Path(out), jobs, progress)
 
 
 def _validate(data: str | Path, found: list[FoundLog], skipped: list[str], settings: dict[str, Any],
-              out: Path | None, jobs: int | None) -> dict[str, Any]:
+              out: Path | None, jobs: int | None,
+              progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
     plot_dir = None if out is None else out / "plots"
     tasks = [(f, settings, plot_dir) for f in found]
     workers = max(1, min(jobs or os.cpu_count() or 1, len(tasks)))
+    tell = progress or (lambda _done, _total: None)
+    batches: list = []
+    tell(0, len(tasks))
     if workers == 1:
-        batches = [_one(task) for task in tasks]
+        for task in tasks:
+            batches.append(_one(task))
+            tell(len(batches), len(tasks))
     else:
         with ProcessPoolExecutor(max_workers=workers) as pool:
-            batches = list(pool.map(_one, tasks))
+            for batch in pool.map(_one, tasks):
+                batches.append(batch)
+                tell(len(batches), len(tasks))
     results = [r for batch in batches for r in batch]
     references = {name: reference_takeoff(settings, name) for name in REFERENCE_BUILDS}
     summary = summarise(results)

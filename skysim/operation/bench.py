@@ -6,34 +6,41 @@ delivery times, how far physics lies above the replay (the station's airspace ru
 real flights the replay does not model), EPDS's reduction against A* on each backend, the
 real-time factor of the physics runs and the prediction error of energy on arrival.
 
-``python -m skysim.operation.bench [--scenario FILE] [--seeds N] [--json]``
+``skysim bench-operation [--scenario FILE] [--seeds N] [--json] [--quiet]`` (also
+``python -m skysim.operation.bench``, the same options); about 21 s a seed on a laptop core.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import statistics
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
-from epds.composition import load_ecp_predictor
-from epds.core.errors import SkywayError
+from epds.core.atomic import json_text
+from epds.core.commands import Parser, add_quiet, run_command, whole
 from epds.core.paths import resolve
-from epds.simulation import load_network, simulate
-from skysim.operation.run import approach_entry, fly_approach, scenario_requests, scenario_settings
-from skysim.operation.scenario import load_scenario
 
 DEFAULT_SCENARIO = Path("configs/scenarios/demo.toml")
 APPROACHES = ("epds", "astar")
+MAX_SEEDS = 1000
 
 
-def measure(scenario_path: Path, seeds: int) -> dict:
+def measure(scenario_path: Path, seeds: int, progress: Callable[[int, str], None] | None = None) -> dict:
+    """The report over seeds 0 to ``seeds - 1``; ``progress`` is told the physics runs flown and
+    where the current one is."""
+    from epds.composition import load_ecp_predictor
+    from epds.simulation import load_network, simulate
+    from skysim.operation.run import approach_entry, fly_approach, scenario_requests, scenario_settings
+    from skysim.operation.scenario import load_scenario
+
     base = load_scenario(resolve(scenario_path))
     predictor = load_ecp_predictor(resolve(base.model)) if base.model else None
     rows = []
+    flown_runs = 0
     for seed in range(seeds):
         scenario = dataclasses.replace(base, seed=seed)
         settings = scenario_settings(scenario)
@@ -41,10 +48,17 @@ def measure(scenario_path: Path, seeds: int) -> dict:
         requests = scenario_requests(scenario, network)
         row = {"seed": seed}
         for name in APPROACHES:
+            def watch(done: int, now_s: float, where: str = f"seed {seed} {name}") -> None:
+                progress(flown_runs, f"{where}: {done}/{len(requests)} requests done, {now_s:.0f} s simulated")
+
             flown = fly_approach(scenario, name, network=network, settings=settings,
-                                 predictor=predictor if name == "epds" else None)
+                                 predictor=predictor if name == "epds" else None,
+                                 watch=None if progress is None else watch)
             entry = approach_entry(flown)["summary"]
             replay = simulate(network, requests, approach_name=name, settings=settings).summary
+            flown_runs += 1
+            if progress is not None:
+                progress(flown_runs, f"seed {seed} {name} flown")
             row[name] = {"physics_s": entry["average_delivery_s"], "replay_s": replay["average_delivery_s"],
                          "delivered": entry["delivered"], "failed": entry["failed"],
                          "real_time_factor": entry["real_time_factor"],
@@ -78,7 +92,7 @@ def format_lines(report: dict) -> list[str]:
     m = report["means"]
     lines.append(f"mean {m['epds']['physics_s']:>11.1f} {m['epds']['replay_s']:>13.1f} {m['astar']['physics_s']:>9.1f}"
                  f" {m['astar']['replay_s']:>11.1f} {m['epds']['real_time_factor']:>8.1f}"
-                 f" {m['epds']['prediction_error_pct'] or float('nan'):>10.1f}")
+                 f" {_one_decimal(m['epds']['prediction_error_pct']):>10}")
     lines.append(f"physics above replay: EPDS {m['epds']['physics_above_replay_pct']:+.1f} %, "
                  f"A* {m['astar']['physics_above_replay_pct']:+.1f} %")
     lines.append(f"EPDS reduction of average delivery time against A*: physics "
@@ -86,27 +100,41 @@ def format_lines(report: dict) -> list[str]:
     return lines
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m skysim.operation.bench", description=__doc__.splitlines()[0])
-    parser.add_argument("--scenario", type=Path, default=DEFAULT_SCENARIO)
-    parser.add_argument("--seeds", type=int, default=8)
-    parser.add_argument("--json", action="store_true")
-    args = parser.parse_args(argv)
-    try:
-        if args.seeds < 1:
-            raise SkywayError("--seeds must be at least 1")
-        start = time.perf_counter()
-        report = measure(args.scenario, args.seeds)
-    except SkywayError as exc:
-        print(f"skysim.operation.bench: error: {exc}", file=sys.stderr)
-        return 2
+def _one_decimal(value: float | None) -> str:
+    return "-" if value is None else f"{value:.1f}"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``skysim bench-operation`` and of ``python -m skysim.operation.bench``."""
+    parser.add_argument("--scenario", type=Path, default=DEFAULT_SCENARIO,
+                        help="scenario TOML whose requests are flown; its seed is replaced by each bench seed")
+    parser.add_argument("--seeds", type=whole(1, MAX_SEEDS), default=8,
+                        help=f"number of seeds (0 to N-1, each new requests, gusts and noise; at most {MAX_SEEDS})")
+    parser.add_argument("--json", action="store_true", help="print the numbers as one JSON object")
+    add_quiet(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Measure and print; a progress bar counts the physics runs on stderr."""
+    from epds.core.progress import ProgressBar
+
+    start = time.perf_counter()
+    with ProgressBar(args.seeds * len(APPROACHES), "physics runs", enabled=not args.quiet) as bar:
+        report = measure(args.scenario, args.seeds, progress=lambda done, note: bar.update(done, note=note))
     if args.json:
-        print(json.dumps(report, indent=1))
+        print(json_text(report, indent=1, sort_keys=False))
     else:
         for line in format_lines(report):
             print(line)
         print(f"wall time {time.perf_counter() - start:.1f} s")
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = Parser(prog="python -m skysim.operation.bench", description=__doc__.splitlines()[0])
+    add_arguments(parser)
+    parser.set_defaults(command="")
+    return run_command(parser, argv, run)
 
 
 if __name__ == "__main__":

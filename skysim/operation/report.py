@@ -22,12 +22,13 @@ from pathlib import Path
 from typing import NoReturn
 
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.colors import to_rgba
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
 from epds.core.atomic import atomic_path
-from epds.core.figures import save_figure
+from epds.core.figures import figure_suffix, save_figure
 from epds.core.paths import file_safe
 from epds.core.errors import ConfigError
 from skysim.output.plots import PHASE_STYLE
@@ -53,7 +54,13 @@ LABEL_MIN_SHARE = 0.03
 """A Gantt bar is labelled with its drone only when it spans this share of the time axis."""
 
 REPORT_NAME = "report.md"
-DELIVERY_PLOT_NAME = "delivery_times.png"
+DELIVERY_PLOT_STEM = "delivery_times"
+DELIVERY_PLOT_NAME = f"{DELIVERY_PLOT_STEM}.png"
+STAY_LABEL = "recharging: drone on the pad"
+RESERVATION_LABEL = "pred_recharging: pad reserved from the energy prediction"
+"""Legend labels of the Gantt bars, in the paper's words for a node's status."""
+NEUTRAL_COLOUR = "#607d8b"
+"""Colour of the legend swatches that show a bar's kind, not its drone."""
 
 COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("approach", "approach", "s"),
@@ -307,8 +314,8 @@ def plot_delivery_times(run: Mapping, path: str | Path) -> Path:
     figure = _new_figure(min(24.0, max(8.0, 2.5 + 0.35 * len(requests) * len(names))), 5.2)
     axis = figure.add_subplot()
     scenario_name = (run.get("scenario") or {}).get("name") or "scenario"
-    axis.set_title(f"Delivery time per request \u2014 {scenario_name}")
-    axis.set_xlabel("request (drone)")
+    axis.set_title(f"Delivery time per request and what it was spent on \u2014 scenario {scenario_name}")
+    axis.set_xlabel("request")
     axis.set_ylabel("delivery time (s)")
     if not requests:
         axis.text(0.5, 0.5, "no deliveries recorded", transform=axis.transAxes, ha="center", va="center")
@@ -331,7 +338,7 @@ def plot_delivery_times(run: Mapping, path: str | Path) -> Path:
                 axis.plot([x], [0.03 * tallest], marker="x", markersize=9, markeredgewidth=2.2,
                           color=FAILED_COLOUR, zorder=4)
                 axis.text(x, 0.07 * tallest, delivery.get("reason") or "failed", rotation=90, ha="center",
-                          va="bottom", fontsize=7, color=FAILED_COLOUR, zorder=4)
+                          va="bottom", fontsize=8, color=FAILED_COLOUR, zorder=4)
                 continue
             total = float(delivery["delivery_s"])
             bottom = 0.0
@@ -339,19 +346,22 @@ def plot_delivery_times(run: Mapping, path: str | Path) -> Path:
                 part = min(max(_number(delivery.get(key)), 0.0), total - bottom)
                 if part > 0:
                     axis.bar(x, part, width, bottom=bottom, color=colour, hatch=hatch, edgecolor=edge,
-                             linewidth=0.6, zorder=2)
+                             linewidth=1.0, zorder=2)
                     bottom += part
             if total - bottom > 1e-6 * max(total, 1.0):
                 has_other = True
                 axis.bar(x, total - bottom, width, bottom=bottom, color=OTHER_PART_COLOUR, hatch=hatch,
-                         edgecolor=edge, linewidth=0.6, zorder=2)
-    axis.set_xticks(range(len(requests)), [_request_label(request, by_approach) for request in requests])
+                         edgecolor=edge, linewidth=1.0, zorder=2)
+    labels, same_ids = _request_labels(requests, by_approach)
+    axis.set_xticks(range(len(requests)), labels)
+    if same_ids:
+        axis.set_xlabel("request (each flown by the drone of the same id)")
     axis.set_xlim(-0.6, len(requests) - 0.4)
     axis.set_ylim(0, tallest * 1.08)
     axis.grid(True, axis="y", alpha=0.3, zorder=0)
 
     handles = [Patch(facecolor="white", edgecolor=APPROACH_EDGE_COLOURS[i % len(APPROACH_EDGE_COLOURS)],
-                     hatch=APPROACH_HATCHES[i % len(APPROACH_HATCHES)], label=name)
+                     hatch=APPROACH_HATCHES[i % len(APPROACH_HATCHES)], linewidth=1.6, label=name)
                for i, name in enumerate(names)]
     handles += [Patch(facecolor=colour, edgecolor="#555555", linewidth=0.5, label=label)
                 for _, label, colour in DELIVERY_PARTS]
@@ -365,13 +375,17 @@ def plot_delivery_times(run: Mapping, path: str | Path) -> Path:
     return save_figure(figure, path)
 
 
-def _request_label(request: int, by_approach: dict[str, dict[int, Mapping]]) -> str:
-    """The request id, with its drone when every approach flew it with the same drone."""
-    drones = {d.get("drone") for deliveries in by_approach.values()
-              if (d := deliveries.get(request)) is not None}
-    if len(drones) == 1 and None not in drones:
-        return f"{request} ({drones.pop()})"
-    return str(request)
+def _request_labels(requests: list[int], by_approach: dict[str, dict[int, Mapping]]) -> tuple[list[str], bool]:
+    """Tick labels of the requests, and whether every request was flown by the drone of its own id
+    (then the ids alone, the axis label saying so); otherwise a request's drone is named under it
+    when every approach flew it with the same one."""
+    drones = {request: {d.get("drone") for deliveries in by_approach.values()
+                        if (d := deliveries.get(request)) is not None} for request in requests}
+    if all(ids == {request} for request, ids in drones.items()):
+        return [str(request) for request in requests], True
+    labels = [f"{request}\ndrone {next(iter(ids))}" if len(ids) == 1 and None not in ids else str(request)
+              for request, ids in drones.items()]
+    return labels, False
 
 
 def _natural_key(text: str) -> list:
@@ -420,7 +434,7 @@ def plot_pad_gantt(run: Mapping, approach: str, path: str | Path) -> Path:
     pads = _pads(intervals)
     figure = _new_figure(11.0, max(3.0, 1.6 + 0.42 * len(pads)))
     axis = figure.add_subplot()
-    axis.set_title(f"Charging pad occupancy \u2014 {approach}")
+    axis.set_title(f"Charging pads held and reserved over time \u2014 {approach}")
     axis.set_xlabel("simulated time (s)")
     axis.set_ylabel("pad (node/pad)")
     if not intervals:
@@ -440,38 +454,45 @@ def plot_pad_gantt(run: Mapping, approach: str, path: str | Path) -> Path:
     stays = [i for i in intervals if i["status"] == RECHARGING]
     for interval in predicted:
         row, left, right, colour = _bar_place(interval, row_of, end)
-        axis.barh(row, right - left, left=left, height=0.8, color=colour, alpha=0.25, hatch="///",
-                  edgecolor=colour, linewidth=0.8, zorder=1)
+        axis.barh(row, right - left, left=left, height=0.8, zorder=1, **_reservation_style(colour))
         if interval.get("made_s") is not None:
             made = float(interval["made_s"])
             axis.plot([made, left], [row, row], linestyle=":", linewidth=1.0, color=colour, zorder=1)
             axis.plot([made], [row], marker="o", markersize=4, color=colour, linestyle="", zorder=3)
         if right - left >= LABEL_MIN_SHARE * span and not _overlaps_a_stay(interval, left, right, stays):
             axis.text((left + right) / 2, row, f"{interval['drone']}?", ha="center", va="center",
-                      fontsize=7, style="italic", zorder=4)
+                      fontsize=8, style="italic", zorder=4)
     for interval in stays:
         row, left, right, colour = _bar_place(interval, row_of, end)
-        axis.barh(row, right - left, left=left, height=0.5, color=colour, edgecolor="#333333",
-                  linewidth=0.5, zorder=2)
+        axis.barh(row, right - left, left=left, height=0.5, zorder=2, **_stay_style(colour))
         if right - left >= LABEL_MIN_SHARE * span:
             axis.text((left + right) / 2, row, str(interval["drone"]), ha="center", va="center",
-                      fontsize=7, color="white", fontweight="bold", zorder=4)
+                      fontsize=8, color="white", fontweight="bold", zorder=4)
     axis.set_yticks(range(len(pads)), [f"{node}/{pad}" for node, pad in pads])
     axis.set_ylim(len(pads) - 0.5, -0.5)
     axis.set_xlim(start - 0.02 * span, end + 0.02 * span)
     axis.grid(True, axis="x", alpha=0.3, zorder=0)
 
-    handles = [Patch(facecolor="#607d8b", edgecolor="#333333", label="recharging (on the pad)")]
+    handles = [Patch(label=STAY_LABEL, **_stay_style(NEUTRAL_COLOUR))]
     if predicted:
-        handles += [Patch(facecolor="#607d8b", alpha=0.3, hatch="///", edgecolor="#607d8b",
-                          label="pred_recharging (predicted)"),
-                    Line2D([], [], marker="o", markersize=4, linestyle=":", color="#607d8b",
-                           label="reservation made")]
+        handles += [Patch(label=RESERVATION_LABEL, **_reservation_style(NEUTRAL_COLOUR)),
+                    Line2D([], [], marker="o", markersize=4, linestyle=":", color=NEUTRAL_COLOUR,
+                           label="when the reservation was made")]
     drones = sorted({int(i["drone"]) for i in intervals})
     if len(drones) <= len(DRONE_COLOURS):
         handles += [Patch(facecolor=DRONE_COLOURS[d % len(DRONE_COLOURS)], label=f"drone {d}") for d in drones]
     figure.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), 4), frameon=False)
     return save_figure(figure, path)
+
+
+def _stay_style(colour: str) -> dict:
+    """How a stay's bar is drawn, for the bar and its legend swatch alike."""
+    return {"facecolor": colour, "edgecolor": "#333333", "linewidth": 0.5}
+
+
+def _reservation_style(colour: str) -> dict:
+    """How a reservation's bar is drawn: a pale fill with a hatch and outline in the drone's colour."""
+    return {"facecolor": to_rgba(colour, 0.25), "edgecolor": colour, "hatch": "///", "linewidth": 0.8}
 
 
 def _bar_place(interval: Mapping, row_of: dict[tuple[str, int], int],
@@ -491,21 +512,24 @@ def _overlaps_a_stay(reservation: Mapping, left: float, right: float, stays: lis
                for stay in stays)
 
 
-def write_report(run: Mapping, out_dir: str | Path) -> dict[str, Path]:
-    """Write the plots and ``report.md`` into ``out_dir``, each atomically; return name -> path.
+def write_report(run: Mapping, out_dir: str | Path, figure_format: str | None = None) -> dict[str, Path]:
+    """Write the plots (as ``figure_format``: png, pdf or svg) and ``report.md`` into ``out_dir``,
+    each atomically; return name -> path.
 
     The whole run is checked first, so bad input leaves the folder as it was. The names are the
     file stems: ``delivery_times``, ``pads_<approach>`` per approach, ``report``.
     """
+    suffix = figure_suffix(figure_format)
     names = approach_names(run)
     for name in names:
         _pad_intervals(run, name)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    written = {"delivery_times": plot_delivery_times(run, out_dir / DELIVERY_PLOT_NAME)}
-    captions = {"Delivery time per request": DELIVERY_PLOT_NAME}
+    delivery_plot = f"{DELIVERY_PLOT_STEM}{suffix}"
+    written = {DELIVERY_PLOT_STEM: plot_delivery_times(run, out_dir / delivery_plot)}
+    captions = {"Delivery time per request": delivery_plot}
     for name in names:
-        file_name = f"pads_{file_safe(name)}.png"
+        file_name = f"pads_{file_safe(name)}{suffix}"
         if (out_dir / file_name) in written.values():
             _fail(f"approach names {names} map to the same file {file_name}; give them distinct names")
         written[Path(file_name).stem] = plot_pad_gantt(run, name, out_dir / file_name)

@@ -3,12 +3,14 @@
 For each approach, one fresh world: the scenario's drones fly their requests through
 :class:`~skysim.flight.backend.PhysicsBackend`, the scheduler of :mod:`epds.simulation`
 grants pads and take-offs from live telemetry, and EPDS's predictions come from the trained
-model (or the dataset's per-segment means when the scenario names none). Every approach flies
+model the scenario names (by default data/models/default; ``model = ""`` predicts from the
+dataset's per-segment means). Every approach flies
 the same requests with the same cells, wind and seed.
 
 :func:`run_scenario` returns the run as plain data (the shape of ``summary.json``) and, with
 an output folder, writes it there with the telemetry, the report and plots
-(:mod:`skysim.operation.report`) and, on request, one ``.rrd`` recording per approach.
+(:mod:`skysim.operation.report`) and, on request, one recording per approach (an ``.rrd``
+file each, a live viewer, or both), all under one application id per scenario.
 """
 
 from __future__ import annotations
@@ -22,9 +24,11 @@ from pathlib import Path
 import numpy as np
 
 from epds.core.atomic import digest_of, write_json
+from epds.core.figures import figure_suffix
 from epds.core.paths import file_safe
 from epds.composition import SegmentPredictor, approach, load_ecp_predictor
 from epds.core.layout import CityLayout, load_layout
+from epds.backend import FlightEvent
 from epds.model import ER
 from epds.core.outputs import OutputFolder
 from epds.core.paths import resolve
@@ -41,6 +45,7 @@ from epds.core.telemetry import write_table
 from skysim.flight.fleet import Fleet
 from skysim.flight.backend import PhysicsBackend
 from skysim.output.recording import Event, PadStatusChange, write_recording
+from skysim.output.viewer import RecordingTarget, as_target
 from skysim.operation.scenario import Scenario
 from skysim.world.wind import wind_from_spec
 from epds.core.events import EventKind
@@ -76,10 +81,41 @@ def scenario_requests(scenario: Scenario, network: SkywayNetwork) -> list[ER]:
                              payload_max_g=scenario.payload_max_g, release_interval_s=scenario.release_interval_s)
 
 
+Watch = Callable[[int, float], None]
+"""Told, as an approach flies, how many of its requests are done and the simulated seconds."""
+
+
+class _WatchedBackend(PhysicsBackend):
+    """The physics backend telling a watcher how many requests are done (a progress bar): a
+    drone off its last pad, crashed or given up."""
+
+    def __init__(self, fleet: Fleet, requests: Sequence[ER], *, speed_mps: float, watch: Watch):
+        super().__init__(fleet, {r.id: r.source for r in requests}, speed_mps=speed_mps)
+        self._done: set[int] = set()
+        self._watch = watch
+
+    def advance(self, until_s: float) -> FlightEvent | None:
+        event = super().advance(until_s)
+        if event is not None and event.kind == EventKind.CRASHED:
+            self._done.add(event.drone_id)
+        self._watch(len(self._done), self.fleet.now)
+        return event
+
+    def leave_pad(self, drone_id: int, now_s: float, final: bool) -> None:
+        super().leave_pad(drone_id, now_s, final)
+        if final:
+            self._done.add(drone_id)
+
+    def abort(self, drone_id: int, now_s: float) -> None:
+        super().abort(drone_id, now_s)
+        self._done.add(drone_id)
+
+
 def fly_approach(scenario: Scenario, approach_name: str, *, layout: CityLayout | None = None,
                  network: SkywayNetwork | None = None, predictor: SegmentPredictor | None = None,
-                 settings: SimulationSettings | None = None) -> ApproachRun:
-    """Fly every request of the scenario with one approach in a fresh world."""
+                 settings: SimulationSettings | None = None, watch: Watch | None = None) -> ApproachRun:
+    """Fly every request of the scenario with one approach in a fresh world (``watch`` hears
+    how far it is)."""
     settings = settings or scenario_settings(scenario)
     layout = layout or load_layout()
     network = network or load_network(scenario.city, settings, scenario.dataset)
@@ -88,7 +124,8 @@ def fly_approach(scenario: Scenario, approach_name: str, *, layout: CityLayout |
     started = time.perf_counter()
     with Fleet(layout, len(requests), seed=scenario.seed, wind=wind, cell_seed=scenario.cell_seed,
                charge_time_scale=scenario.charge_time_scale) as fleet:
-        backend = PhysicsBackend(fleet, {r.id: r.source for r in requests}, speed_mps=scenario.speed_mps)
+        backend = (PhysicsBackend(fleet, {r.id: r.source for r in requests}, speed_mps=scenario.speed_mps)
+                   if watch is None else _WatchedBackend(fleet, requests, speed_mps=scenario.speed_mps, watch=watch))
         result = simulate(network, requests, approach_name=approach_name, settings=settings, backend=backend,
                           predictor=predictor)
         telemetry = fleet.telemetry()
@@ -108,17 +145,22 @@ def operation_span_s(result: SimulationResult) -> float:
 
 
 def run_scenario(scenario: Scenario, approaches: Sequence[str], *, out_dir: Path | None = None,
-                 record: Path | None = None, on_approach: Callable[[str], None] | None = None) -> dict:
+                 record: Path | RecordingTarget | None = None,
+                 on_approach: Callable[[str], Watch | None] | None = None, figure_format: str | None = None) -> dict:
     """Fly the scenario with each approach; with ``out_dir``, write everything there (a folder
-    claimed for ``skysim run``: see :class:`epds.core.outputs.OutputFolder`)."""
+    claimed for ``skysim run``: see :class:`epds.core.outputs.OutputFolder`), the figures as
+    ``figure_format`` (png, pdf or svg). ``on_approach`` hears of each approach as it starts,
+    and may return a :data:`Watch` for its progress."""
+    figure_suffix(figure_format)
     if out_dir is None:
-        return _run_scenario(scenario, approaches, None, record, on_approach)
+        return _run_scenario(scenario, approaches, None, record, on_approach, figure_format)
     with OutputFolder(out_dir, "skysim run", digest_of(scenario.describe())):
-        return _run_scenario(scenario, approaches, Path(out_dir), record, on_approach)
+        return _run_scenario(scenario, approaches, Path(out_dir), record, on_approach, figure_format)
 
 
-def _run_scenario(scenario: Scenario, approaches: Sequence[str], out_dir: Path | None, record: Path | None,
-                  on_approach: Callable[[str], None] | None) -> dict:
+def _run_scenario(scenario: Scenario, approaches: Sequence[str], out_dir: Path | None,
+                  record: Path | RecordingTarget | None, on_approach: Callable[[str], Watch | None] | None,
+                  figure_format: str | None = None) -> dict:
     layout = load_layout()
     settings = scenario_settings(scenario)
     network = load_network(scenario.city, settings, scenario.dataset)
@@ -128,21 +170,24 @@ def _run_scenario(scenario: Scenario, approaches: Sequence[str], out_dir: Path |
     run = {"scenario": {**scenario.describe(), "approaches": list(approaches)}, "approaches": {}}
     written: dict[str, Path] = {}
     for name in approaches:
-        if on_approach is not None:
-            on_approach(name)
+        watch = on_approach(name) if on_approach is not None else None
         flown = fly_approach(scenario, name, layout=layout, network=network, settings=settings,
-                             predictor=predictor if approach(name).regime.predictive else None)
+                             predictor=predictor if approach(name).regime.predictive else None, watch=watch)
         run["approaches"][name] = approach_entry(flown)
         if out_dir is not None:
             written[f"telemetry_{name}"] = write_table(flown.telemetry,
                                                        Path(out_dir) / f"telemetry_{file_safe(name)}.parquet")
-        if record is not None:
-            path = recording_path(record, name, len(approaches))
-            written[f"recording_{name}"] = record_approach(path, layout, flown)
+        if record:
+            target = as_target(record)
+            if target.save is not None:
+                target = target.saving_to(recording_path(target.save, name, len(approaches)))
+            recorded = record_approach(target, layout, flown, scenario.name)
+            if recorded is not None:
+                written[f"recording_{name}"] = recorded
     if out_dir is not None:
         from skysim.operation.report import write_report
 
-        written.update(write_report(run, Path(out_dir)))
+        written.update(write_report(run, Path(out_dir), figure_format))
         written["summary"] = write_json(Path(out_dir) / "summary.json", run)
     run["outputs"] = {key: str(path) for key, path in sorted(written.items())}
     return run
@@ -265,10 +310,19 @@ def predicted_vbat(result: SimulationResult) -> dict[int, tuple[np.ndarray, np.n
             for drone, parts in series.items()}
 
 
-def record_approach(path: Path, layout: CityLayout, flown: ApproachRun) -> Path:
-    """The ``.rrd`` of one approach: flights, pads, predicted beside measured vbat, events."""
+def run_application_id(scenario_name: str) -> str:
+    """The Rerun application id of a scenario's run: the same for every approach, so the viewer
+    shows the approaches as recordings of one app, with one layout."""
+    return f"skysim-run-{file_safe(scenario_name)}"
+
+
+def record_approach(target: RecordingTarget | Path, layout: CityLayout, flown: ApproachRun,
+                    scenario_name: str) -> Path | None:
+    """The recording of one approach (flights, pads, predicted beside measured vbat, events),
+    named ``scenario: approach``; the file written, if any."""
     result = flown.result
     events = [Event(round(e.time_s * 1000), e.drone, e.kind, e.text) for e in result.log]
-    return write_recording(path, layout, flown.telemetry, events=events, pad_status=pad_status_changes(result),
-                           predictions=predicted_vbat(result), app_id=f"skysim-run-{file_safe(flown.approach)}")
+    return write_recording(target, layout, flown.telemetry, events=events, pad_status=pad_status_changes(result),
+                           predictions=predicted_vbat(result), app_id=run_application_id(scenario_name),
+                           name=f"{scenario_name}: {flown.approach}")
 

@@ -23,10 +23,15 @@ from epds.core.errors import ConfigError, RouteError
 from epds.core.flight_plan import load_plan_settings
 from epds.core.layout import CityLayout, load_layout
 from epds.core.outputs import check_name
-from epds.core.paths import resolve
+from epds.core.paths import resolve, shipped
 from epds.model import ER
 from skysim.vehicle.airframe import load_airframe
 from skysim.world.wind import wind_from_spec
+
+DEFAULT_MODEL = "data/models/default"
+"""The energy model EPDS predicts with when a scenario names none; ``model = ""`` asks for the
+dataset's per-segment means instead (data/models/README.md)."""
+
 
 def _scenario_spec() -> dict[str, Field]:
     return {
@@ -40,7 +45,7 @@ def _scenario_spec() -> dict[str, Field]:
         "prediction_share": Field(float, minimum=0.0, exclusive_minimum=True, maximum=0.95),
         "recharge_at_destination": Field(bool),
         "dataset": Field(str),
-        "model": Field(str, required=False, default=""),
+        "model": Field(str, required=False, default=DEFAULT_MODEL),
         "simulation_config": Field(str, required=False, default=""),
     }
 
@@ -98,9 +103,33 @@ class Scenario:
                 "requests": "listed" if self.requests else "generated", "source": self.source}
 
 
+SCENARIO_FOLDER = ("configs", "scenarios")
+"""Where the shipped scenarios live."""
+
+
+def find_scenario(name_or_path: str | Path) -> Path:
+    """The scenario file meant by ``name_or_path``: a file that exists, else a shipped
+    scenario by name (``demo``) or by its path in the project (``configs/scenarios/demo.toml``),
+    so the shipped scenarios run from any folder and from an installed wheel."""
+    path = Path(name_or_path)
+    if path.exists():
+        return path
+    folder = shipped(*SCENARIO_FOLDER)
+    if len(path.parts) == 1:
+        candidate = folder / (path.name if path.suffix else f"{path.name}.toml")
+    else:
+        candidate = None if path.is_absolute() else shipped(*path.parts)
+    if candidate is not None and candidate.is_file():
+        return candidate
+    names = ", ".join(sorted(p.stem for p in folder.glob("*.toml"))) or "none"
+    raise ConfigError(f"scenario {name_or_path} not found: give a scenario file, or the name of a shipped "
+                      f"scenario ({names})")
+
+
 def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario file; every problem names the file and the field."""
-    path = Path(path)
+    """Read and validate a scenario file (or a shipped scenario's name, see :func:`find_scenario`);
+    every problem names the file and the field."""
+    path = find_scenario(path)
     raw = read_toml(path)
     where = str(path)
     check_sections(raw, _SECTIONS, where)

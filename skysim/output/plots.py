@@ -131,7 +131,8 @@ def plot_current_profile(table: dict[str, np.ndarray], out_png: str | Path, *,
                          title: str | None = None) -> Path:
     """Draw the current profile of one flight to ``out_png``; return its path.
 
-    The file is written atomically, so a reader never sees a half-written image.
+    The suffix picks the file type (.png, .pdf or .svg); the file is written atomically, so a
+    reader never sees a half-written image.
     """
     out_png = check_figure_path(out_png)
     flight = select_flight(table, drone_id=drone_id, flight_id=flight_id)

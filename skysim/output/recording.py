@@ -3,13 +3,19 @@
 A recording holds the city (mesh, nodes, pads, skyway segments) as static data and, on the
 ``sim_time`` timeline, each drone's pose, trail and battery/wind plots, the pads' status and the
 planner's events. Series are sent whole with ``send_columns`` at the telemetry rate, so writing
-a recording costs little next to the simulation that produced it.
+a recording costs little next to the simulation that produced it. It goes to an ``.rrd`` file,
+a live viewer, or both (:class:`skysim.output.viewer.RecordingTarget`).
+
+The approaches of one run share an application id and each is its own recording, so the
+viewer opens them as one app with one layout and a recording per approach to switch between.
 
 Entity paths (``N`` is a drone id)::
 
+    /                              ViewCoordinates RIGHT_HAND_Z_UP, static (the city is Z-up)
     world/city                     Mesh3D, static
     world/nodes                    Points3D with node labels, static
-    world/pads                     Points3D: positions static, colours by status over time
+    world/pads                     AnnotationContext of the pad states and Points3D, static;
+                                   a class id (pad state) per pad over time
     world/skyways                  LineStrips3D at each segment's cruise altitude, static
     world/drones/drone_N           Transform3D: position and attitude
     world/drones/drone_N/body      Boxes3D, static in the drone's frame
@@ -24,6 +30,7 @@ Entity paths (``N`` is a drone id)::
 from __future__ import annotations
 
 import os
+import sys
 import uuid
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,6 +44,7 @@ from epds.core.atomic import check_writable
 from epds.core.errors import ConfigError
 from epds.core.events import EventKind
 from epds.core.telemetry import validate_table
+from skysim.output.viewer import RECORDING_SUFFIXES, RecordingTarget, as_target
 
 if TYPE_CHECKING:
     from epds.core.layout import CityLayout
@@ -72,10 +80,20 @@ class RecordingStyle:
 STYLE = RecordingStyle()
 
 TIMELINE = "sim_time"
-RECORDING_SUFFIXES = (".rrd",)
 """The one timeline of a recording: simulated time since the start of the run."""
 
 PAD_STATUSES = ("free", "charging", "reserved")
+"""A pad's states as :class:`PadStatusChange` names them; the index is the class id."""
+
+PAD_LABELS = {
+    "free": "free",
+    "charging": "recharging (drone on the pad)",
+    "reserved": "reserved (pad granted, drone not landed yet)",
+}
+"""The viewer's label of each pad state, in the paper's words (Definition 5: recharging)."""
+
+PLOT_GROUP_SIZE = 5
+"""Drones per time-series view: more lines than this are hard to tell apart."""
 
 PLOTTED_COLUMNS = {
     "vbat": "battery voltage (V)",
@@ -87,6 +105,22 @@ PLOTTED_COLUMNS = {
 EVENT_LEVELS = {EventKind.CRASHED: "ERROR", EventKind.FAILED: "ERROR", EventKind.TAKEOFF_MOVED: "WARN",
                 EventKind.HOVER_EARLY: "WARN"}
 """Text-log level of an event kind; kinds not listed are INFO."""
+
+EVENT_LABELS = {
+    EventKind.TAKEOFF: "takeoff",
+    EventKind.ARRIVED: "arrival, holding outside the node",
+    EventKind.LANDED: "landing",
+    EventKind.CRASHED: "crash",
+    EventKind.CHARGED: "fully recharged",
+    EventKind.RESERVATION: "recharging pad reserved",
+    EventKind.TAKEOFF_MOVED: "takeoff time rescheduled",
+    EventKind.PREDICTION: "energy consumption prediction (ECP)",
+    EventKind.HOVER_EARLY: "early arrival, hovering",
+    EventKind.CLEARED: "cleared to land",
+    EventKind.LEAVE: "left the recharging pad",
+    EventKind.FAILED: "delivery failed",
+}
+"""How the event log names each kind: the paper's wording, not the code's."""
 
 _OCCUPYING_PHASES = ("landed", "charging")
 _FINITE_COLUMNS = ("time_ms", "x", "y", "z", "roll", "pitch", "yaw")
@@ -113,22 +147,30 @@ class PadStatusChange:
 
 
 def write_recording(
-    path: str | Path,
+    target: RecordingTarget | str | Path,
     layout: CityLayout,
     telemetry: Mapping[str, np.ndarray],
     events: Iterable[Event] = (),
     pad_status: Iterable[PadStatusChange] = (),
     predictions: Mapping[int, tuple[np.ndarray, np.ndarray]] | None = None,
     app_id: str = "skysim",
-) -> Path:
-    """Write a recording of ``telemetry`` over ``layout`` to ``path`` atomically; return the path.
+    *,
+    name: str | None = None,
+) -> Path | None:
+    """Write a recording of ``telemetry`` over ``layout`` to ``target``; return the file written.
 
-    All inputs are checked before anything is written, and the file appears only once it is
-    complete, so a failure leaves an existing file at ``path`` as it was. Without
-    ``pad_status``, a pad counts as charging while a landed or charging drone is nearest to it.
-    ``predictions`` maps a drone id to ``(time_ms, predicted vbat)`` arrays.
+    ``target`` is an ``.rrd`` path or a :class:`RecordingTarget` (a file, a live viewer, or
+    both; ``None`` is returned when no file is written). All inputs are checked before anything
+    is written, and the file appears only once it is complete, so a failure leaves an existing
+    file as it was. ``name`` is the recording's name in the viewer (default: the file's stem or
+    ``app_id``). Without ``pad_status``, a pad counts as charging while a landed or charging
+    drone is nearest to it. ``predictions`` maps a drone id to ``(time_ms, predicted vbat)``.
     """
-    path = check_writable(path, RECORDING_SUFFIXES, "recording")
+    target = as_target(target)
+    if not target:
+        raise ConfigError("a recording needs a file to write or a viewer to stream to; give --save, "
+                          "--spawn or --connect")
+    path = None if target.save is None else check_writable(target.save, RECORDING_SUFFIXES, "recording")
     drones = _split_by_drone(telemetry)
     pads = _PadTable(layout)
     pad_status = list(pad_status)
@@ -140,16 +182,12 @@ def write_recording(
         pad_rows = pads.occupancy_rows(drones, start_ms)
     event_rows = _event_rows(list(events))
     predicted = _check_predictions(predictions or {})
-    blueprint = _blueprint(sorted(drones))
+    blueprint = _blueprint(sorted(drones), layout)
+    name = name or (path.stem if path is not None else app_id)
+    recording_id = str(uuid.uuid4())
 
-    path.parent.mkdir(parents=True, exist_ok=True)
-    # Rerun creates the temporary file itself, so it gets the usual permissions; the rename
-    # in the same folder makes the finished recording appear in one step.
-    temporary = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
-    stream = rr.RecordingStream(app_id, recording_id=str(uuid.uuid4()))
-    try:
-        stream.save(temporary, default_blueprint=blueprint)
-        stream.send_recording_name(path.stem)
+    def send(stream: rr.RecordingStream) -> None:
+        stream.send_recording_name(name)
         _log_city(stream, layout, pads)
         _send_pad_status(stream, pads, pad_rows)
         for drone_id, rows in drones.items():
@@ -163,22 +201,58 @@ def write_recording(
                 columns=rr.TextLog.columns(text=texts, level=levels),
             )
         stream.flush()
+
+    if path is not None:
+        _save(path, app_id, recording_id, blueprint, send)
+    if target.url is not None:
+        _stream_live(target.url, app_id, recording_id, blueprint, send, saved=path)
+    return path
+
+
+def _save(path: Path, app_id: str, recording_id: str, blueprint: rrb.Blueprint, send) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    # Rerun creates the temporary file itself, so it gets the usual permissions; the rename
+    # in the same folder makes the finished recording appear in one step.
+    temporary = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
+    stream = rr.RecordingStream(app_id, recording_id=recording_id)
+    try:
+        stream.save(temporary, default_blueprint=blueprint)
+        send(stream)
         stream.disconnect()
         os.replace(temporary, path)
     except BaseException:
         stream.disconnect()
         temporary.unlink(missing_ok=True)
         raise
-    return path
+
+
+def _stream_live(url: str, app_id: str, recording_id: str, blueprint: rrb.Blueprint, send,
+                 saved: Path | None) -> None:
+    """The same recording (same ids) to a viewer, on its own stream so that a viewer gone
+    away cannot spoil the file."""
+    stream = rr.RecordingStream(app_id, recording_id=recording_id)
+    try:
+        stream.connect_grpc(url, default_blueprint=blueprint)
+        send(stream)
+        stream.disconnect()
+    except RuntimeError as exc:
+        stream.disconnect()
+        if saved is None:
+            raise ConfigError(f"the Rerun Viewer at {url} did not take the recording: {exc}") from None
+        print(f"skysim: warning: the Rerun Viewer at {url} did not take the recording ({exc}); "
+              f"it is in {saved}", file=sys.stderr, flush=True)
 
 
 def read_recording_summary(path: str | Path) -> dict:
     """What a recording holds, read back with Rerun's own reader.
 
-    Returns ``application_id``, ``recording_id``, ``entities`` (sorted paths without the
-    leading slash, Rerun's internal ``__`` entities left out), ``timelines``, ``rows`` (rows
-    on a timeline per entity; 0 for static-only entities), ``static_entities`` and
-    ``has_blueprint``.
+    Returns ``application_id``, ``recording_id``, ``recording_name``, ``entities`` (sorted
+    paths without the leading slash, Rerun's internal ``__`` entities left out), ``timelines``,
+    ``rows`` (rows on a timeline per entity; 0 for static-only entities), ``static_entities``,
+    ``view_coordinates`` (entity -> axes as letters, ``"RFU"`` for RIGHT_HAND_Z_UP), ``up_axis``
+    (of the root: ``"+Z"``), ``annotations`` (entity -> ``{class id: (label, RGB)}``),
+    ``has_blueprint``, ``eye`` (the 3D view's default camera: ``position``, ``look_target``,
+    ``eye_up``; empty without one) and ``views`` (the blueprint's ``(kind, name, origin)``).
     """
     from rerun.chunk import RrdReader
 
@@ -191,7 +265,8 @@ def read_recording_summary(path: str | Path) -> dict:
         if not recordings:
             raise ConfigError(f"{path} holds no recording store; is it a Rerun .rrd recording?")
         chunks = reader.store(store=recordings[0]).stream().to_chunks()
-        has_blueprint = bool(reader.blueprints())
+        blueprints = reader.blueprints()
+        blueprint_chunks = reader.store(store=blueprints[0]).stream().to_chunks() if blueprints else []
     except ConfigError:
         raise
     except Exception as exc:
@@ -200,25 +275,100 @@ def read_recording_summary(path: str | Path) -> dict:
     rows: dict[str, int] = {}
     static: set[str] = set()
     timelines: set[str] = set()
+    axes: dict[str, str] = {}
+    annotations: dict[str, dict[int, tuple[str, tuple[int, int, int]]]] = {}
+    name = None
     for chunk in chunks:
         entity = chunk.entity_path.lstrip("/")
+        columns = _last_values(chunk, ("ViewCoordinates:xyz", "AnnotationContext:context",
+                                       "RecordingInfo:name"))
+        if "RecordingInfo:name" in columns:
+            name = columns["RecordingInfo:name"][0]
         if entity.startswith("__"):
             continue
+        if "ViewCoordinates:xyz" in columns:
+            axes[entity or "/"] = "".join(_VIEW_DIRECTIONS[d] for d in columns["ViewCoordinates:xyz"][0])
+        if "AnnotationContext:context" in columns:
+            annotations[entity or "/"] = {
+                item["class_id"]: (item["class_description"]["info"]["label"],
+                                   _rgb(item["class_description"]["info"]["color"]))
+                for item in columns["AnnotationContext:context"][0]
+            }
         rows.setdefault(entity, 0)
         if chunk.is_static:
             static.add(entity)
         else:
             rows[entity] += chunk.num_rows
             timelines.update(chunk.timeline_names)
+    rows.pop("", None)
     return {
         "application_id": recordings[0].application_id,
         "recording_id": recordings[0].recording_id,
+        "recording_name": name,
         "entities": sorted(rows),
         "timelines": sorted(timelines),
         "rows": dict(sorted(rows.items())),
-        "static_entities": sorted(static),
-        "has_blueprint": has_blueprint,
+        "static_entities": sorted(static - {""}),
+        "view_coordinates": axes,
+        "up_axis": _up_axis(axes.get("/")),
+        "annotations": annotations,
+        "has_blueprint": bool(blueprints),
+        "eye": _eye(blueprint_chunks),
+        "views": _views(blueprint_chunks),
     }
+
+
+_VIEW_DIRECTIONS = {1: "U", 2: "D", 3: "R", 4: "L", 5: "F", 6: "B"}
+"""Rerun's ViewDir codes as the letters of its coordinate names (RFU = x right, y forward, z up)."""
+
+
+def _last_values(chunk, names: Sequence[str]) -> dict[str, list]:
+    """The last row's value of each of ``names`` the chunk has (read column by column, since
+    some of Rerun's own columns do not convert to Python)."""
+    batch = chunk.to_record_batch()
+    found = {}
+    for column in names:
+        if column in batch.schema.names and batch.num_rows:
+            value = batch.column(column)[batch.num_rows - 1].as_py()
+            if value is not None:
+                found[column] = value
+    return found
+
+
+def _rgb(packed: int) -> tuple[int, int, int]:
+    return (packed >> 24) & 255, (packed >> 16) & 255, (packed >> 8) & 255
+
+
+def _up_axis(axes: str | None) -> str | None:
+    """``"+Z"`` for ``"RFU"``: which axis points up, and which way."""
+    if not axes:
+        return None
+    for letter, sign in (("U", "+"), ("D", "-")):
+        if letter in axes:
+            return sign + "XYZ"[axes.index(letter)]
+    return None
+
+
+def _views(blueprint_chunks) -> list[tuple[str, str, str]]:
+    """(kind, name, origin) of each view of the blueprint, sorted."""
+    fields = ("ViewBlueprint:class_identifier", "ViewBlueprint:display_name", "ViewBlueprint:space_origin")
+    views = []
+    for chunk in blueprint_chunks:
+        found = _last_values(chunk, fields)
+        if fields[0] in found:
+            views.append(tuple(found.get(field, [""])[0] for field in fields))
+    return sorted(views)
+
+
+def _eye(blueprint_chunks) -> dict[str, list[float]]:
+    eye = {}
+    for chunk in blueprint_chunks:
+        if chunk.entity_path.endswith("/EyeControls3D"):
+            for field in ("position", "look_target", "eye_up"):
+                value = _last_values(chunk, (f"EyeControls3D:{field}",)).get(f"EyeControls3D:{field}")
+                if value:
+                    eye[field] = [float(v) for v in value[0]]
+    return eye
 
 
 def _drone_name(drone_id: int) -> str:
@@ -360,14 +510,17 @@ class _PadTable:
         return np.array(times, dtype=np.int64), np.array(states).reshape(len(times), len(self.keys))
 
 
-def _status_colors() -> np.ndarray:
-    """RGB per status code, in the order of ``PAD_STATUSES``."""
-    by_status = {
+def _pad_classes() -> rr.AnnotationContext:
+    """Pad states as classes (id = index in ``PAD_STATUSES``), each with its label and colour."""
+    colors = {
         "free": STYLE.pad_free_color,
         "charging": STYLE.pad_charging_color,
         "reserved": STYLE.pad_reserved_color,
     }
-    return np.array([by_status[status] for status in PAD_STATUSES], dtype=np.uint8)
+    return rr.AnnotationContext([
+        rr.AnnotationInfo(id=code, label=PAD_LABELS[status], color=colors[status])
+        for code, status in enumerate(PAD_STATUSES)
+    ])
 
 
 def _event_rows(events: Sequence[Event]) -> dict[int, tuple[np.ndarray, list[str], list[str]]]:
@@ -382,10 +535,17 @@ def _event_rows(events: Sequence[Event]) -> dict[int, tuple[np.ndarray, list[str
         items.sort(key=lambda e: e.time_ms)
         rows[drone_id] = (
             np.array([e.time_ms for e in items], dtype=np.int64),
-            [f"{e.kind}: {e.text}" for e in items],
+            [f"{_event_label(e.kind)}: {e.text}" for e in items],
             [EVENT_LEVELS.get(e.kind, "INFO") for e in items],
         )
     return rows
+
+
+def _event_label(kind: str) -> str:
+    try:
+        return EVENT_LABELS[EventKind(kind)]
+    except ValueError:
+        return str(kind).replace("_", " ")
 
 
 def _check_predictions(
@@ -414,6 +574,7 @@ def _log_city(stream: rr.RecordingStream, layout: CityLayout, pads: _PadTable) -
     """The static scene: city mesh, nodes, pad positions, and the skyway segments."""
     from skysim.world.city import city_mesh
 
+    stream.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     mesh = city_mesh(layout)
     faces = np.asarray(mesh.faces)
     corners = np.asarray(mesh.vertices, dtype=np.float32)[faces].reshape(-1, 3)
@@ -439,6 +600,7 @@ def _log_city(stream: rr.RecordingStream, layout: CityLayout, pads: _PadTable) -
         ),
         static=True,
     )
+    stream.log("world/pads", _pad_classes(), static=True)
     stream.log(
         "world/pads",
         rr.Points3D.from_fields(
@@ -470,11 +632,11 @@ def _send_pad_status(
     times, states = rows
     if not len(pads.keys):
         return
-    colors = _status_colors()[states.reshape(-1)]
+    classes = states.reshape(-1).astype(np.uint16)
     stream.send_columns(
         "world/pads",
         indexes=[_time_column(times)],
-        columns=rr.Points3D.columns(colors=colors).partition(np.full(len(times), len(pads.keys))),
+        columns=rr.Points3D.columns(class_ids=classes).partition(np.full(len(times), len(pads.keys))),
     )
 
 
@@ -526,10 +688,13 @@ def _send_prediction(
     stream.send_columns(series, indexes=[_time_column(times[order])], columns=values)
 
 
-def _blueprint(drone_ids: Sequence[int]) -> rrb.Blueprint:
+def _blueprint(drone_ids: Sequence[int], layout: CityLayout) -> rrb.Blueprint:
     """3D scene beside the vbat, current and wind plots, with the event log under the scene.
 
-    Trails show every step up to the time cursor; everything else shows its latest state.
+    The scene opens on the whole city seen from the south-west and above. Each plot is one
+    view per group of at most ``PLOT_GROUP_SIZE`` drones, the groups as tabs, so the lines
+    stay easy to tell apart at 50 drones. Trails show every step up to the time cursor; everything
+    else shows its latest state.
     """
     whole_past = rrb.VisibleTimeRanges(
         timeline=TIMELINE,
@@ -540,11 +705,14 @@ def _blueprint(drone_ids: Sequence[int]) -> rrb.Blueprint:
         origin="world",
         name="skyway",
         overrides={f"world/trails/{_drone_name(d)}": whole_past for d in drone_ids},
+        eye_controls=_city_eye(layout),
     )
-    plots = [
-        rrb.TimeSeriesView(origin=f"plots/{column}", name=title)
-        for column, title in PLOTTED_COLUMNS.items()
-    ]
+    groups = [list(drone_ids[i:i + PLOT_GROUP_SIZE]) for i in range(0, len(drone_ids), PLOT_GROUP_SIZE)]
+    plots = []
+    for column, title in PLOTTED_COLUMNS.items():
+        views = [_group_plot(column, title, group, len(groups) > 1) for group in groups]
+        if views:
+            plots.append(views[0] if len(views) == 1 else rrb.Tabs(*views, name=title))
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(scene, rrb.TextLogView(origin="events", name="events"), row_shares=[3, 1]),
@@ -554,3 +722,25 @@ def _blueprint(drone_ids: Sequence[int]) -> rrb.Blueprint:
         rrb.TimePanel(timeline=TIMELINE),
         collapse_panels=False,
     )
+
+
+def _group_plot(column: str, title: str, group: Sequence[int], named: bool) -> rrb.TimeSeriesView:
+    """One time-series view of ``column`` for the drones of ``group`` (measured and predicted)."""
+    names = [_drone_name(d) for d in group]
+    contents = [f"$origin/{name}" for name in names]
+    if column == "vbat":
+        contents += [f"$origin/{name}_predicted" for name in names]
+    first, last = group[0], group[-1]
+    which = f"drone {first}" if first == last else f"drones {first}-{last}"
+    return rrb.TimeSeriesView(origin=f"plots/{column}", contents=contents,
+                              name=f"{title}, {which}" if named else title)
+
+
+def _city_eye(layout: CityLayout) -> rrb.EyeControls3D:
+    """A camera on the whole city: looking at its middle from the south-west, above the roofs."""
+    xmin, xmax, ymin, ymax = layout.bounds()
+    top = max([b.height for b in layout.buildings.values()] + [e.cruise_altitude for e in layout.edges])
+    span = max(xmax - xmin, ymax - ymin, top)
+    target = ((xmin + xmax) / 2, (ymin + ymax) / 2, top / 3)
+    position = (target[0] - 0.5 * span, target[1] - 1.1 * span, top + 0.8 * span)
+    return rrb.EyeControls3D(position=position, look_target=target, eye_up=(0.0, 0.0, 1.0))
