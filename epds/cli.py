@@ -19,6 +19,7 @@ from epds.core.commands import Parser, add_version, number, run_command, whole
 from epds.core.figures import add_format_option
 from epds.core.limits import MAX_SEED, MAX_SEGMENT_S
 from epds.core.outputs import OutputFolder
+from epds.core.progress import is_terminal
 
 
 def _config(args):
@@ -131,7 +132,8 @@ def _add_train(sub) -> None:
                    help="predict offsets from the last vbat (delta) or vbat itself (absolute) "
                         "(default: the config's [model] target)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--quiet", action="store_true", help="no per-epoch progress on stderr")
+    p.add_argument("--quiet", action="store_true",
+                   help="no per-epoch losses on stderr (they are printed only when stderr is a terminal)")
     _add_config(p)
     p.set_defaults(handler=_train)
 
@@ -153,7 +155,7 @@ def _train_into(args) -> int:
     init = load_checkpoint(args.init) if args.init is not None else None
     dataset, which = _load_sources(args, config)
     split = split_flights(dataset, d["test_fraction"], d["val_fraction"], d["split_seed"])
-    log = None if args.quiet or args.json else (
+    log = None if args.quiet or args.json or not is_terminal(sys.stderr) else (
         lambda r: print(f"epoch {r['epoch']:>3}  train {r['train_loss']:.5f}  validation {r['val_loss']:.5f}",
                         file=sys.stderr, flush=True))
     seed = t["seed"] if args.seed is None else args.seed

@@ -174,6 +174,8 @@ def _parser() -> Parser:
     fidelity.add_argument("--seed", type=SEED, default=0,
                           help="seed of the sensor noise (the drone and its cell are nominal)")
     fidelity.add_argument("--json", action="store_true", help="print the measurements as one JSON object")
+    fidelity.add_argument("--quiet", action="store_true",
+                          help="no progress bar on stderr (one is drawn only when stderr is a terminal)")
 
     bench = sub.add_parser("bench", help="real-time factor of the flight stack")
     bench.add_argument("--drones", default="1,10,50",
@@ -183,6 +185,8 @@ def _parser() -> Parser:
     bench.add_argument("--wind", default="const:0,-1.694,0",
                        help="wind during the benchmark (default 6.1 km/h from the North)")
     bench.add_argument("--json", action="store_true", help="print the rows as one JSON object")
+    bench.add_argument("--quiet", action="store_true",
+                       help="no progress bar on stderr (one is drawn only when stderr is a terminal)")
 
     operation = sub.add_parser("bench-operation", help="delivery scenarios over seeds: physics against replay, "
                                "EPDS against A*, real-time factor (about 21 s a seed)")
@@ -417,9 +421,10 @@ def _endurance(args) -> int:
 
 
 def _fidelity(args) -> int:
-    from skysim.campaign.fidelity import format_table, measure_fidelity
+    from skysim.campaign.fidelity import FIDELITY_STEPS, format_table, measure_fidelity
 
-    result = measure_fidelity(seed=args.seed)
+    with ProgressBar(FIDELITY_STEPS, "flights", enabled=not args.quiet) as bar:
+        result = measure_fidelity(seed=args.seed, on_step=bar.advance)
     if args.json:
         print(json_text(result, indent=None))
         return 0
@@ -502,7 +507,11 @@ def _bench(args) -> int:
         raise ConfigError(f"--drones must be comma-separated whole numbers, got {args.drones!r}") from None
     if not all(1 <= n <= MAX_BENCH_DRONES for n in sizes):
         raise ConfigError(f"--drones {args.drones}: each fleet size must be 1 to {MAX_BENCH_DRONES}")
-    rows = [measure(n, args.seconds, wind=args.wind) for n in sizes]
+    with ProgressBar(len(sizes), "fleet sizes", enabled=not args.quiet) as bar:
+        rows = []
+        for n in sizes:
+            rows.append(measure(n, args.seconds, wind=args.wind))
+            bar.advance()
     if args.json:
         print(json_text(rows, indent=None))
         return 0

@@ -271,23 +271,33 @@ def _pct(value: float, reference: float) -> float:
     return (value / reference - 1.0) * 100.0
 
 
-def measure_fidelity(*, seed: int = 0) -> dict:
-    """Every figure of the check, with its range and the conditions it was measured in."""
+FIDELITY_STEPS = 11
+"""Flights :func:`measure_fidelity` makes, for a progress bar."""
+
+
+def measure_fidelity(*, seed: int = 0, on_step=None) -> dict:
+    """Every figure of the check, with its range and the conditions it was measured in;
+    ``on_step()`` is called after each of its :data:`FIDELITY_STEPS` flights."""
     from skysim.campaign.studies import hover_endurance
 
-    calm = hover_motor_power(seed=seed)
-    side = hover_motor_power(wind=ConstantWind((SIDE_WIND_MPS, 0.0, 0.0)), seed=seed)
-    down = hover_motor_power(wind=ConstantWind((0.0, 0.0, -DOWNDRAFT_MPS)), seed=seed)
-    decks = hover_motor_power(build="cf21_paper", seed=seed)
-    ground = hover_motor_power(gap_m=GROUND_GAP_M, seed=seed)
+    def step(value):
+        if on_step is not None:
+            on_step()
+        return value
+
+    calm = step(hover_motor_power(seed=seed))
+    side = step(hover_motor_power(wind=ConstantWind((SIDE_WIND_MPS, 0.0, 0.0)), seed=seed))
+    down = step(hover_motor_power(wind=ConstantWind((0.0, 0.0, -DOWNDRAFT_MPS)), seed=seed))
+    decks = step(hover_motor_power(build="cf21_paper", seed=seed))
+    ground = step(hover_motor_power(gap_m=GROUND_GAP_M, seed=seed))
     head_mps = HEAD_WIND_KMH / KMH_PER_MPS
-    head = cruise_energy_per_m(-head_mps, seed=seed)
-    tail = cruise_energy_per_m(head_mps, seed=seed)
-    wash = downwash_hover(seed=seed)
-    endurance = {build: hover_endurance(build=build, nominal=True, seed=seed,
-                                        initial_voltage=ENDURANCE_START_V, cutoff_v=ENDURANCE_CUTOFF_V)
+    head = step(cruise_energy_per_m(-head_mps, seed=seed))
+    tail = step(cruise_energy_per_m(head_mps, seed=seed))
+    wash = step(downwash_hover(seed=seed))
+    endurance = {build: step(hover_endurance(build=build, nominal=True, seed=seed,
+                                             initial_voltage=ENDURANCE_START_V, cutoff_v=ENDURANCE_CUTOFF_V))
                  for build in ("cf21_bare", "cf21_paper")}
-    charging = charging_figures(seed=seed)
+    charging = step(charging_figures(seed=seed))
 
     def current_at_report_voltage(build: str, power_w: float) -> float:
         return build_power(load_build(build)).current_for_power(np.array([power_w]), REPORT_VOLTAGE_V)[0]
