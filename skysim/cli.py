@@ -80,6 +80,8 @@ def _parser() -> Parser:
     demo.add_argument("--out", type=Path, default=Path("runs/flight-demo"),
                       help="output folder for telemetry.parquet, the recording and summary.json")
     demo.add_argument("--seed", type=SEED, default=0, help="seed of the gusts and the sensor noise")
+    demo.add_argument("--quiet", action="store_true",
+                      help="no progress bar on stderr (one is drawn only when stderr is a terminal)")
     add_recording_options(demo, "the demo flights", default_save="demo.rrd in the output folder")
 
     run = sub.add_parser("run", help="fly a delivery scenario in physics with the scheduler and prediction")
@@ -434,12 +436,13 @@ def _fidelity(args) -> int:
 
 def _demo(args) -> int:
     from epds.core.outputs import OutputFolder
-    from skysim.campaign.studies import run_demo
+    from skysim.campaign.studies import DEMO_ROUTES, run_demo
 
     start = time.perf_counter()
     target = recording_target(args, default_save=args.out / "demo.rrd")
-    with OutputFolder(args.out, "skysim demo"):
-        result = run_demo(args.out, seed=args.seed, record=target)
+    with OutputFolder(args.out, "skysim demo"), \
+            ProgressBar(len(DEMO_ROUTES), "routes flown", enabled=not args.quiet) as bar:
+        result = run_demo(args.out, seed=args.seed, record=target, on_route_done=lambda _: bar.advance())
     for line in result["lines"]:
         print(line)
     print(f"wall time {time.perf_counter() - start:.1f} s")

@@ -50,12 +50,14 @@ def fly_route(route: list[str], *, speed: float | None = None, seed: int = 0,
     return out
 
 
-def run_demo(out_dir: Path, seed: int = 0, wind: str = "N6.1", record: RecordingTarget | None = None) -> dict:
-    """Fly the demo routes at once on the default city; write telemetry, recording (to
-    ``record``, by default ``demo.rrd`` in ``out_dir``), summary."""
+def run_demo(out_dir: Path, seed: int = 0, wind: str = "N6.1", record: RecordingTarget | None = None,
+             on_route_done: Callable[[RouteResult], None] | None = None) -> dict:
+    """Fly the demo routes (:data:`DEMO_ROUTES`) at once on the default city; write telemetry,
+    recording (to ``record``, by default ``demo.rrd`` in ``out_dir``), summary;
+    ``on_route_done`` is called as each route ends."""
     layout = load_layout()
     orders = [RouteOrder(i, r, flight_id=i) for i, r in enumerate(DEMO_ROUTES)]
-    summary, events, telemetry = _fly(layout, orders, wind, seed)
+    summary, events, telemetry = _fly(layout, orders, wind, seed, on_route_done)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     telemetry_file = write_table(telemetry, out_dir / "telemetry.parquet")
@@ -75,10 +77,10 @@ def run_demo(out_dir: Path, seed: int = 0, wind: str = "N6.1", record: Recording
     return {"summary": summary, "lines": lines}
 
 
-def _fly(layout: CityLayout, orders: list[RouteOrder], wind: str, seed: int):
+def _fly(layout: CityLayout, orders: list[RouteOrder], wind: str, seed: int, on_route_done=None):
     field = wind_from_spec(wind, layout.bounds(), seed, buildings=layout.buildings.values())
     with Fleet(layout, len(orders), seed=seed, wind=field) as fleet:
-        results = fly_routes(fleet, orders)
+        results = fly_routes(fleet, orders, on_route_done)
         telemetry = fleet.telemetry()
         events = list(fleet.events)
     summary = {"layout": layout.name, "wind": wind, "seed": seed,
