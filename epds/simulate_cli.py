@@ -32,8 +32,6 @@ from epds.core.errors import ConfigError
 from epds.core.limits import MAX_DRONES, MAX_SEED
 
 EXIT_SOME_FAILED = 1
-DEFAULT_MODEL = ("data", "models", "default")
-"""The model a predicting approach uses unless --model names another (data/models/README.md)."""
 NO_MODEL = "none"
 
 
@@ -120,14 +118,14 @@ def run(args: argparse.Namespace) -> int:
 def chosen_model(given: Path | None, approach_name: str) -> tuple[Path | None, str | None]:
     """The model folder the run predicts with, and how the summary names it: the shipped
     default for a predicting approach unless ``given`` names another or ``none``."""
-    from epds.core.paths import shipped
+    from epds.core.paths import DEFAULT_MODEL, shipped
 
     if given is not None and str(given).lower() == NO_MODEL:
         return None, None
     if given is not None:
         return given, str(given)
     if approach_name in APPROACHES and approach(approach_name).regime.predictive:
-        return shipped(*DEFAULT_MODEL), "/".join(DEFAULT_MODEL)
+        return shipped(DEFAULT_MODEL), DEFAULT_MODEL
     return None, None
 
 

@@ -80,8 +80,7 @@ def _parser() -> Parser:
     demo.add_argument("--out", type=Path, default=Path("runs/flight-demo"),
                       help="output folder for telemetry.parquet, the recording and summary.json")
     demo.add_argument("--seed", type=SEED, default=0, help="seed of the gusts and the sensor noise")
-    demo.add_argument("--quiet", action="store_true",
-                      help="no progress bar on stderr (one is drawn only when stderr is a terminal)")
+    add_quiet(demo)
     add_recording_options(demo, "the demo flights", default_save="demo.rrd in the output folder")
 
     run = sub.add_parser("run", help="fly a delivery scenario in physics with the scheduler and prediction")
@@ -176,8 +175,7 @@ def _parser() -> Parser:
     fidelity.add_argument("--seed", type=SEED, default=0,
                           help="seed of the sensor noise (the drone and its cell are nominal)")
     fidelity.add_argument("--json", action="store_true", help="print the measurements as one JSON object")
-    fidelity.add_argument("--quiet", action="store_true",
-                          help="no progress bar on stderr (one is drawn only when stderr is a terminal)")
+    add_quiet(fidelity)
 
     bench = sub.add_parser("bench", help="real-time factor of the flight stack")
     bench.add_argument("--drones", default="1,10,50",
@@ -187,8 +185,7 @@ def _parser() -> Parser:
     bench.add_argument("--wind", default="const:0,-1.694,0",
                        help="wind during the benchmark (default 6.1 km/h from the North)")
     bench.add_argument("--json", action="store_true", help="print the rows as one JSON object")
-    bench.add_argument("--quiet", action="store_true",
-                       help="no progress bar on stderr (one is drawn only when stderr is a terminal)")
+    add_quiet(bench)
 
     operation = sub.add_parser("bench-operation", help="delivery scenarios over seeds: physics against replay, "
                                "EPDS against A*, real-time factor (about 21 s a seed)")

@@ -43,6 +43,10 @@ def _holds_shipped_folders(folder: Path) -> bool:
     return all((folder / name).is_dir() for name in SHIPPED_FOLDERS)
 
 
+DEFAULT_MODEL = "data/models/default"
+"""The shipped energy model a predicting approach uses unless told otherwise (data/models/README.md)."""
+
+
 def shipped(*parts: str) -> Path:
     """A file or folder the project ships, e.g. ``shipped("assets", "sim.toml")``."""
     return project_root().joinpath(*parts)

@@ -23,7 +23,7 @@ from pathlib import Path
 from epds.core.atomic import json_text
 from epds.core.commands import Parser, number, run_command, whole
 from epds.core.errors import ConfigError, SkywayError
-from epds.core.paths import shipped
+from epds.core.paths import DEFAULT_MODEL, shipped
 
 MAX_DRONES = 10_000
 MAX_REPEATS = 10_000
@@ -108,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
     """Time the model as the options say and print the timings."""
     if args.share >= 1.0:
         raise ConfigError(f"--share {args.share:g} leaves nothing to predict; give a share below 1")
-    model = args.model if args.model is not None else shipped("data", "models", "default")
+    model = args.model if args.model is not None else shipped(DEFAULT_MODEL)
     dataset = args.dataset if args.dataset is not None else shipped("data", "sample_dataset")
     result = measure(model, dataset, args.drones, args.share, args.repeats)
     if args.json:

@@ -23,14 +23,10 @@ from epds.core.errors import ConfigError, RouteError
 from epds.core.flight_plan import load_plan_settings
 from epds.core.layout import CityLayout, load_layout
 from epds.core.outputs import check_name
-from epds.core.paths import resolve, shipped
+from epds.core.paths import DEFAULT_MODEL, resolve, shipped
 from epds.model import ER
 from skysim.vehicle.airframe import load_airframe
 from skysim.world.wind import wind_from_spec
-
-DEFAULT_MODEL = "data/models/default"
-"""The energy model EPDS predicts with when a scenario names none; ``model = ""`` asks for the
-dataset's per-segment means instead (data/models/README.md)."""
 
 
 def _scenario_spec() -> dict[str, Field]:
