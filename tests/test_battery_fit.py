@@ -107,3 +107,58 @@ def test_priors_record_their_sources():
     text = json.dumps(priors)
     assert "TODO" not in text
     assert priors["rc_pairs"] == 2 and "recover" in priors["rc_pairs_source"]
+
+
+def _session_folder(folder: Path) -> Path:
+    """A motor test and, logged right after it on the same power-up, a motors-off test: the
+    shipped cell's voltage under the hover current of the command, then its recovery."""
+    from epds.core.cell import load_cell_params
+    from skysim.energy.fit import HoverLog, session_trace
+    from skysim.vehicle.build import build_power
+
+    power = build_power(load_build("cf21_bare"))
+    cell = load_cell_params().without_spread()
+    period, n = 0.1, 100
+    command = np.concatenate([np.full(n, 40000.0), np.zeros(n)])
+    vbat = np.full(2 * n, 3.9)
+    for _ in range(3):
+        loaded = HoverLog("a", vbat[:n], command[:n], period, np.arange(n) * period)
+        resting = HoverLog("b", vbat[n:], command[n:], period, np.arange(n, 2 * n) * period)
+        trace = session_trace([loaded, resting], power)
+        vbat = voltage_trace(cell, trace.current_a, period, 0.6)
+    rows = ["timestamp (s),battery_voltage (V),thrust,source_file"]
+    names = ["battery_thrust_test_40000_20250702_120000.csv", "battery_thrust_test_40000_20250702_120010.csv"]
+    for k in range(2 * n):
+        rows.append(f"{k * period:.3f},{vbat[k]:.6f},{command[k]:.0f},{names[k // n]}")
+    (folder / HOVER_CSV).parent.mkdir(parents=True)
+    (folder / HOVER_CSV).write_text("\n".join(rows) + "\n")
+    return folder
+
+
+def test_a_motors_off_test_after_a_motor_test_is_the_recovery(tmp_path):
+    """Only the rest that follows a load on the same power-up shows the cell recovering."""
+    from skysim.energy.fit import hover_sessions, session_trace
+    from skysim.vehicle.build import build_power
+
+    folder = _session_folder(tmp_path)
+    logs = read_hover_logs(folder / HOVER_CSV)
+    sessions = hover_sessions(logs, 2.0)
+    assert len(sessions) == 1 and len(sessions[0]) == 2
+    trace = session_trace(sessions[0], build_power(load_build("cf21_bare")))
+    assert not trace.recovery[:100].any() and trace.recovery[100:].all()
+    # the voltage rises after the motors stop, which is what the recovery samples show
+    assert trace.vbat[105] > trace.vbat[95] + 0.1 and trace.vbat[-1] > trace.vbat[105]
+
+
+@pytest.mark.parametrize("weighting", ["per_sample", "own_group"])
+def test_the_fit_recovers_a_known_cell_from_its_recovery(tmp_path, weighting):
+    """Logs made by the shipped cell are fitted back to it, with the recovery as ordinary
+    samples or as a data set of its own, and the recovery samples are counted and scored."""
+    from skysim.energy.fit import load_priors
+
+    folder = _session_folder(tmp_path)
+    priors = load_priors() | {"recovery_weight": weighting}
+    metrics = fit_battery(folder, tmp_path / "cell.json", priors=priors)
+    assert metrics["n_recovery_samples"] == 100  # every sample of the motors-off test
+    assert metrics["rmse_recovery_train_v"] < 0.01
+    assert metrics["rmse_hover_train_v"] < 0.01

@@ -173,3 +173,34 @@ def test_validate_refuses_a_folder_it_did_not_write(mission_csv, tmp_path):
     with pytest.raises(ConfigError, match="did not write"):
         validate(mission_csv, foreign, jobs=1)
     assert (foreign / "notes.txt").read_text() == "keep me"
+
+
+def test_a_hover_tests_jump_runs_from_its_full_command_to_the_motors_off(tmp_path):
+    """The tests ramp their command down over about a second before the motors stop; the jump
+    is measured from the last half second at the test's command, not from inside the ramp."""
+    from epds.core.cell import load_cell_params, voltage_trace
+    from epds.core.drone import load_build
+    from skysim.energy.fit import HOVER_CSV, HoverLog, hover_trace
+    from skysim.vehicle.build import build_power
+
+    power = build_power(load_build("cf21_bare"))
+    cell = load_cell_params().without_spread()
+    period = 0.1
+    command = np.concatenate([np.full(60, 40000.0), np.linspace(36000.0, 4000.0, 9), np.zeros(12)])
+    vbat = np.full(len(command), 3.9)
+    for _ in range(3):
+        trace = hover_trace(HoverLog("t", vbat, command, period, np.arange(len(command)) * period), power)
+        vbat = voltage_trace(cell, trace.current_a, period, 0.7)
+    rows = ["timestamp (s),battery_voltage (V),thrust,source_file"]
+    rows += [f"{k * period:.3f},{v:.6f},{c:.0f},battery_thrust_test_40000_20250702_120000.csv"
+             for k, (v, c) in enumerate(zip(vbat, command))]
+    (tmp_path / HOVER_CSV).parent.mkdir(parents=True)
+    (tmp_path / HOVER_CSV).write_text("\n".join(rows) + "\n")
+    (log,) = validate(tmp_path, jobs=1)["logs"]
+    off, ramp = 69, 60
+    expected = float(np.median(vbat[off:off + 5]) - np.median(vbat[ramp - 5:ramp]))
+    assert log["real_jump_v"] == pytest.approx(expected, abs=1e-4)
+    assert expected > float(np.median(vbat[off:off + 5]) - np.median(vbat[off - 5:off])) + 0.05
+    assert abs(log["diff_jump_v"]) < 0.01  # the same cell made the log
+    assert log["load_current_a"] == pytest.approx(float(trace.current_a[ramp - 1]), rel=0.01)
+    assert log["real_jump_per_a_ohm"] == pytest.approx(log["real_jump_v"] / log["load_current_a"], rel=1e-3)

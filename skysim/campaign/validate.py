@@ -139,9 +139,15 @@ def _hover_results(path: Path, settings: dict[str, Any], plot_dir: Path | None) 
         running = np.flatnonzero(log.command > 0)
         on = int(running[0])
         off = int(running[-1]) + 1 if running[-1] + 1 < len(log.vbat) else None
-        metrics = _with_relative_slope(compare_vbat(log.vbat, sim, on, off, settings))
+        loaded_until = int(np.flatnonzero(log.command == log.command.max())[-1]) + 1
+        metrics = _with_relative_slope(compare_vbat(log.vbat, sim, on, off, settings, loaded_until))
+        window = max(1, int(round(settings["jump_window_s"] / log.period_s)))
+        load_a = float(np.median(trace.current_a[max(loaded_until - window, on):loaded_until]))
         result = {"log": name, "kind": "cf21_hover", "build": build.name, "outcome": "ok",
-                  "detail": "cell under the commanded thrust's current (no positions logged)", **_rounded(metrics)}
+                  "detail": "cell under the commanded thrust's current (no positions logged)", **_rounded(metrics),
+                  "load_current_a": round(load_a, 4)}
+        if result.get("real_jump_v") is not None:
+            result["real_jump_per_a_ohm"] = round(result["real_jump_v"] / load_a, 5)
         if plot_dir is not None:
             times = np.arange(len(log.vbat)) * log.period_s
             result["plot"] = str(_plot(plot_dir, name, times, log.vbat, sim, on, off))
@@ -251,6 +257,8 @@ def summarise(results: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
         summary[kind] = {"logs": len(mine), "ok": sum(r["outcome"] == "ok" for r in mine),
                          "crash": sum(r["outcome"] == "crash" for r in mine),
                          **{f"median_{k}": _median(mine, k) for k in METRICS}}
+        if kind == "cf21_hover":
+            summary[kind]["median_real_jump_per_a_ohm"] = _median(mine, "real_jump_per_a_ohm")
     return summary
 
 
@@ -262,12 +270,14 @@ def check_targets(summary: dict[str, Any], references: dict[str, dict[str, Any]]
     reference_rows = []
     for name, reference in references.items():
         jump_diff = None
-        if reference.get("jump_v") is not None and hover.get("median_real_jump_v") is not None:
-            jump_diff = round(reference["jump_v"] - hover["median_real_jump_v"], 5)
+        if reference.get("jump_v") is not None and hover.get("median_real_jump_per_a_ohm") is not None:
+            jump_diff = round(reference["jump_v"] - hover["median_real_jump_per_a_ohm"] * reference["hover_current_a"],
+                              5)
         reference_rows += [
             (f"CF2.1 healthy cell take-off sag, {name} at {reference['hover_current_a']:.2f} A (V)",
              reference.get("sag_v"), f"{low} to {high}", lambda v: low <= v <= high),
-            (f"CF2.1 motor-off jump, {name} reference - median hover-test log (V)", jump_diff,
+            (f"CF2.1 motor-off jump, {name} reference - median hover-test log at the reference's current (V)",
+             jump_diff,
              f"within +-{targets['cf21_jump_difference_v']}", lambda v: abs(v) <= targets["cf21_jump_difference_v"]),
         ]
     rows = [

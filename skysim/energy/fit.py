@@ -123,6 +123,7 @@ _PRIORS_SPEC = {
     "ocv_knots_soc": Field(list), "ocv_knots_source": _TEXT,
     "ocv_prior_weight_v": Field(float, minimum=0.0, exclusive_minimum=True, unit="V"), "ocv_prior_weight_source": _TEXT,
     "rc_pairs": Field(int, choices=(1, 2)), "rc_pairs_source": _TEXT,
+    "recovery_weight": Field(str, choices=("own_group", "per_sample")), "recovery_weight_source": _TEXT,
     "capacity_rel_std": _SPREAD, "r0_rel_std": _SPREAD, "spread_source": _TEXT,
     "cycle_capacity_fade": Field(float, minimum=0.0, maximum=0.01), "cycle_resistance_growth": Field(float, minimum=0.0,
                                                                                                      maximum=0.05),
@@ -163,6 +164,8 @@ class Trace:
     period_s: float
     rest_v: float = float("nan")
     files: tuple[str, ...] = ()
+    recovery: np.ndarray | None = None
+    """Samples of a motors-off test that follows a motor test: the cell recovering after a load."""
 
 
 @dataclass(frozen=True)
@@ -190,6 +193,13 @@ def _rmse(errors: list[np.ndarray]) -> float | None:
         return None
     joined = np.concatenate(errors)
     return _round(float(np.sqrt(np.mean(joined**2)))) if joined.size else None
+
+
+def _recovery_mask(trace: Trace) -> np.ndarray:
+    """Which of a trace's weighted samples show the cell recovering after a load."""
+    if trace.recovery is None:
+        return np.zeros(len(trace.vbat), dtype=bool)
+    return trace.recovery & (trace.weight > 0)
 
 
 def _median_rmse(errors: list[np.ndarray]) -> float | None:
@@ -307,20 +317,23 @@ def session_trace(session: list[HoverLog], power: PowerModel) -> Trace:
     Named after its first motor test; ``rest_v`` is the first reading when the session opens with
     the motors off (the cell rested before the first test)."""
     period = float(np.median([log.period_s for log in session]))
-    vbat, current, weight = [], [], []
+    vbat, current, weight, recovery = [], [], [], []
     for k, log in enumerate(session):
         if k:
             gap = int(round((log.times_s[0] - session[k - 1].times_s[-1]) / period)) - 1
             vbat.append(np.full(max(gap, 0), np.nan))
             current.append(np.full(max(gap, 0), power.electronics_current_a))
             weight.append(np.zeros(max(gap, 0)))
+            recovery.append(np.zeros(max(gap, 0), dtype=bool))
         vbat.append(log.vbat)
+        after_load = log.motors_off and any(not earlier.motors_off for earlier in session[:k])
+        recovery.append(np.full(len(log.vbat), after_load))
         current.append(_hover_current(log.command, log.vbat, power))
         weight.append(np.ones_like(log.vbat) if log.motors_off else _spin_up_free(log.command))
     motor = next((log.name for log in session if not log.motors_off), session[0].name)
     rest_v = float(np.median(session[0].vbat)) if session[0].motors_off else float("nan")
     return Trace(motor, np.concatenate(vbat), np.concatenate(current), np.concatenate(weight), period, rest_v,
-                 tuple(log.name for log in session))
+                 tuple(log.name for log in session), np.concatenate(recovery))
 
 
 def cf20_mass_and_power(priors: dict[str, Any], power: PowerModel | None = None) -> tuple[float, PowerModel]:
@@ -620,7 +633,10 @@ def fit_battery(data_dir: Path, out: Path, cf20_out: Path | None = None, *,
         x0[layout.soc0] = [held_out_soc0(prior_cell, trace, idle_a) for trace in train]
         return np.clip(x0, lower, upper)
 
-    hover_count = sum(int(t.weight.sum()) for t in train)
+    recovering = [_recovery_mask(t) for t in train]
+    recovery_group = priors["recovery_weight"] == "own_group" and any(m.any() for m in recovering)
+    hover_count = sum(int(((t.weight > 0) & ~(m if recovery_group else False)).sum()) for t, m in zip(train, recovering))
+    recovery_count = sum(int(m.sum()) for m in recovering)
     cf20_count = sum(int(t.weight.sum()) for t in cf20_fit)
     prior_weight = priors["ocv_prior_weight_v"] / np.sqrt(layout.n_ocv_steps)
     cf20_capacity = float(cf20_settings["capacity_mah"])
@@ -629,9 +645,13 @@ def fit_battery(data_dir: Path, out: Path, cf20_out: Path | None = None, *,
     def residuals(x: np.ndarray) -> np.ndarray:
         cell = _cell_from_vector(x, layout, base, knots, prior_volts)
         parts = []
-        for trace, soc0 in zip(train, x[layout.soc0]):
+        for trace, soc0, recovers in zip(train, x[layout.soc0], recovering):
             error = voltage_trace(cell, trace.current_a, trace.period_s, soc0) - trace.vbat
-            parts.append(_robust(error[trace.weight > 0]) / np.sqrt(hover_count))
+            if recovery_group:
+                parts.append(_robust(error[(trace.weight > 0) & ~recovers]) / np.sqrt(hover_count))
+                parts.append(_robust(error[recovers]) / np.sqrt(recovery_count))
+            else:
+                parts.append(_robust(error[trace.weight > 0]) / np.sqrt(hover_count))
         if layout.with_cf20:
             cf20 = _cf20_cell(cell, x, layout, cf20_capacity)
             scale = _cf20_current_factor(x, layout)
@@ -653,6 +673,8 @@ def fit_battery(data_dir: Path, out: Path, cf20_out: Path | None = None, *,
         return (simulated - trace.vbat)[trace.weight > 0]
 
     train_errors = [errors(cell, t, s) for t, s in zip(train, train_soc0)]
+    recovery_errors = [(voltage_trace(cell, t.current_a, t.period_s, s) - t.vbat)[m]
+                       for t, s, m in zip(train, train_soc0, recovering) if m.any()]
     test_errors = [errors(cell, t, held_out_soc0(cell, t, idle_a)) for t in test]
     cf20: CellParams | None = None
     cf20_fit_errors: list[np.ndarray] = []
@@ -680,6 +702,8 @@ def fit_battery(data_dir: Path, out: Path, cf20_out: Path | None = None, *,
     metrics: dict[str, Any] = {
         "rmse_hover_train_v": _rmse(train_errors),
         "rmse_hover_test_v": _rmse(test_errors),
+        "rmse_recovery_train_v": _rmse(recovery_errors),
+        "n_recovery_samples": recovery_count,
         "rmse_cf20_v": _rmse(cf20_test_errors),
         "rmse_cf20_fit_v": _rmse(cf20_fit_errors),
         "median_flight_rmse_cf20_v": _median_rmse(cf20_test_errors),
@@ -711,7 +735,7 @@ def fit_battery(data_dir: Path, out: Path, cf20_out: Path | None = None, *,
     fit_record = {
         "method": (
             "least_squares, soft-L1 voltage residuals (scale %.3g V), hover sessions and CF2.0 flights weighted "
-            "equally, OCV steps pulled towards the firmware table; current = power model (data/power/cf21_power.json, "
+            "equally (the recovery after a load as the priors' recovery_weight says), OCV steps pulled towards the firmware table; current = power model (data/power/cf21_power.json, "
             "with each build's deck current) at the logged vbat" % ROBUST_SCALE_V
         ),
         **metrics,
