@@ -468,6 +468,9 @@ def build_parser() -> argparse.ArgumentParser:
     from epds.simulate_cli import register
 
     register(sub)
+    from epds.optimum_cli import register as register_optimum
+
+    register_optimum(sub)
     from epds.experiments.cli import register as register_experiments
 
     register_experiments(sub)

@@ -85,11 +85,20 @@ class ReplayBackend:
         self._flights[drone_id] = flight
         self._push(depart_s + flight.flight_s, drone_id, EventKind.LANDED)
 
-    def foresee(self, drone_id: int, src: str, dst: str, payload_g: float) -> tuple[float, float]:
+    def foresee(self, drone_id: int, src: str, dst: str, payload_g: float,
+                leg: int | None = None) -> tuple[float, float]:
         """(flight time, energy) of the segment the drone will fly next, before it is flown:
-        what the ``oracle`` regime knows when it plans (a replay knows its flights in advance)."""
-        flight = self._draw(drone_id, self._legs.get(drone_id, 0), src, dst, payload_g, 0.0)
+        what the ``oracle`` regime knows when it plans (a replay knows its flights in advance).
+        ``leg`` asks for the drone's ``leg``-th segment (0: its first) instead of its next."""
+        flight = self._foreseen(drone_id, src, dst, payload_g, leg)
         return flight.flight_s, flight.energy_mah
+
+    def foresee_crash(self, drone_id: int, src: str, dst: str, payload_g: float, leg: int | None = None) -> bool:
+        """Whether that segment replays a recorded crash (it is then served as one)."""
+        return self._foreseen(drone_id, src, dst, payload_g, leg).record.outcome != Outcome.OK
+
+    def _foreseen(self, drone_id: int, src: str, dst: str, payload_g: float, leg: int | None) -> _Flight:
+        return self._draw(drone_id, self._legs.get(drone_id, 0) if leg is None else leg, src, dst, payload_g, 0.0)
 
     def _draw(self, drone_id: int, leg: int, src: str, dst: str, payload_g: float, depart_s: float) -> _Flight:
         """The recorded flight that serves the drone's ``leg``-th segment, scaled to the network."""

@@ -45,16 +45,7 @@ def register(subparsers) -> argparse.ArgumentParser:
                         "[simulation] drones)")
     p.add_argument("--approach", choices=list(APPROACHES), default="epds", metavar="APPROACH",
                    help=describe_approaches())
-    p.add_argument("--speed", type=number(0.0, exclusive_minimum=True, unit="m/s"), default=None,
-                   help="cruise speed, m/s (paper: 0.02-0.10; default: the config's, else the flight plan's "
-                        "cruise speed and limits in assets/flight/plan.toml)")
-    p.add_argument("--charge-time-scale", type=number(0.0, 1000.0, exclusive_minimum=True), default=None,
-                   help="speed the pads' chargers up by this factor (1.0: real time, assets/charging.toml); "
-                        "instead of --stop-recharge-s (default: none, the pace comes from the recharge per stop)")
-    p.add_argument("--stop-recharge-s", type=number(1.0, 100000.0, unit="s"), default=None,
-                   help="set the pads' pace so that a stop recharges this long on average over the "
-                        "network's segments, in proportion to the energy it puts back (the paper's "
-                        "recharging time: 50-150 s; default from the config, 150 s)")
+    add_pace_options(p)
     p.add_argument("--seed", type=whole(0, MAX_SEED), default=None,
                    help="seed of the requests and of the replayed flights (default: the config's [simulation] seed)")
     p.add_argument("--share", type=number(0.0, 0.95, exclusive_minimum=True), default=None,
@@ -79,20 +70,28 @@ TIMING_KEYS = ("planning_s", "scheduling_s", "prediction_s", "wall_s")
 """Summary values measured on the wall clock, which differ between identical runs."""
 
 
+def add_pace_options(p: argparse.ArgumentParser) -> None:
+    """The cruise speed and the pads' pace, which :func:`run_settings` reads."""
+    p.add_argument("--speed", type=number(0.0, exclusive_minimum=True, unit="m/s"), default=None,
+                   help="cruise speed, m/s (paper: 0.02-0.10; default: the config's, else the flight plan's "
+                        "cruise speed and limits in assets/flight/plan.toml)")
+    p.add_argument("--charge-time-scale", type=number(0.0, 1000.0, exclusive_minimum=True), default=None,
+                   help="speed the pads' chargers up by this factor (1.0: real time, assets/charging.toml); "
+                        "instead of --stop-recharge-s (default: none, the pace comes from the recharge per stop)")
+    p.add_argument("--stop-recharge-s", type=number(1.0, 100000.0, unit="s"), default=None,
+                   help="set the pads' pace so that a stop recharges this long on average over the "
+                        "network's segments, in proportion to the energy it puts back (the paper's "
+                        "recharging time: 50-150 s; default from the config, 150 s)")
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the simulation the arguments describe and print its summary."""
-    from epds.simulation import load_run, load_settings, mean_stop_recharge_s, recharge_to_flight_ratio, run_simulation
+    from epds.simulation import mean_stop_recharge_s, recharge_to_flight_ratio, run_simulation
 
-    if args.stop_recharge_s is not None and args.charge_time_scale is not None:
-        raise ConfigError("give --stop-recharge-s or --charge-time-scale, not both: each sets the pads' pace")
     model, model_name = chosen_model(args.model, args.approach)
     if args.reserve_from != "point" and model is None:
         raise ConfigError("--reserve-from upper reads a trained model's interval; leave out --model none")
-    settings = load_settings(args.config)
-    overrides = {"drones": args.drones, "speed_mps": args.speed, "charge_time_scale": args.charge_time_scale,
-                 "stop_recharge_s": args.stop_recharge_s, "seed": args.seed, "prediction_share": args.share}
-    settings = settings.with_values(**{k: v for k, v in overrides.items() if v is not None})
-    settings, network = load_run(args.network, settings, args.dataset)
+    settings, network = run_settings(args, prediction_share=args.share)
     result = run_simulation(network=args.network, approach_name=args.approach, settings=settings,
                             dataset=args.dataset, model=model, reserve=args.reserve_from)
     summary = dict(result.summary)
@@ -115,6 +114,19 @@ def run(args: argparse.Namespace) -> int:
     return 0 if summary["failed"] == 0 else EXIT_SOME_FAILED
 
 
+def run_settings(args: argparse.Namespace, **more):
+    """The settings and network a run's options name: the config file's values, those given on
+    the command line (``--drones``, ``--speed``, the pads' pace, ``--seed``, and ``more``) over them."""
+    from epds.simulation import load_run, load_settings
+
+    if args.stop_recharge_s is not None and args.charge_time_scale is not None:
+        raise ConfigError("give --stop-recharge-s or --charge-time-scale, not both: each sets the pads' pace")
+    overrides = {"drones": args.drones, "speed_mps": args.speed, "charge_time_scale": args.charge_time_scale,
+                 "stop_recharge_s": args.stop_recharge_s, "seed": args.seed, **more}
+    settings = load_settings(args.config).with_values(**{k: v for k, v in overrides.items() if v is not None})
+    return load_run(args.network, settings, args.dataset)
+
+
 def chosen_model(given: Path | None, approach_name: str) -> tuple[Path | None, str | None]:
     """The model folder the run predicts with, and how the summary names it: the shipped
     default for a predicting approach unless ``given`` names another or ``none``."""
@@ -133,6 +145,18 @@ def _seconds(value) -> str:
     return "-" if value is None else f"{value:.2f} s"
 
 
+def breakdown_lines(summary: dict) -> list[str]:
+    """The average delivery time, its parts (ground wait, hover, flight, charging) and the makespan."""
+    return [
+        f"average delivery time  {_seconds(summary['average_delivery_s'])}",
+        f"  ground wait          {_seconds(summary['average_ground_wait_s'])}",
+        f"  hover                {_seconds(summary['average_hover_s'])}",
+        f"  flight               {_seconds(summary['average_flight_s'])}",
+        f"  charging             {_seconds(summary['average_charging_s'])}",
+        f"makespan               {_seconds(summary['makespan_s'])}",
+    ]
+
+
 def format_summary(header: dict, summary: dict) -> list[str]:
     """The human-readable summary lines."""
     model = f" ({header['model']})" if header.get("model") else ""
@@ -140,12 +164,7 @@ def format_summary(header: dict, summary: dict) -> list[str]:
     lines = [
         (f"{header['approach']} on {header['network']}: {summary['requests']} requests, "
          f"{summary['delivered']} delivered, {summary['failed']} failed{predictor}"),
-        f"average delivery time  {_seconds(summary['average_delivery_s'])}",
-        f"  ground wait          {_seconds(summary['average_ground_wait_s'])}",
-        f"  hover                {_seconds(summary['average_hover_s'])}",
-        f"  flight               {_seconds(summary['average_flight_s'])}",
-        f"  charging             {_seconds(summary['average_charging_s'])}",
-        f"makespan               {_seconds(summary['makespan_s'])}",
+        *breakdown_lines(summary),
         (f"pads                   a stop recharges {header['mean_stop_recharge_s']:.1f} s on average over the "
          f"network's segments, {header['recharge_per_flight_s']:.2f} s per second flown (charge time scale "
          f"{header['charge_time_scale']:.4g})"),

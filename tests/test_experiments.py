@@ -98,6 +98,13 @@ drones = [8]
 speed_mps = [0.06]
 stop_recharge_s = [50.0, 150.0]
 
+[gap]
+networks = ["cbd7"]
+drones = [4]
+work_limit = 2.0
+time_limit_s = 60.0
+workers = 1
+
 [quick.run]
 seeds = 3
 """
@@ -119,8 +126,10 @@ DATA_FILES = {
     "regimes": ("regimes.csv", ("network", "drones", "speed_mps", "stop_recharge_s", "variant", "delivery_s",
                                 "reduction_vs_astar/pad-free_pct", "reduction_vs_astar/landing-report_pct",
                                 "late_predictions", "missed_predictions")),
+    "gap": ("gap.csv", ("network", "drones", "approach", "ratio", "ratio_low", "ratio_high", "ratio_to_bound",
+                        "optimal_share", "median_solve_s", "below_bound", "optimum_s", "lower_bound_s")),
 }
-TIMING_COLUMNS = ("execution_ms", "scheduling_ms", "prediction_ms", "total_ms")
+TIMING_COLUMNS = ("execution_ms", "scheduling_ms", "prediction_ms", "total_ms", "median_solve_s")
 
 
 def _quiet(_line: str) -> None:
@@ -201,7 +210,7 @@ def test_every_point_has_its_seeds_finite_values_and_intervals_around_means(tiny
     expected_points = {"rmse_table.csv": 3 + 3, "length_rmse.csv": 2 * 2, "execution_time.csv": 2 * 2 * 4,
                        "delivery_time.csv": 2 * 2 * 6, "length_delivery.csv": 2 * 2 * 3,
                        "speed_recharge.csv": 2 * 2 * 3, "network_size.csv": 2 * 4, "regimes.csv": 2 * 8,
-                       "regime_effects.csv": 2}
+                       "regime_effects.csv": 2, "gap.csv": 16}
     for name, count in expected_points.items():
         rows = _rows(out / name)
         assert len(rows) == count, name
@@ -225,6 +234,13 @@ def test_every_point_has_its_seeds_finite_values_and_intervals_around_means(tiny
         assert (int(row["predictions"]) > 0) == predictive, row["variant"]
     for row in _rows(out / "regime_effects.csv"):
         assert 0 <= int(row["worse_oracle_than_landing-report"]) <= int(row["runs_per_pair"])
+    for row in _rows(out / "gap.csv"):
+        # no approach beats what the exact schedule proves, and the bound lies below the schedule found
+        assert int(row["below_bound"]) == 0 and int(row["unmatched_seeds"]) == 0
+        assert int(row["replayed"]) == int(row["solved"]) == int(row["seeds"])  # flown as solved
+        assert _number(row["ratio_to_bound"]) >= 1.0 - 1e-9
+        assert _number(row["ratio_to_bound"]) >= _number(row["ratio"]) - 1e-9
+        assert _number(row["lower_bound_s"]) <= _number(row["optimum_s"]) + 1e-9
     for row in _rows(out / "rmse_table.csv"):
         assert _number(row["rmse_mv"]) > 0
     physics = next(r for r in _rows(out / "rmse_table.csv") if r["predictor"] == "physics")

@@ -25,6 +25,7 @@ from epds.composition.initial import (
     Failure,
     InitialComposition,
     classify,
+    compose,
     fcfs_key,
     initial_composition,
     plan_requests,
@@ -43,6 +44,6 @@ __all__ = [
     "ALIASES", "APPROACHES", "PLANNERS", "Approach", "REASON_CRASH", "REASON_INVALID", "REASON_PAYLOAD",
     "REASON_UNREACHABLE", "Changes",
     "ControlCenter", "EcpSegmentPredictor", "Failure", "Grant", "InitialComposition", "RecordedEnergyPredictor",
-    "Regime", "SegmentInfo", "SegmentMeanPredictor", "SegmentPredictor", "approach", "classify", "fcfs_key",
+    "Regime", "SegmentInfo", "SegmentMeanPredictor", "SegmentPredictor", "approach", "classify", "compose", "fcfs_key",
     "initial_composition", "load_ecp_predictor", "plan_requests", "regime", "usable_energy",
 ]

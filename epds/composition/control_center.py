@@ -190,12 +190,11 @@ class ControlCenter:
         changes = Changes()
         queue = self.pending.get(node, [])
         while queue:
-            first = self.nodes[node].first_free_pad()
-            if first is None:
+            slot = self._slot(node, queue[0], now_s)
+            if slot is None:
                 break
-            free_pad, available = first
+            free_pad, takeoff = slot
             request = queue.pop(0)
-            takeoff = max(now_s, request.ready_s, available - request.flight_s)
             landing = takeoff + request.flight_s
             end = None if request.stay_s is None else landing + request.stay_s
             self.nodes[node], pad = self.nodes[node].reserve(request.drone, landing, end, PRED_RECHARGING,
@@ -205,6 +204,19 @@ class ControlCenter:
             changes.takeoffs[request.drone] = takeoff
             changes.nodes.add(node)
         return changes
+
+    def _slot(self, node: str, request: _Request, now_s: float) -> tuple[int, float] | None:
+        """(pad, take-off) granted to the first request for ``node``: the pad free first after
+        all its reservations; None while no pad's availability is known."""
+        first = self.nodes[node].first_free_pad()
+        if first is None:
+            return None
+        pad, available = first
+        return pad, self._takeoff_s(request, available, now_s)
+
+    def _takeoff_s(self, request: _Request, free_s: float, now_s: float) -> float:
+        """A granted drone takes off as soon as it is ready and its pad is free on its landing."""
+        return max(now_s, request.ready_s, free_s - request.flight_s)
 
     def _refresh(self, node: str, now_s: float) -> Changes:
         """Move grounded drones' take-offs to follow their pad's new availability."""
@@ -222,7 +234,7 @@ class ControlCenter:
                 if free is None:
                     continue
                 request = booking.request
-                takeoff = max(now_s, request.ready_s, free - request.flight_s)
+                takeoff = self._takeoff_s(request, free, now_s)
                 if abs(takeoff - booking.takeoff_s) > 1e-9:
                     booking.takeoff_s = takeoff
                     landing = takeoff + request.flight_s

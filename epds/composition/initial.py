@@ -77,6 +77,14 @@ def initial_composition(requests: Sequence[ER], network: SkywayNetwork, planner_
                         drone: DroneSpec, recharge_at_destination: bool = True) -> InitialComposition:
     """Algorithm 2, lines 1-9, with estimated energies: paths, FCFS order, take-off times."""
     plans, failures = plan_requests(requests, network, planner_name, speed=speed, drone=drone)
+    return compose(requests, network, plans, failures, speed=speed, drone=drone,
+                   recharge_at_destination=recharge_at_destination)
+
+
+def compose(requests: Sequence[ER], network: SkywayNetwork, plans: Mapping[int, PlanResult],
+            failures: Sequence[Failure] = (), *, speed: float, drone: DroneSpec,
+            recharge_at_destination: bool = True) -> InitialComposition:
+    """Algorithm 2, lines 5-9, for paths already planned: FCFS order, take-off times."""
     planning_s = sum(p.compute_s for p in plans.values())
     started = time.perf_counter()
     by_id = {r.id: r for r in requests}

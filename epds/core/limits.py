@@ -10,6 +10,9 @@ MAX_SEED = 2**32 - 1
 """Seeds are 32-bit, as numpy's generators take them."""
 MAX_DRONES = 10_000
 """``epds simulate --drones``: 1,000 drones take about 2 s on two cores, 10,000 about 80 s."""
+MAX_OPTIMUM_DRONES = 200
+"""``epds optimum --drones``: the model grows with the square of the stays at a node; 10 drones
+solve in about a second on cbd7."""
 MAX_NODES = 1_000
 """``random:N`` networks (placing N nodes apart grows with N squared)."""
 MAX_SEGMENT_S = 3_600.0

@@ -91,6 +91,13 @@ _SPECS: dict[str, dict[str, Field]] = {
         "speed_mps": Field(list),
         "stop_recharge_s": Field(list),
     },
+    "gap": {
+        "networks": Field(list),
+        "drones": Field(list),
+        "work_limit": Field(float, minimum=0.0, exclusive_minimum=True, maximum=86_400.0),
+        "time_limit_s": Field(float, minimum=0.0, exclusive_minimum=True, maximum=86_400.0, unit="s"),
+        "workers": Field(int, minimum=1, maximum=256),
+    },
 }
 
 _LISTS: dict[tuple[str, str], Field] = {
@@ -108,6 +115,8 @@ _LISTS: dict[tuple[str, str], Field] = {
     ("regimes", "speed_mps"): Field(float, minimum=0.0, exclusive_minimum=True, maximum=1.0),
     ("regimes", "stop_recharge_s"): Field(float, minimum=0.0, exclusive_minimum=True),
     ("rmse_table", "models"): Field(str, choices=MODEL_NAMES),
+    ("gap", "networks"): Field(str),
+    ("gap", "drones"): Field(int, minimum=1, maximum=200),
 }
 """Element specs of the list fields; every list must be non-empty and free of repeats."""
 
@@ -197,7 +206,7 @@ def _check_relations(sections: dict, where: str) -> None:
     for section, name in (("length_sweep", "network"), ("speed_recharge", "network"),
                           ("drones", "timing_network")):
         _check_network(sections[section][name], f"{where} [{section}] {name}")
-    for section in ("drones", "regimes"):
+    for section in ("drones", "regimes", "gap"):
         for name in sections[section]["networks"]:
             _check_network(name, f"{where} [{section}] networks")
     if sections["drones"]["timing_network"] not in sections["drones"]["networks"]:

@@ -58,15 +58,10 @@ def scheduler_predictor(context: dict):
     return cached(("scheduler-model", context["model"]), lambda: load_ecp_predictor(context["model"], threads=1))
 
 
-def compare(context: dict, spec: str, drones: int, seed: int, variants: Sequence[str], *, predictor,
-            speed_mps: float | None = None, stop_recharge_s: float | None = None) -> tuple[dict, dict]:
-    """Fly one seed's requests once per variant; the summaries, the lower bound and the timings."""
-    from epds.replay import ReplayBackend
-    from epds.composition import RecordedEnergyPredictor, SegmentMeanPredictor
-    from epds.simulation import dispatch_requests, simulate
-
-    from epds.composition import approach
-    from epds.simulation import with_stop_recharge
+def point(context: dict, spec: str, drones: int, seed: int, *, speed_mps: float | None = None,
+          stop_recharge_s: float | None = None):
+    """The network, settings and requests of one seed at one point: what every approach flies."""
+    from epds.simulation import run_requests, with_stop_recharge
 
     values = {"seed": seed}
     if speed_mps is not None:
@@ -77,9 +72,19 @@ def compare(context: dict, spec: str, drones: int, seed: int, variants: Sequence
     if stop_recharge_s is not None:
         run_settings = with_stop_recharge(run_settings, net, stop_recharge_s)
         net = net.with_drone(run_settings.drone)
-    requests = dispatch_requests(net, drones, seed=seed, payload_min_g=run_settings.payload_min_g,
-                                 payload_max_g=run_settings.payload_max_g,
-                                 release_interval_s=run_settings.release_interval_s)
+    return net, run_settings, run_requests(net, run_settings, drones)
+
+
+def compare(context: dict, spec: str, drones: int, seed: int, variants: Sequence[str], *, predictor,
+            speed_mps: float | None = None, stop_recharge_s: float | None = None) -> tuple[dict, dict]:
+    """Fly one seed's requests once per variant; the summaries, the lower bound and the timings."""
+    from epds.replay import ReplayBackend
+    from epds.composition import RecordedEnergyPredictor, SegmentMeanPredictor
+    from epds.composition import approach
+    from epds.simulation import simulate
+
+    net, run_settings, requests = point(context, spec, drones, seed, speed_mps=speed_mps,
+                                        stop_recharge_s=stop_recharge_s)
     _warm_up(net, run_settings.speed_mps)
     runs, timing, bound = {}, {}, None
     for variant in variants:

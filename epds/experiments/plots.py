@@ -377,3 +377,35 @@ def regimes(rows: Sequence[dict], path: Path) -> Path:
     fig.legend(handles=handles, loc="lower center", ncols=4, fontsize=LEGEND_PT + 1, frameon=False)
     fig.subplots_adjust(hspace=0.4, bottom=0.14)
     return _save(fig, path)
+
+
+GAP_LINES = {"astar": ("-", "s", "A*"), "dijkstra": ("--", "x", "Dijkstra"),
+             "bellman-ford": ("-.", "d", "Bellman-Ford"), "epds": (":", "o", "EPDS heuristic")}
+GAP_DRAWN = ("astar", "epds")
+
+
+def gap(rows: Sequence[dict], path: Path) -> Path:
+    """Experiment 9: each approach's average delivery time over the optimum's against the
+    number of drones, colour by information regime, line by planner; one panel per network.
+    A* and the EPDS heuristic are drawn (Dijkstra and Bellman-Ford are in the data file);
+    identical curves are drawn once, named together."""
+    plt = _pyplot()
+    networks = sorted({r["network"] for r in rows}, key=lambda n: (n != "cbd7", n))
+    fig, axes = plt.subplots(1, len(networks), figsize=(6.4 * len(networks), 6.4), squeeze=False)
+    drawn = [v for v in dict.fromkeys(r["approach"] for r in rows) if v.split("/")[0] in GAP_DRAWN]
+    for ax, network in zip(axes.flat, networks):
+        curves = []
+        for variant in drawn:
+            planner, regime = variant.split("/")
+            linestyle, marker, name = GAP_LINES[planner]
+            curves.append((_series(rows, "drones", "ratio", approach=variant, network=network),
+                           {"color": REGIME_COLORS[regime], "linestyle": linestyle, "marker": marker,
+                            "label": f"{name}, {regime}"}))
+        _curves(ax, curves)
+        ax.axhline(1.0, color="black", lw=0.8)
+        _finish(ax, "number of drones (one request each)", "average delivery time / optimum's", network)
+        if ax.get_legend() is not None:
+            ax.legend(fontsize=LEGEND_PT, loc="upper center", bbox_to_anchor=(0.5, -0.14), frameon=False)
+    fig.suptitle(f"Gap to the optimum (CP-SAT, the same paths, flights and stays), {_over_seeds(rows)}",
+                 fontsize=TITLE_PT + 2)
+    return _save(fig, path)

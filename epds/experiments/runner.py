@@ -32,7 +32,7 @@ from epds.core.errors import ConfigError, SkywayError
 from epds.core.figures import figure_suffix
 from epds.core.outputs import OutputFolder
 from epds.core.processes import die_with_parent
-from epds.experiments import delivery, plots, prediction, report
+from epds.experiments import delivery, gap, plots, prediction, report
 from epds.experiments.cache import clear_cache
 from epds.experiments.config import ExperimentsConfig, digest, load_config
 from epds.experiments.stats import interval
@@ -415,6 +415,16 @@ def _regimes(out: Outputs, config: dict, records: list[dict], store: Store) -> d
             "at_corner": at_corner}
 
 
+def _gap(out: Outputs, config: dict, records: list[dict], store: Store) -> dict:
+    rows = gap.gap_rows(records)
+    files = {**out.csv("gap", rows), **out.figure("gap", lambda path: plots.gap(rows, path))}
+    closed = {baseline: gap.closed_share(rows, "epds/predicted", baseline)
+              for baseline in ("astar/pad-free", "astar/landing-report")}
+    closer = {baseline: gap.paired_excess(records, "epds/predicted", baseline)
+              for baseline in ("astar/pad-free", "astar/landing-report")}
+    return {"rows": rows, "files": files, "closed": closed, "closer": closer}
+
+
 BUILDERS = {
     "rmse_table": _rmse_table,
     "length_rmse": _length_rmse,
@@ -424,4 +434,5 @@ BUILDERS = {
     "speed_recharge": _speed_recharge,
     "network_size": _network_size,
     "regimes": _regimes,
+    "gap": _gap,
 }

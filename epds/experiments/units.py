@@ -10,7 +10,9 @@ A unit is the smallest piece that is computed, saved and resumed on its own. Fam
 - ``speed_recharge``: EPDS, A* and Dijkstra at one speed and recharging time;
 - ``network_size``: every approach on one fully connected network;
 - ``regimes``: A* and the EPDS heuristic under every information regime at one network,
-  number of drones, speed and recharging time.
+  number of drones, speed and recharging time;
+- ``gap``: every planner under every information regime, and the optimum of the same
+  instance (CP-SAT), at one network and number of drones.
 
 :mod:`.worker` computes a unit; this module only names them, and imports nothing that
 computes one.
@@ -32,11 +34,12 @@ EXPERIMENTS: dict[str, tuple[str, ...]] = {
     "speed_recharge": ("scheduler", "speed_recharge"),
     "network_size": ("scheduler", "network_size"),
     "regimes": ("scheduler", "regimes"),
+    "gap": ("scheduler", "gap"),
 }
 """Experiment name (``--only``) -> the unit families its figures are made from, in the
 order of the paper's section "Results and Discussion"."""
 
-NEEDS_SCHEDULER_MODEL = frozenset({"drones", "speed_recharge", "network_size", "regimes"})
+NEEDS_SCHEDULER_MODEL = frozenset({"drones", "speed_recharge", "network_size", "regimes", "gap"})
 SCHEDULER_KEY = "scheduler/model"
 
 
@@ -99,6 +102,10 @@ def plan_units(config: ExperimentsConfig, experiments: tuple[str, ...]) -> list[
                         params = (("network", network), ("drones", drones), ("speed_mps", speed),
                                   ("stop_recharge_s", recharge))
                         units += [Unit("regimes", params, s) for s in seeds]
+    if "gap" in families:
+        for network in config["gap"]["networks"]:
+            for drones in sorted(config["gap"]["drones"], reverse=True):
+                units += [Unit("gap", (("network", network), ("drones", drones)), s) for s in seeds]
     if "network_size" in families:
         for nodes in sorted(config["network_size"]["nodes"], reverse=True):
             units += [Unit("network_size", (("nodes", nodes),), s) for s in seeds]

@@ -10,7 +10,7 @@ import time
 from collections.abc import Callable
 
 from epds.core.processes import die_with_parent
-from epds.experiments import delivery, prediction
+from epds.experiments import delivery, gap, prediction
 from epds.experiments.store import Store
 from epds.experiments.units import Unit
 
@@ -22,6 +22,7 @@ WORK: dict[str, Callable[[dict, dict], tuple[dict, dict]]] = {
     "speed_recharge": delivery.speed_recharge_unit,
     "network_size": delivery.network_size_unit,
     "regimes": delivery.regimes_unit,
+    "gap": gap.gap_unit,
 }
 """Unit family -> the function that computes a unit of it (its result and its timings)."""
 

@@ -71,8 +71,8 @@ from epds.simulation.settings import (
 __all__ = [
     "DELIVERED", "FAILED", "Forecast", "LegRecord", "Outcome", "Reservation", "ScheduleEvent", "SimulationResult",
     "SimulationSettings", "dispatch_requests", "load_network", "load_run", "load_settings", "mean_stop_recharge_s",
-    "recharge_to_flight_ratio", "run_simulation", "simulate", "with_stop_recharge",
-    "summarise",
+    "recharge_to_flight_ratio", "run_requests", "run_simulation", "simulate", "with_stop_recharge",
+    "collect", "summarise",
 ]
 
 
@@ -100,6 +100,13 @@ def simulate(network: SkywayNetwork, requests: Sequence[ER], *, approach_name: s
                                   recharge_at_destination=settings.recharge_at_destination)
     run = Scheduler(network, settings, regime, backend, predictor, initial)
     run.run()
+    return collect(run, requests, approach_name, started)
+
+
+def collect(run: Scheduler, requests: Sequence[ER], approach_name: str, started: float) -> SimulationResult:
+    """What a finished run returns: each request's outcome, the summary, the decisions made
+    (``started``: its ``time.perf_counter()`` at the start, for the wall time)."""
+    initial, backend, network = run.initial, run.backend, run.network
     by_id = {d.id: outcome(d.request, d.path, tuple(d.legs), d.status, d.reason,
                            "delivered" if d.status == DELIVERED else d.message) for d in run.drones.values()}
     by_id.update({f.request.id: outcome(f.request, (), (), FAILED, f.reason, f.message) for f in initial.failures})
@@ -122,8 +129,13 @@ def run_simulation(*, network: str = "cbd7", drones: int | None = None, approach
     """Build the network, dispatch the requests and simulate (what ``epds simulate`` runs)."""
     settings, net = load_run(network, settings or load_settings(), dataset)
     if requests is None:
-        requests = dispatch_requests(net, drones if drones is not None else settings.drones, seed=settings.seed,
-                                     payload_min_g=settings.payload_min_g, payload_max_g=settings.payload_max_g,
-                                     release_interval_s=settings.release_interval_s)
+        requests = run_requests(net, settings, drones)
     predictor = load_ecp_predictor(model, reserve=reserve) if model is not None else None
     return simulate(net, requests, approach_name=approach_name, settings=settings, predictor=predictor)
+
+
+def run_requests(network: SkywayNetwork, settings: SimulationSettings, drones: int | None = None) -> list[ER]:
+    """The requests a run dispatches: ``drones`` of them (the settings' count by default), seeded."""
+    return dispatch_requests(network, drones if drones is not None else settings.drones, seed=settings.seed,
+                             payload_min_g=settings.payload_min_g, payload_max_g=settings.payload_max_g,
+                             release_interval_s=settings.release_interval_s)

@@ -138,10 +138,12 @@ class Predictions:
 
 
 class Scheduler:
-    """One simulation: the event queue and the handler of each kind of event."""
+    """One simulation: the event queue and the handler of each kind of event. ``center``
+    replaces the control center of the regime (a schedule to replay, :mod:`epds.optimum.check`)."""
 
     def __init__(self, network: SkywayNetwork, settings: SimulationSettings, regime: Regime,
-                 backend: FlightBackend, predictor: SegmentPredictor | None, initial: InitialComposition):
+                 backend: FlightBackend, predictor: SegmentPredictor | None, initial: InitialComposition,
+                 center: ControlCenter | None = None):
         if regime is Regime.ORACLE and not callable(getattr(backend, "foresee", None)):
             raise ConfigError(f"the oracle regime needs a backend that knows its flights before they are flown "
                               f"(the replay); the {backend.name} backend does not: choose another regime")
@@ -152,7 +154,7 @@ class Scheduler:
         self.regime = regime
         self.predictor = predictor if regime.predictive else None
         self.predictions = Predictions(self.predictor, settings.prediction_share)
-        self.center = ControlCenter(network, regime)
+        self.center = center if center is not None else ControlCenter(network, regime)
         self.initial = initial
         self.queue: list[tuple[float, int, Timer, int, int]] = []
         self.order = itertools.count()
