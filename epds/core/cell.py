@@ -325,10 +325,12 @@ class Cells:
         dt = _per_cell(dt_s, self.n)
         if np.any(dt <= 0.0):
             raise ValueError("dt must be positive")
-        return self._advance(state, current, dt, np.exp(-dt[:, None] / self.rc_tau_s[None, :]))
+        return self.advance_checked_inputs(state, current, dt, np.exp(-dt[:, None] / self.rc_tau_s[None, :]))
 
-    def _advance(self, state: CellState, current: np.ndarray, dt, decay: np.ndarray) -> CellState:
-        """One period of ``dt`` at ``current`` (per cell, checked), each RC pair decaying by ``decay``.
+    def advance_checked_inputs(self, state: CellState, current: np.ndarray, dt, decay: np.ndarray) -> CellState:
+        """One period of ``dt`` at ``current``, each RC pair decaying by ``decay`` (n, pairs): the
+        equations of :meth:`step` for a caller that has already checked its inputs (one finite
+        current per cell, positive periods), as a fleet's hot loop does once per period.
         (``minimum``/``maximum`` rather than ``clip``: the same numbers, several times faster on
         the small arrays of a fleet.)"""
         soc = _unit(state.soc - current * dt / self.capacity_as)
@@ -460,7 +462,7 @@ class Cells:
                     raise ValueError("cell values must be finite")
                 if np.max(np.abs(step)) <= INVERSION_TOLERANCE_A:
                     break
-            state = self._advance(state, i, dt_s, decay)
+            state = self.advance_checked_inputs(state, i, dt_s, decay)
             current[:, k] = i
         return current, state
 

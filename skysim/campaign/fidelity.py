@@ -108,7 +108,7 @@ def fidelity_layout() -> CityLayout:
 
 class _MotorPowerMeter:
     """Records each controller update's motor electrical power per drone, as the fleet hands
-    it to the energy system."""
+    it to the energy system (settled at once, not with the rest of its period)."""
 
     def __init__(self, fleet):
         self.fleet = fleet
@@ -116,8 +116,9 @@ class _MotorPowerMeter:
         energy = fleet.energy
         forward = energy.run_motors
 
-        def run_motors(drones, thrust_n, power_ratio, steps):
-            forward(drones, thrust_n, power_ratio, steps)
+        def run_motors(drones, thrust_n, rpm, air_body, steps):
+            forward(drones, thrust_n, rpm, air_body, steps)
+            energy.settle_motors()
             self.rows.append((fleet.now, np.array(drones), energy.motor_power_w[drones].copy()))
 
         energy.run_motors = run_motors

@@ -43,6 +43,7 @@ class CellBank:
         if not np.all(np.isfinite(soc)) or np.any((soc < 0.0) | (soc > 1.0)):
             raise ValueError("soc0 must lie in [0, 1]")
         self.state = self.cells.at_rest(soc)
+        self._decay: dict[float, np.ndarray] = {}
 
     @property
     def params(self) -> CellParams:
@@ -80,12 +81,40 @@ class CellBank:
         return self.state.polarisation_v
 
     def terminal_voltage(self, current_a) -> np.ndarray:
-        """Voltage at the cell's terminals while ``current_a`` flows, in [0, v_full]."""
-        return np.clip(self.cells.terminal_voltage(self.state, current_a), 0.0, self.params.v_full)
+        """Voltage at the cell's terminals while ``current_a`` flows, in [0, v_full] (held there
+        by ``minimum``/``maximum``: the numbers of ``clip``, faster on a fleet's small arrays)."""
+        return np.minimum(np.maximum(self.cells.terminal_voltage(self.state, current_a), 0.0), self.params.v_full)
 
     def step(self, current_a, dt_s) -> None:
-        """Advance ``dt_s`` seconds (scalar or per cell) with ``current_a`` held constant."""
-        self.state = self.cells.step(self.state, current_a, dt_s)
+        """Advance ``dt_s`` seconds (scalar or per cell) with ``current_a`` held constant.
+
+        A fleet steps by its telemetry period (on a pad, scaled by the charger's time scale):
+        for one finite current per cell and positive finite periods, the step goes straight to
+        the cells' equations (:meth:`Cells.step` without its checks of every argument), the RC
+        pairs' decay over one period for all cells worked out once."""
+        decay = self._checked_decay(current_a, dt_s)
+        if decay is None:
+            self.state = self.cells.step(self.state, current_a, dt_s)
+        else:
+            self.state = self.cells.advance_checked_inputs(self.state, current_a, dt_s, decay)
+
+    def _checked_decay(self, current_a, dt_s) -> np.ndarray | None:
+        """The RC pairs' decay (n, pairs) over ``dt_s``, or None where the arguments need
+        :meth:`Cells.step`'s checks (not one finite current per cell and positive finite periods)."""
+        n = self.n
+        if not (isinstance(current_a, np.ndarray) and current_a.shape == (n,)
+                and np.count_nonzero(np.isfinite(current_a)) == n):
+            return None
+        tau = self.cells.rc_tau_s[None, :]
+        if isinstance(dt_s, float) and 0.0 < dt_s < np.inf:
+            decay = self._decay.get(dt_s)
+            if decay is None:
+                decay = self._decay[dt_s] = np.exp(-np.full(n, dt_s)[:, None] / tau)
+            return decay
+        if (isinstance(dt_s, np.ndarray) and dt_s.shape == (n,)
+                and np.count_nonzero(np.isfinite(dt_s) & (dt_s > 0.0)) == n):
+            return np.exp(-dt_s[:, None] / tau)
+        return None
 
     def set_rest_voltage(self, cells, volts) -> None:
         """Put the chosen cells (boolean mask or indices) at rest at the given open-circuit voltage."""

@@ -60,11 +60,11 @@ class Charger:
         return self._charge_current(cells, state, mask, self.cc_current_a)
 
     def _charge_current(self, cells: Cells, state: CellState, mask, cc_current_a: np.ndarray) -> np.ndarray:
-        charging = np.broadcast_to(np.asarray(mask, dtype=bool), (cells.n,))
+        charging = np.asarray(mask, dtype=bool)
         cv_headroom_v = self.params.cv_voltage_v - cells.ocv(state) + state.polarisation_v
         with np.errstate(divide="ignore", invalid="ignore"):
             cv_current = np.where(cv_headroom_v > 0.0, cv_headroom_v / cells.ohmic_resistance(state.soc), 0.0)
-        real_current = np.minimum(np.broadcast_to(cc_current_a, cv_current.shape), cv_current)
+        real_current = np.minimum(cc_current_a, cv_current)
         real_current = np.where(real_current < self.params.termination_current_a, 0.0, real_current)
         return np.where(charging, -real_current, 0.0)
 

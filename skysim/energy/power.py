@@ -90,13 +90,13 @@ class PowerModel:
 
         ``power_ratio`` (broadcast to the thrusts) scales each motor's thrust-stand power for
         the flow its rotor meets (1: the stand's still air)."""
-        thrust = np.clip(np.asarray(thrust_n, dtype=float), 0.0, None)
+        thrust = np.maximum(np.asarray(thrust_n, dtype=float), 0.0)
         if thrust.ndim != 2:
             raise ValueError("thrust_n must have shape (N, motors)")
         grams = thrust / self.gravity_m_s2 * GRAMS_PER_KG
         spinning_per_motor = self.motors_spinning_power_w / self.motor_count
         static = self.motor_power_w_per_g * grams + spinning_per_motor * (grams > 0.0)
-        return np.sum(static * power_ratio, axis=1)
+        return (static * power_ratio).sum(axis=1)
 
     def current_for_power(self, motor_power_w: np.ndarray, v_terminal: np.ndarray | float) -> np.ndarray:
         """Total battery current (A): electronics plus motor power (N,) over the terminal voltage.
@@ -105,7 +105,7 @@ class PowerModel:
         the division is held there instead of letting the current diverge.
         """
         power = np.asarray(motor_power_w, dtype=float)
-        volts = np.maximum(np.broadcast_to(np.asarray(v_terminal, dtype=float), power.shape), self.min_supply_voltage_v)
+        volts = np.maximum(np.asarray(v_terminal, dtype=float), self.min_supply_voltage_v)
         return self.electronics_current_a + power / volts
 
     def current(self, thrust_n: np.ndarray, v_terminal: np.ndarray | float) -> np.ndarray:

@@ -16,7 +16,8 @@ class VoltageSensor:
         self._rng = rng
 
     def read(self, v_terminal) -> np.ndarray:
-        """Quantised reading of each terminal voltage (multiples of the ADC step)."""
+        """Quantised reading of each terminal voltage (multiples of the ADC step; ``rint`` is
+        ``round`` to whole steps without its wrapper)."""
         volts = np.asarray(v_terminal, dtype=float)
         noisy = volts + self._rng.normal(0.0, self.noise_std_v, size=volts.shape)
-        return np.round(noisy / self.step_v) * self.step_v
+        return np.rint(noisy / self.step_v) * self.step_v

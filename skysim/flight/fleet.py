@@ -49,6 +49,11 @@ class Mode(IntEnum):
     WRECKED = 3
 
 
+_PARKED, _FLYING, _ON_PAD, _WRECKED = (int(mode) for mode in Mode)
+"""The modes as plain ints for array comparisons: numpy compares an IntEnum member several
+times slower than an int, and the fleet compares its modes at every controller update."""
+
+
 @dataclass(frozen=True)
 class FleetEvent:
     """Something that happened to a drone in the physics (see :class:`EventKind`)."""
@@ -102,8 +107,10 @@ class Fleet:
         cell_params = cell_params or load_cell_params(self.build.cell_path())
         power = power or build_power(self.build)
         s = self.settings
+        self.rotor = RotorAero(self.airframe, s.air_density_kgpm3)
         self.energy = EnergySystem(n_drones, cell_params=cell_params, power=power,
                                    charger=charger or Charger.for_pads(power.electronics_current_a, charge_time_scale),
+                                   rotor=self.rotor,
                                    cell_rng=np.random.default_rng(cell_seq),
                                    sensor_rng=np.random.default_rng(sensor_seq),
                                    initial_voltage=initial_voltage,
@@ -114,7 +121,6 @@ class Fleet:
         self.log = TelemetryLog()
         self.motors = MotorBank(self.airframe, n_drones, kf_factor)
         self.drag = BodyDrag(self.airframe, s.air_density_kgpm3)
-        self.rotor = RotorAero(self.airframe, s.air_density_kgpm3)
         self.wakes = RotorWakes(self.airframe, self.rotor)
         self.surfaces = SurfaceBelow(layout)
         self.controller = CascadedController(gains or load_control_gains(), self.airframe,
@@ -140,12 +146,16 @@ class Fleet:
         self._flying_cache: np.ndarray | None = None
         self.yaw_ref = np.zeros(n_drones)
         self._window_steps = 0
+        self._dt = s.dt
+        self._decimation = s.control_decimation
+        self._steps_per_sample = s.steps_per_telemetry
+        self._wind_now: tuple[int, np.ndarray, np.ndarray] | None = None
 
     # -- set-up -----------------------------------------------------------------------------
 
     @property
     def now(self) -> float:
-        return self.step_count * self.settings.dt
+        return self.step_count * self._dt
 
     @property
     def current(self) -> np.ndarray:
@@ -364,44 +374,51 @@ class Fleet:
     def _drawing_nothing(self) -> np.ndarray:
         """Drones whose cells give no current: wrecked, switched off out of the world, or on a
         powered pad between charges (the charger's power path feeds the electronics)."""
-        off = (self.mode == Mode.WRECKED) | (self.mode == Mode.PARKED)
-        if self.pads_feed_drones:
-            off |= (self.mode == Mode.ON_PAD) & ~self.energy.charging
+        off = self.mode != _FLYING
+        charging = self.energy.charging
+        if not self.pads_feed_drones:
+            off &= self.mode != _ON_PAD
+        elif charging.any():
+            off &= ~(charging & (self.mode == _ON_PAD))
         return off
 
     def _flying(self) -> np.ndarray:
         if self._flying_cache is None:
-            self._flying_cache = np.flatnonzero(self.mode == Mode.FLYING)
+            self._flying_cache = np.flatnonzero(self.mode == _FLYING)
         return self._flying_cache
 
     def _control_tick(self) -> None:
         """One controller update for every flying drone, then its physics substeps."""
-        s = self.settings
-        t = self.now
+        decimation = self._decimation
+        t = self.step_count * self._dt
         if self.departures.next_step() <= self.step_count:
             self._start_due_departures(t)
         flying = self._flying()
         if flying.size:
             pos, vel, rot, omega = self._read_state(flying)
-        if self.step_count % s.steps_per_telemetry == 0:
+            wind = self._wind_at(t, flying, pos)
+        if self.step_count % self._steps_per_sample == 0:
             self._sample()
         if flying.size and self._check_contacts():
-            keep = self.mode[flying] == Mode.FLYING
-            flying, pos, vel, rot, omega = (a[keep] for a in (flying, pos, vel, rot, omega))
+            keep = self.mode[flying] == _FLYING
+            flying, pos, vel, rot, omega, wind = (a[keep] for a in (flying, pos, vel, rot, omega, wind))
         if flying.size == 0:
-            self._window_steps += s.control_decimation
-            self.step_count += s.control_decimation
+            self._window_steps += decimation
+            self.step_count += decimation
             return
-        for d in self.tracker.advance(flying, t):
-            if self.tracker.holding(d):
-                plan = self.tracker.plans[d]
+        tracker, motors = self.tracker, self.motors
+        for d in tracker.advance(flying, t):
+            if tracker.holding(d):
+                plan = tracker.plans[d]
                 self.events.append(FleetEvent(t, d, EventKind.ARRIVED, plan.dst, f"holding on {plan.src}-{plan.dst}"))
-        p_ref, v_ref = self.tracker.reference(flying, t)
-        rpm_now = self.motors.rpm[flying]
-        airspeed = vel - self.wind.velocity(t, pos)
-        rotor_air = self.wakes.rotor_airspeed(pos, rot, airspeed, self.motors.thrust(flying, rpm_now))
-        if rotor_air is not None:
-            airspeed = rotor_air.mean(axis=1)
+        p_ref, v_ref = tracker.reference(flying, t)
+        rpm_now = motors.rpm[flying]
+        airspeed = vel - wind
+        rotor_air = None
+        if flying.size > 1:  # a drone never meets its own wake
+            rotor_air = self.wakes.rotor_airspeed(pos, rot, airspeed, motors.thrust(flying, rpm_now))
+            if rotor_air is not None:
+                airspeed = rotor_air.mean(axis=1)
         air_body = np.einsum("nji,nj->ni", rot, airspeed)
         drag_body = self.drag.force_body(air_body, rpm_now)
         pwm = self.controller.compute(flying, pos, vel, rot, omega, p_ref, v_ref,
@@ -412,28 +429,31 @@ class Fleet:
             flying, pwm, drag_body, pos, rot, air_body, rpm_now = (
                 a[keep] for a in (flying, pwm, drag_body, pos, rot, air_body, rpm_now))
             rotor_air = None if rotor_air is None else rotor_air[keep]
-        if flying.size == 0:
-            self._window_steps += s.control_decimation
-            self.step_count += s.control_decimation
-            return
+            if flying.size == 0:
+                self._window_steps += decimation
+                self.step_count += decimation
+                return
         rotor_air_body = (air_body[:, None, :] if rotor_air is None
                           else np.einsum("nji,nrj->nri", rot, rotor_air))
-        lift = self.rotor.surface_thrust_ratio(
-            pos[:, 2] + self.rotor.rotor_plane_height_m - self.surfaces.height(pos))
-        rpm = self.motors.substep_rpm(flying, pwm, s.dt, s.control_decimation)
-        thrust = self.motors.thrust(flying, rpm)
-        torques = self.motors.body_torque(flying, rpm, lift).tolist()
-        forces = np.repeat(drag_body[None], s.control_decimation, axis=0)
+        rotor = self.rotor
+        lift = rotor.surface_thrust_ratio(pos[:, 2] + rotor.rotor_plane_height_m - self.surfaces.height(pos))
+        rpm = motors.substep_rpm(flying, pwm, self._dt, decimation)
+        thrust, torques = motors.thrust_and_torque(flying, rpm, lift)
+        forces = np.repeat(drag_body[None], decimation, axis=0)
         forces[:, :, 2] += thrust.sum(axis=2) * lift
-        forces = forces.tolist()
-        for k in range(s.control_decimation):
-            self.world.step(flying, forces[k], torques[k])
-        self.step_count += s.control_decimation
+        self.world.run_steps(flying, forces.tolist(), torques.tolist())
+        self.step_count += decimation
         rotor_thrust = np.maximum(
-            thrust.mean(axis=0) - self.drag.rotor_axial_loss(rotor_air_body[..., 2], rpm_now), 0.0)
-        ratio = self.rotor.power_ratio(rotor_thrust, rpm.mean(axis=0), rotor_air_body)
-        self.energy.run_motors(flying, rotor_thrust, ratio, s.control_decimation)
-        self._window_steps += s.control_decimation
+            thrust.sum(axis=0) / decimation - self.drag.rotor_axial_loss(rotor_air_body[..., 2], rpm_now), 0.0)
+        self.energy.run_motors(flying, rotor_thrust, rpm.sum(axis=0) / decimation, rotor_air_body, decimation)
+        self._window_steps += decimation
+
+    def _wind_at(self, t: float, drones: np.ndarray, pos: np.ndarray) -> np.ndarray:
+        """The wind at the drones' positions at ``t``, kept for the telemetry row of the same
+        instant (the field is a pure function of time and position)."""
+        wind = self.wind.velocity(t, pos)
+        self._wind_now = (self.step_count, drones, wind)
+        return wind
 
     def _start_due_departures(self, t: float) -> None:
         if self.departures.next_step() > self.step_count:
@@ -511,7 +531,7 @@ class Fleet:
 
     def _check_contacts(self) -> bool:
         """Crash every drone touching what it may not touch; True if any crashed."""
-        crashed = self.contacts.crashes(self.mode == Mode.FLYING, self.mode == Mode.WRECKED, self._allowed_building)
+        crashed = self.contacts.crashes(self.mode == _FLYING, self.mode == _WRECKED, self._allowed_building)
         for drone, what in crashed.items():
             self._crash(drone, self.now, what)
         return bool(crashed)
@@ -545,7 +565,7 @@ class Fleet:
     # -- telemetry --------------------------------------------------------------------------
 
     def _log_sample(self) -> None:
-        rows = np.flatnonzero(self.logging & (self.mode != Mode.WRECKED))
+        rows = np.flatnonzero(self.logging & (self.mode != _WRECKED))
         if rows.size == 0:
             return
         t = self.now
@@ -553,14 +573,23 @@ class Fleet:
         self.log.record(t, rows, flight_id=self.flight_id[rows], segment=self.segment[rows],
                         pos=self.pos[rows], vel=self.vel[rows], rot=self.rot[rows],
                         vbat=energy.read_vbat(rows), v_terminal=energy.v_terminal[rows],
-                        current=energy.current[rows], soc=energy.soc[rows], charging=energy.charging[rows].copy(),
-                        payload_g=self.payload_g[rows], wind=self.wind.velocity(t, self.pos[rows]),
+                        current=energy.current[rows], soc=energy.bank.state.soc[rows], charging=energy.charging[rows],
+                        payload_g=self.payload_g[rows], wind=self._logged_wind(t, rows),
                         course=self.course[rows], distance=self.distance[rows],
                         places=[self._where(int(d)) for d in rows])
 
+    def _logged_wind(self, t: float, rows: np.ndarray) -> np.ndarray:
+        """The wind at the logged drones: this controller update's, when it was worked out for
+        the same drones at this instant."""
+        if self._wind_now is not None:
+            step, drones, wind = self._wind_now
+            if step == self.step_count and len(drones) == len(rows) and np.count_nonzero(drones != rows) == 0:
+                return wind
+        return self.wind.velocity(t, self.pos[rows])
+
     def _where(self, drone: int) -> tuple[str, str, str]:
         """(location role, location, phase) of a drone for its telemetry row."""
-        if self.mode[drone] == Mode.FLYING:
+        if self.mode[drone] == _FLYING:
             leg: Leg = self.tracker.leg(drone)
             phase = "descend" if leg.phase == "landing" else leg.phase
             return leg.loc_role, leg.location, phase

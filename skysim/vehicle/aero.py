@@ -29,8 +29,8 @@ class BodyDrag:
 
     def force_body(self, air_body: np.ndarray, rpm: np.ndarray) -> np.ndarray:
         """Body-frame drag (N, 3) for the airspeed in body axes (N, 3) and rotor speeds (N, 4)."""
-        omega_sum = rpm.sum(axis=1) * RPM_TO_RAD_S
-        speed = np.sqrt((air_body * air_body).sum(axis=1))
+        omega_sum = np.add.reduce(rpm, axis=1) * RPM_TO_RAD_S
+        speed = np.sqrt(np.add.reduce(air_body * air_body, axis=1))
         coeff = self.rotor_coeff * omega_sum[:, None] + (self.parasitic * speed)[:, None]
         return -coeff * air_body
 

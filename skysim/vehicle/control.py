@@ -117,6 +117,10 @@ class CascadedController:
         self.mixer_t = np.linalg.inv(allocation).T
         self.thrust_min = airframe.kf * airframe.rpm_min**2
         self.thrust_max = airframe.kf * airframe.rpm_max**2
+        self._integral_limit = gains.integral_limit_m_s
+        self._rotation_gain = -0.5 * self.kr
+        self._inverse_kf = 1.0 / airframe.kf
+        self._inverse_pwm_slope = 1.0 / airframe.pwm_to_rpm_slope
 
     def reset(self, index) -> None:
         """Clear the integrator of the given drones (at take-off)."""
@@ -127,14 +131,14 @@ class CascadedController:
                  yaw_ref: np.ndarray, mass: np.ndarray) -> np.ndarray:
         """PWM commands (k, 4) for the drones ``index``; all other arrays are (k, ...).
 
-        Written with explicit components rather than generic helpers: for a handful of drones
-        the cost is the number of array operations, not their size.
+        Written with explicit components rather than generic helpers, and with every constant
+        worked out at construction: for a handful of drones the cost is the number of array
+        operations, not their size.
         """
-        g = self.gains
         err = p_ref - pos
         integral = self.integral[index] + err * self.dt
-        np.minimum(integral, g.integral_limit_m_s, out=integral)
-        np.maximum(integral, -g.integral_limit_m_s, out=integral)
+        np.minimum(integral, self._integral_limit, out=integral)
+        np.maximum(integral, -self._integral_limit, out=integral)
         self.integral[index] = integral
         acc = self.kp * err + self.kd * (v_ref - vel) + self.ki * integral
         az = np.maximum(acc[:, 2] + self.gravity, self.min_vertical_acc)
@@ -164,11 +168,11 @@ class CascadedController:
         e_rot[:, 0] = m[:, 2, 1] - m[:, 1, 2]
         e_rot[:, 1] = m[:, 0, 2] - m[:, 2, 0]
         e_rot[:, 2] = m[:, 1, 0] - m[:, 0, 1]
-        wrench[:, 1:] = self.inertia * (-0.5 * self.kr * e_rot - self.kw * omega_body)
+        wrench[:, 1:] = self.inertia * (self._rotation_gain * e_rot - self.kw * omega_body)
 
         motor_thrust = np.maximum(np.minimum(wrench @ self.mixer_t, self.thrust_max),
                                   self.thrust_min)
         af = self.airframe
-        rpm = np.sqrt(motor_thrust * (1.0 / af.kf))
-        pwm = (rpm - af.pwm_to_rpm_offset) * (1.0 / af.pwm_to_rpm_slope)
+        rpm = np.sqrt(motor_thrust * self._inverse_kf)
+        pwm = (rpm - af.pwm_to_rpm_offset) * self._inverse_pwm_slope
         return np.maximum(np.minimum(pwm, af.pwm_max), af.pwm_min)

@@ -45,9 +45,7 @@ class MotorBank:
         """
         af = self.airframe
         clipped = np.maximum(np.minimum(pwm, af.pwm_max), af.pwm_min)
-        rpm = af.pwm_to_rpm_slope * clipped + af.pwm_to_rpm_offset
-        rpm[pwm <= 0] = 0.0
-        return rpm
+        return np.where(pwm <= 0, 0.0, af.pwm_to_rpm_slope * clipped + af.pwm_to_rpm_offset)
 
     def pwm_for_rpm(self, rpm: np.ndarray) -> np.ndarray:
         af = self.airframe
@@ -59,8 +57,10 @@ class MotorBank:
         """Rotor speeds of drones ``index`` after each of ``substeps`` physics steps under a
         held PWM command (k, 4); returns (substeps, k, 4) and keeps the last as the state."""
         target = self.target_rpm(pwm)
-        decay = self._decay(dt, substeps)
-        rpm = target[None] + (self.rpm[index] - target)[None] * decay
+        decay = self._decay_cache.get((dt, substeps))
+        if decay is None:
+            decay = self._decay(dt, substeps)
+        rpm = target + (self.rpm[index] - target) * decay
         self.rpm[index] = rpm[-1]
         return rpm
 
@@ -82,7 +82,17 @@ class MotorBank:
     def body_torque(self, index: np.ndarray, rpm: np.ndarray, lift_ratio: np.ndarray) -> np.ndarray:
         """Body-frame torque (..., k, 3) of drones ``index`` from the thrust differences, scaled
         by each drone's ``lift_ratio`` (k,) over a surface, and the rotor drag torques."""
-        torque = (rpm * rpm * self.kf_factor[index][:, None]) @ self._torque_map
+        return self._torque(rpm * rpm, self.kf_factor[index][:, None], lift_ratio)
+
+    def thrust_and_torque(self, index: np.ndarray, rpm: np.ndarray,
+                          lift_ratio: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`thrust` and :meth:`body_torque` at once, from one square of the rotor speeds."""
+        squared = rpm * rpm
+        factor = self.kf_factor[index]
+        return (self.airframe.kf * factor)[:, None] * squared, self._torque(squared, factor[:, None], lift_ratio)
+
+    def _torque(self, rpm_squared: np.ndarray, kf_factor: np.ndarray, lift_ratio: np.ndarray) -> np.ndarray:
+        torque = (rpm_squared * kf_factor) @ self._torque_map
         torque[..., :2] *= lift_ratio[:, None]
         return torque
 

@@ -49,20 +49,54 @@ def glauert_inflow(edgewise: np.ndarray, axial: np.ndarray) -> np.ndarray:
     sec. 2.14), so air moving up through the disc is counted as none: c is held at 0. The
     windmill-brake state beyond c = -2, an updraft of about 8 m/s, lies outside what is flown.
     """
-    a = np.asarray(edgewise, dtype=float)
-    c = np.maximum(np.asarray(axial, dtype=float), 0.0)
-    a, c = np.broadcast_arrays(a, c)
+    return _glauert(np.asarray(edgewise, dtype=float), np.maximum(np.asarray(axial, dtype=float), 0.0))
+
+
+def _glauert(a: np.ndarray, c: np.ndarray, updates: bool = False) -> np.ndarray:
+    """:func:`glauert_inflow` for float arrays, ``c`` already held at 0 and above. The bound
+    min(1, 1 / h) is taken as 1 / max(h, 1), the same number without a division by zero; the
+    steps stop once every one is within tolerance (counted: cheaper than ``all`` on the few
+    rotors of a fleet, and a NaN never counts as converged). With ``updates``, see
+    :func:`_glauert_per_update`."""
     a2 = a * a
-    with np.errstate(divide="ignore"):
-        x = np.minimum(1.0, 1.0 / np.hypot(a, c))
+    x = 1.0 / np.maximum(np.hypot(a, c), 1.0)
+    if updates:
+        return _glauert_per_update(a2, c, x)
     for _ in range(_NEWTON_STEPS):
         s = c + x
         q = a2 + s * s
         step = (x * x * q - 1.0) / (2.0 * x * (q + x * s))
         x = x - step
-        if np.all(np.abs(step) <= _NEWTON_TOLERANCE * x):
+        if np.count_nonzero(np.abs(step) <= _NEWTON_TOLERANCE * x) == x.size:
             break
     return x
+
+
+def _glauert_per_update(a2: np.ndarray, c: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Newton's steps for arrays whose first axis holds separate controller updates: each
+    update's result is taken at the step it would have stopped at alone (once all of its own
+    rotors have converged), so one call for several updates gives the numbers of one call per
+    update. Updates are checked one by one only once enough rotors have converged for one to
+    be done."""
+    updates = x.shape[0]
+    per_update = x.size // updates
+    result = np.empty_like(x)
+    pending = np.ones(updates, dtype=bool)
+    for _ in range(_NEWTON_STEPS):
+        s = c + x
+        q = a2 + s * s
+        step = (x * x * q - 1.0) / (2.0 * x * (q + x * s))
+        x = x - step
+        converged = np.abs(step) <= _NEWTON_TOLERANCE * x
+        if np.count_nonzero(converged) < per_update:
+            continue
+        done = pending & converged.reshape(updates, -1).all(axis=1)
+        result[done] = x[done]
+        pending &= ~done
+        if not pending.any():
+            return result
+    result[pending] = x[pending]
+    return result
 
 
 class RotorAero:
@@ -77,6 +111,8 @@ class RotorAero:
         self.profile_k = airframe.profile_power_k
         self.min_surface_height_m = airframe.ground_effect_min_height_radii * self.radius_m
         self.rotor_plane_height_m = airframe.rotor_plane_height_m
+        self._tip_speed_per_rpm = RPM_TO_RAD_S * self.radius_m
+        self._profile_share = 1.0 - self.induced_share
 
     def hover_induced_velocity(self, thrust_n: np.ndarray) -> np.ndarray:
         """v_h = sqrt(T / (2 rho A)) of rotors making ``thrust_n`` (N) in still air."""
@@ -97,23 +133,24 @@ class RotorAero:
         v_h, _, _, a, c = self._inflow(thrust_n, air_body)
         return v_h * glauert_inflow(a, c)
 
-    def power_ratio(self, thrust_n: np.ndarray, rpm: np.ndarray, air_body: np.ndarray) -> np.ndarray:
+    def power_ratio(self, thrust_n: np.ndarray, rpm: np.ndarray, air_body: np.ndarray,
+                    updates: bool = False) -> np.ndarray:
         """Power of each rotor (..., 4) over the static thrust stand's power at the same thrust:
         s v_i / v_h + FM V_c / v_h + (1 - s) (1 + K mu^2), s = kappa FM the induced share of
         hover shaft power (V_c is held at 0 where air moves up through the disc).
 
         ``air_body`` is the rotor's velocity relative to the air in body axes ((..., 4, 3) or
         (..., 1, 3)): its z component is V_c, its xy part V_x. A rotor that does not lift has
-        ratio 1 (it draws no induced power to scale)."""
-        v_h, lifting, edgewise, a, c = self._inflow(thrust_n, air_body)
-        induced = glauert_inflow(a, c)
+        ratio 1 (it draws no induced power to scale). With ``updates``, the first axis holds
+        separate controller updates, each worked out as a call of its own would."""
+        _, lifting, edgewise, a, c = self._inflow(thrust_n, air_body)
         through = np.maximum(c, 0.0)
-        tip_speed = np.asarray(rpm, dtype=float) * (RPM_TO_RAD_S * self.radius_m)
+        induced = _glauert(a, through, updates)
+        tip_speed = np.asarray(rpm, dtype=float) * self._tip_speed_per_rpm
         spinning = lifting & (tip_speed > 0.0)
         mu = edgewise / np.where(spinning, tip_speed, 1.0)
-        s = self.induced_share
-        ratio = (s * induced + self.figure_of_merit * through
-                 + (1.0 - s) * (1.0 + self.profile_k * mu * mu))
+        ratio = (self.induced_share * induced + self.figure_of_merit * through
+                 + self._profile_share * (1.0 + self.profile_k * mu * mu))
         return np.where(spinning, ratio, 1.0)
 
     def surface_thrust_ratio(self, height_m: np.ndarray) -> np.ndarray:
@@ -140,4 +177,4 @@ class SurfaceBelow:
         x = xy[:, 0:1]
         y = xy[:, 1:2]
         over = (x >= self._xmin) & (x <= self._xmax) & (y >= self._ymin) & (y <= self._ymax)
-        return np.where(over, self._height, 0.0).max(axis=1, initial=0.0)
+        return np.maximum.reduce(np.where(over, self._height, 0.0), axis=1, initial=0.0)

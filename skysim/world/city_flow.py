@@ -101,8 +101,12 @@ def load_city_flow_settings(path: Path | str | None = None) -> CityFlowSettings:
     return CityFlowSettings(UpwashSettings(**upwash), WakeSettings(**wake))
 
 
+_TINY = np.finfo(float).tiny
+
+
 def _unit(u: np.ndarray) -> np.ndarray:
-    return np.clip(u, 0.0, 1.0)
+    """``u`` held within 0-1 (the numbers of ``clip``, faster on a fleet's small arrays)."""
+    return np.minimum(np.maximum(u, 0.0), 1.0)
 
 
 def _fade(u: np.ndarray) -> np.ndarray:
@@ -144,6 +148,7 @@ class CityFlow(_Summable):
         widest_edge = wake.shear_layer_growth_in_R * np.cbrt(
             widest * widest * (2 * half_diagonal + self._wake_end * widest))
         self._upstream_bound = half_diagonal + up.upstream_reach_in_R * widest
+        self._upstream_limit = -self._upstream_bound
         self._downstream_bound = half_diagonal + self._wake_end * widest
         self._side_bound = half_diagonal + np.maximum(up.edge_fade_in_R * widest, widest_edge)
         self._top_bound = height + np.maximum(up.depth_above_roof_in_R * widest, widest_edge)
@@ -162,27 +167,38 @@ class CityFlow(_Summable):
 
         Every (point, building) pair is placed in the building's wind-aligned frame; only pairs
         within a bound of the building's zones (for any wind direction) are worked out further,
-        then each point's shelter factors multiply and its vertical flows add.
+        then each point's shelter factors multiply and its vertical flows add. (Where the wind
+        moves at every point, as it nearly always does, the points are taken by slices, not by
+        an index: a fleet asks at every controller update.)
         """
         pts = _points(positions)
         vel = np.array(base_velocity, dtype=float, copy=True)
-        speed = np.hypot(vel[:, 0], vel[:, 1])
-        moving = np.flatnonzero(speed > CALM_MS)
-        if moving.size == 0 or self._height.size == 0:
+        if self._height.size == 0:
             return vel
-        east = vel[moving, 0:1] / speed[moving, None]
-        north = vel[moving, 1:2] / speed[moving, None]
-        dx, dy = pts[moving, 0:1] - self._x, pts[moving, 1:2] - self._y
+        speed = np.hypot(vel[:, 0], vel[:, 1])
+        moving = speed > CALM_MS
+        count = np.count_nonzero(moving)
+        if count == 0:
+            return vel
+        if count == len(pts):
+            heading = vel[:, :2] / speed[:, None]
+            at = pts
+        else:
+            moving = np.flatnonzero(moving)
+            heading = vel[moving, :2] / speed[moving, None]
+            at = pts[moving]
+        east, north = heading[:, 0:1], heading[:, 1:2]
+        dx, dy, z = at[:, 0:1] - self._x, at[:, 1:2] - self._y, at[:, 2:3]
         along = dx * east + dy * north
         across = np.abs(dy * east - dx * north)
-        near = ((along > -self._upstream_bound) & (along < self._downstream_bound)
-                & (across < self._side_bound) & (pts[moving, 2:3] < self._top_bound))
+        near = ((along > self._upstream_limit) & (along < self._downstream_bound)
+                & (across < self._side_bound) & (z < self._top_bound))
         row, tower = np.nonzero(near)
         if row.size == 0:
             return vel
+        point = row if count == len(pts) else moving[row]
         shelter, vertical = self._zones(along[row, tower], across[row, tower], east[row, 0],
-                                        north[row, 0], pts[moving[row], 2], tower)
-        point = moving[row]
+                                        north[row, 0], pts[point, 2], tower)
         kept = np.exp(np.bincount(point, weights=np.log1p(-shelter), minlength=len(pts)))
         approach = speed[point] * kept[point] / (1.0 - shelter)
         vel[:, :2] *= kept[:, None]
@@ -194,8 +210,9 @@ class CityFlow(_Summable):
         speed its wake takes, and its vertical flow per unit approach speed."""
         up, wake = self.settings.upwash, self.settings.wake
         half_x, half_y, height = self._half_x[tower], self._half_y[tower], self._height[tower]
-        half_depth = np.abs(east) * half_x + np.abs(north) * half_y
-        half_width = np.abs(north) * half_x + np.abs(east) * half_y
+        east, north = np.abs(east), np.abs(north)
+        half_depth = east * half_x + north * half_y
+        half_width = north * half_x + east * half_y
         scale = scaling_length(height, 2 * half_width)
         past_windward = along + half_depth
         behind = along - half_depth
@@ -208,9 +225,11 @@ class CityFlow(_Summable):
         deficit = (cavity / np.maximum(behind, cavity)) ** wake.decay_exponent
         recovery = in_wake * (deficit - self._recovered) / (1.0 - self._recovered)
         growth = wake.shear_layer_growth_in_R * scale * np.cbrt(np.maximum(past_windward, 0.0) / scale)
-        edge = np.maximum(growth, np.finfo(float).tiny)
-        wake_top = _fade((z - height) / edge)
-        wake_side = _fade((across - half_width) / edge)
+        edge = np.maximum(growth, _TINY)
+        over_roof = z - height
+        beside = across - half_width
+        wake_top = _fade(over_roof / edge)
+        wake_side = _fade(beside / edge)
         shelter = wake.shelter_depth * recovery * wake_top * wake_side
 
         into_cavity = np.sin(math.pi * _unit(behind / cavity)) * ((behind >= 0.0) & (behind < cavity))
@@ -222,10 +241,10 @@ class CityFlow(_Summable):
             z < stagnation,
             -up.below_stagnation_share * np.sin(math.pi * _unit(z / stagnation)),
             up.share * np.sin(0.5 * math.pi * _unit((z - stagnation) / (height - stagnation))))
-        above_roof = up.share * _fade((z - height) / (up.depth_above_roof_in_R * scale))
+        above_roof = up.share * _fade(over_roof / (up.depth_above_roof_in_R * scale))
         ahead = -past_windward
         reach = np.where(ahead >= 0.0, _fade(ahead / (up.upstream_reach_in_R * scale)),
                          _fade(past_windward / (up.over_roof_reach_in_R * scale)))
-        side = _fade((across - half_width) / (up.edge_fade_in_R * scale))
+        side = _fade(beside / (up.edge_fade_in_R * scale))
         upwash = np.where(z > height, above_roof, face) * reach * side
         return shelter, upwash + downwash

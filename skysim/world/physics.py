@@ -102,35 +102,50 @@ class World:
     def read(self, drones) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Positions (k,3), attitude matrices (k,3,3), linear and angular velocities (k,3),
         world frame. Bullet converts the quaternion: cheaper than doing it in numpy for few
-        drones, and no dearer for many."""
+        drones, and no dearer for many. (Arguments go to Bullet by position: its keyword
+        parsing costs as much as the call.)"""
         cid = self.client
+        bodies = self.bodies
+        pose, velocity, matrix = p.getBasePositionAndOrientation, p.getBaseVelocity, p.getMatrixFromQuaternion
         states = []
         for d in drones:
-            body = self.bodies[d]
-            pos, quat = p.getBasePositionAndOrientation(body, physicsClientId=cid)
-            lin, ang = p.getBaseVelocity(body, physicsClientId=cid)
-            states.append(pos + lin + ang + p.getMatrixFromQuaternion(quat))
+            body = bodies[d]
+            pos, quat = pose(body, cid)
+            lin, ang = velocity(body, cid)
+            states.append(pos + lin + ang + matrix(quat))
         arr = np.array(states, dtype=float).reshape(-1, 18)
         return arr[:, 0:3], arr[:, 9:18].reshape(-1, 3, 3), arr[:, 3:6], arr[:, 6:9]
 
     def step(self, drones, forces_body: list, torques_body: list) -> None:
         """Apply one body-frame force and torque per listed drone, then advance one step."""
+        self.run_steps(drones, [forces_body], [torques_body])
+
+    def run_steps(self, drones, forces_body: list, torques_body: list) -> None:
+        """Advance ``len(forces_body)`` steps; before step k apply ``forces_body[k][i]`` and
+        ``torques_body[k][i]`` (body frame) to the i-th listed drone. Bullet clears external
+        forces after every step, so each step needs its own."""
         cid = self.client
         link = p.LINK_FRAME
-        for d, force, torque in zip(drones, forces_body, torques_body):
-            body = self.bodies[d]
-            p.applyExternalForce(body, -1, force, _ORIGIN, link, physicsClientId=cid)
-            p.applyExternalTorque(body, -1, torque, link, physicsClientId=cid)
-        p.stepSimulation(physicsClientId=cid)
+        force, torque, step = p.applyExternalForce, p.applyExternalTorque, p.stepSimulation
+        bodies = [self.bodies[d] for d in drones]
+        for forces, torques in zip(forces_body, torques_body):
+            for body, f, m in zip(bodies, forces, torques):
+                force(body, -1, f, _ORIGIN, link, cid)
+                torque(body, -1, m, link, cid)
+            step(cid)
 
     def step_idle(self) -> None:
         p.stepSimulation(physicsClientId=self.client)
 
     def contacts(self) -> list[Contact]:
-        """Every drone's current contacts, one entry per (drone, thing touched)."""
+        """Every drone's current contacts, one entry per (drone, thing touched). (Bullet's
+        defaults by position: any body, any link.)"""
+        points = p.getContactPoints(-1, -1, -2, -2, self.client)
+        if not points:
+            return []
         seen = set()
         out = []
-        for point in p.getContactPoints(physicsClientId=self.client):
+        for point in points:
             a, b = point[1], point[2]
             for me, other in ((a, b), (b, a)):
                 drone = self.drone_of_body.get(me)

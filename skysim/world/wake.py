@@ -46,7 +46,7 @@ class RotorWakes:
     def _axis(self, rot: np.ndarray, airspeed: np.ndarray, wake_speed: np.ndarray) -> np.ndarray:
         """Unit direction (k, 3) along which each wake trails from its drone."""
         trail = -(wake_speed[:, None] * rot[:, :, 2] + airspeed)
-        return trail / np.linalg.norm(trail, axis=1, keepdims=True)
+        return trail / np.sqrt(np.add.reduce(trail * trail, axis=1, keepdims=True))
 
     def rotor_airspeed(self, pos: np.ndarray, rot: np.ndarray, airspeed: np.ndarray,
                        thrust_n: np.ndarray) -> np.ndarray | None:

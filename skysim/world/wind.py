@@ -89,7 +89,9 @@ class ConstantWind(_Summable):
         self.velocity_xyz = vel
 
     def velocity(self, t: float, positions: np.ndarray) -> np.ndarray:
-        return np.broadcast_to(self.velocity_xyz, _points(positions).shape).copy()
+        vel = np.empty(_points(positions).shape)
+        vel[:] = self.velocity_xyz
+        return vel
 
     def mean_velocity(self, positions: np.ndarray) -> np.ndarray:
         return self.velocity(0.0, positions)
@@ -202,7 +204,8 @@ class FanWind(_Summable):
     def _mean_speed(self, pts: np.ndarray) -> np.ndarray:
         rel = pts - self.position
         x = rel @ self.axis
-        r = np.linalg.norm(rel - x[:, None] * self.axis, axis=1)
+        across = rel - x[:, None] * self.axis
+        r = np.sqrt(np.add.reduce(across * across, axis=1))
         eta = r / (self.outlet_radius + np.maximum(x, 0.0) * self._tan_spread)
         profile = np.where(eta < 1.0, (1.0 - eta**2) ** 2, 0.0)
         return self.centreline_speed(x) * profile
