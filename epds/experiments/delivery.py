@@ -76,15 +76,17 @@ def point(context: dict, spec: str, drones: int, seed: int, *, speed_mps: float 
 
 
 def compare(context: dict, spec: str, drones: int, seed: int, variants: Sequence[str], *, predictor,
-            speed_mps: float | None = None, stop_recharge_s: float | None = None) -> tuple[dict, dict]:
-    """Fly one seed's requests once per variant; the summaries, the lower bound and the timings."""
+            speed_mps: float | None = None, stop_recharge_s: float | None = None,
+            prepared: tuple | None = None) -> tuple[dict, dict]:
+    """Fly one seed's requests once per variant; the summaries, the lower bound and the timings.
+    ``prepared`` is the point's (network, settings, requests) when the caller has built it."""
     from epds.replay import ReplayBackend
     from epds.composition import RecordedEnergyPredictor, SegmentMeanPredictor
     from epds.composition import approach
     from epds.simulation import simulate
 
-    net, run_settings, requests = point(context, spec, drones, seed, speed_mps=speed_mps,
-                                        stop_recharge_s=stop_recharge_s)
+    net, run_settings, requests = prepared or point(context, spec, drones, seed, speed_mps=speed_mps,
+                                                    stop_recharge_s=stop_recharge_s)
     _warm_up(net, run_settings.speed_mps)
     runs, timing, bound = {}, {}, None
     for variant in variants:

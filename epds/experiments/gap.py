@@ -41,9 +41,10 @@ def gap_unit(unit: dict, context: dict) -> tuple[dict, dict]:
     from epds.optimum import OptimumError, ReplayMismatch, build_instance, load_optimum_config, replay, solve_optimum
 
     p, grid = unit["params"], context["config"]["gap"]
+    prepared = delivery.point(context, p["network"], p["drones"], unit["seed"])
+    net, run_settings, requests = prepared
     result, timing = delivery.compare(context, p["network"], p["drones"], unit["seed"], GAP_VARIANTS,
-                                      predictor=delivery.scheduler_predictor(context))
-    net, run_settings, requests = delivery.point(context, p["network"], p["drones"], unit["seed"])
+                                      predictor=delivery.scheduler_predictor(context), prepared=prepared)
     solver = replace(load_optimum_config(), time_limit_s=float(grid["time_limit_s"]),
                      work_limit=float(grid["work_limit"]), workers=int(grid["workers"]))
     instance = build_instance(net, requests, run_settings)

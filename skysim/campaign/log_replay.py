@@ -357,7 +357,8 @@ def _median(values: np.ndarray) -> float | None:
     return float(np.median(finite)) if finite.size else None
 
 
-def _window(seconds: float) -> int:
+def window_samples(seconds: float) -> int:
+    """Samples of 100 ms telemetry in a comparison window (the logs are resampled to that period)."""
     return max(1, int(round(seconds / TELEMETRY_PERIOD_S)))
 
 
@@ -374,7 +375,7 @@ def vbat_features(vbat: np.ndarray, motor_on: int, motor_off: int | None, settin
     rest_v = _median(vbat[:motor_on]) if motor_on > 0 else None
     loaded_end = len(vbat) if motor_off is None else motor_off
     sag_v = None
-    first_loaded = _median(vbat[motor_on : min(motor_on + _window(settings["sag_window_s"]), loaded_end)])
+    first_loaded = _median(vbat[motor_on : min(motor_on + window_samples(settings["sag_window_s"]), loaded_end)])
     if rest_v is not None and first_loaded is not None:
         sag_v = rest_v - first_loaded
     a = motor_on + int(round(settings["slope_from_s"] / period))
@@ -387,7 +388,7 @@ def vbat_features(vbat: np.ndarray, motor_on: int, motor_off: int | None, settin
     jump = None
     if motor_off is not None:
         end_load = loaded_until if loaded_until is not None else motor_off
-        w = _window(settings["jump_window_s"])
+        w = window_samples(settings["jump_window_s"])
         before, after = _median(vbat[max(end_load - w, motor_on) : end_load]), _median(vbat[motor_off : motor_off + w])
         if before is not None and after is not None:
             jump = after - before

@@ -37,7 +37,7 @@ from epds.core.errors import ConfigError
 from epds.core.outputs import OutputFolder
 from epds.core.telemetry import TELEMETRY_PERIOD_S
 from skysim.campaign.log_replay import (LoggedFlight, compare_vbat, load_validation_settings, read_log,
-                                        replay_flight, resolve_build)
+                                        replay_flight, resolve_build, window_samples)
 from skysim.energy.fit import (Trace, has_unlogged_load_change, hover_trace, load_priors, read_hover_logs,
                                soc_from_final_rest)
 from skysim.vehicle.build import build_power
@@ -141,7 +141,7 @@ def _hover_results(path: Path, settings: dict[str, Any], plot_dir: Path | None) 
         off = int(running[-1]) + 1 if running[-1] + 1 < len(log.vbat) else None
         loaded_until = int(np.flatnonzero(log.command == log.command.max())[-1]) + 1
         metrics = _with_relative_slope(compare_vbat(log.vbat, sim, on, off, settings, loaded_until))
-        window = max(1, int(round(settings["jump_window_s"] / log.period_s)))
+        window = window_samples(settings["jump_window_s"])
         load_a = float(np.median(trace.current_a[max(loaded_until - window, on):loaded_until]))
         result = {"log": name, "kind": "cf21_hover", "build": build.name, "outcome": "ok",
                   "detail": "cell under the commanded thrust's current (no positions logged)", **_rounded(metrics),

@@ -635,7 +635,8 @@ def fit_battery(data_dir: Path, out: Path, cf20_out: Path | None = None, *,
 
     recovering = [_recovery_mask(t) for t in train]
     recovery_group = priors["recovery_weight"] == "own_group" and any(m.any() for m in recovering)
-    hover_count = sum(int(((t.weight > 0) & ~(m if recovery_group else False)).sum()) for t, m in zip(train, recovering))
+    hover_count = sum(int(((t.weight > 0) & ~m).sum()) if recovery_group else int((t.weight > 0).sum())
+                      for t, m in zip(train, recovering))
     recovery_count = sum(int(m.sum()) for m in recovering)
     cf20_count = sum(int(t.weight.sum()) for t in cf20_fit)
     prior_weight = priors["ocv_prior_weight_v"] / np.sqrt(layout.n_ocv_steps)
