@@ -435,7 +435,7 @@ def _transfer_report(args) -> int:
                                                   figure_format=args.figure_format))
 
 
-# -- bench, bench-ecp -----------------------------------------------------------------------
+# -- bench, bench-ecp, bench-day -----------------------------------------------------------------------
 
 def _add_bench(sub) -> None:
     from epds.bench import add_arguments, run
@@ -453,8 +453,17 @@ def _add_bench_ecp(sub) -> None:
     p.set_defaults(handler=run)
 
 
+def _add_bench_day(sub) -> None:
+    from epds.day_bench import add_arguments, run
+
+    p = sub.add_parser("bench-day", help="a simulated day of operation at city scale: wall time, memory, "
+                                         "delivery time per approach, and how they grow")
+    add_arguments(p)
+    p.set_defaults(handler=run)
+
+
 SUBCOMMANDS = (_add_train, _add_evaluate, _add_predict, _add_fluctuation, _add_ecp_report, _add_transfer_report,
-               _add_bench, _add_bench_ecp)
+               _add_bench, _add_bench_ecp, _add_bench_day)
 """Each adds one subcommand to the parser; add a new one here."""
 
 
@@ -471,9 +480,17 @@ def build_parser() -> argparse.ArgumentParser:
     from epds.optimum_cli import register as register_optimum
 
     register_optimum(sub)
+    from epds.policy_cli import register as register_policy
+
+    register_policy(sub)
     from epds.experiments.cli import register as register_experiments
 
     register_experiments(sub)
+    from epds.city_cli import register as register_city
+    from epds.planning_bench import register as register_planning_bench
+
+    register_city(sub)
+    register_planning_bench(sub)
     return parser
 
 

@@ -16,6 +16,7 @@ timeline seen by one part of the scheduler cannot be altered behind its back.
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass, replace
@@ -97,13 +98,17 @@ class DroneSpec:
 
 @dataclass(frozen=True)
 class ER:
-    """Definition 2: a request to carry ``payload_g`` from ``source`` to ``destination``."""
+    """Definition 2: a request to carry ``payload_g`` from ``source`` to ``destination``.
+
+    ``drone`` names the drone that serves it when drones serve several requests in turn (a day
+    of operation, :mod:`epds.simulation.requests`); None gives the request a drone of its own."""
 
     id: int
     source: str
     destination: str
     payload_g: float
     release_s: float = 0.0
+    drone: int | None = None
 
 
 @dataclass(frozen=True)
@@ -197,7 +202,9 @@ class Node:
     """Definition 5: a station <id, status, neighbours>; ``status`` has one timeline per pad.
 
     Each pad's timeline is ordered and free of overlaps, so the pads in use at any instant
-    never exceed ``pad_count``.
+    never exceed ``pad_count``; a stay of unknown end can only be the last of its pad. Starts
+    and ends therefore rise along a timeline, each step back at most ``OVERLAP_S`` (the
+    tolerance of rounded times), which lets a long timeline be searched by bisection.
     """
 
     id: str
@@ -241,7 +248,7 @@ class Node:
         best: tuple[float, int] | None = None
         for pad, timeline in enumerate(self.status):
             start = after_s
-            for interval in timeline:
+            for interval in timeline[_first_ending_after(timeline, after_s):]:
                 if interval.end_s is None:
                     if start + duration_s > interval.start_s:
                         start = math.inf
@@ -257,9 +264,12 @@ class Node:
         return best[1], best[0]
 
     def reserve(self, drone: int, start_s: float, end_s: float | None = None,
-                status: str = PRED_RECHARGING, pad: int | None = None) -> tuple[Node, int]:
-        """A new node with ``drone`` holding a pad over ``[start_s, end_s)``, and that pad."""
-        if self.find(drone) is not None:
+                status: str = PRED_RECHARGING, pad: int | None = None, *, fresh: bool = False) -> tuple[Node, int]:
+        """A new node with ``drone`` holding a pad over ``[start_s, end_s)``, and that pad.
+
+        ``fresh``: the caller knows the drone holds nothing here yet (a request's path visits a
+        node once), which spares the search of a long timeline for it."""
+        if not fresh and self.find(drone) is not None:
             raise ReservationError(f"drone {drone} already holds a reservation at node {self.id}")
         pads = [pad] if pad is not None else list(range(self.pad_count))
         interval = Interval(drone, start_s, end_s, status)
@@ -290,6 +300,9 @@ class Node:
         old = timeline[index]
         new_start = old.start_s if start_s is None else start_s
         new_end = old.end_s if end_s is _KEEP else end_s
+        if new_end is None and index < len(timeline) - 1:
+            raise ReservationError(f"node {self.id}: drone {drone}'s stay on pad {pad} cannot end at an unknown "
+                                   "time while other stays follow it; give its end")
         timeline[index] = Interval(drone, new_start, new_end, status or old.status)
         pushed = []
         for later in range(index + 1, len(timeline)):
@@ -303,7 +316,7 @@ class Node:
             pushed.append(current.drone)
         if index > 0:
             previous_end = timeline[index - 1].end_s
-            if previous_end is None or previous_end > new_start + 1e-9:
+            if previous_end is None or previous_end > new_start + OVERLAP_S:
                 raise ReservationError(
                     f"node {self.id}: drone {drone} cannot start at {new_start:.3f} s, pad {pad} is "
                     f"held until {previous_end if previous_end is not None else 'an unknown time'}"
@@ -347,7 +360,34 @@ class Node:
 
     def _with_timeline(self, pad: int, timeline: tuple[Interval, ...]) -> Node:
         status = self.status[:pad] + (timeline,) + self.status[pad + 1:]
-        return replace(self, status=status)
+        return Node(self.id, self.pad_count, self.neighbours, status)
+
+
+OVERLAP_S = 1e-9
+"""Two times this close count as one: a landing computed as take-off plus flight can fall one
+rounding step before the end of a zero-length stay it follows."""
+_BISECT_FROM = 16
+"""Timelines up to this long are scanned; longer ones bisected first (a day of operation)."""
+
+
+def _first_ending_after(timeline: tuple[Interval, ...], time_s: float) -> int:
+    """An index before which every stay has ended by ``time_s`` (0 for a short timeline).
+
+    Bisection on the ends of the known-end stays; the target is lowered by the most the ends can
+    step back along the timeline (``OVERLAP_S`` per stay), so every stay it skips ends by
+    ``time_s`` even where the ends are not quite in order."""
+    known = len(timeline) - (1 if timeline and timeline[-1].end_s is None else 0)
+    if known <= _BISECT_FROM:
+        return 0
+    return bisect.bisect_right(timeline, time_s - (known + 1) * OVERLAP_S, hi=known, key=_end_s)
+
+
+def _end_s(interval: Interval) -> float:
+    return interval.end_s
+
+
+def _start_s(interval: Interval) -> float:
+    return interval.start_s
 
 
 def _insertion_index(timeline: tuple[Interval, ...], interval: Interval) -> int | None:
@@ -355,18 +395,21 @@ def _insertion_index(timeline: tuple[Interval, ...], interval: Interval) -> int 
     end = math.inf if interval.end_s is None else interval.end_s
 
     def comes_before(other: Interval) -> bool:
-        # Starts within the tolerance count as equal: a landing computed as take-off plus flight
-        # can fall one rounding step before the end of a zero-length stay it follows.
         other_end = math.inf if other.end_s is None else other.end_s
-        if abs(other.start_s - interval.start_s) <= 1e-9:
-            return other_end <= end + 1e-9
+        if abs(other.start_s - interval.start_s) <= OVERLAP_S:
+            return other_end <= end + OVERLAP_S
         return other.start_s < interval.start_s
 
-    index = sum(1 for other in timeline if comes_before(other))
+    low, high = 0, len(timeline)
+    if len(timeline) > _BISECT_FROM:
+        drift = (len(timeline) + 1) * OVERLAP_S
+        low = bisect.bisect_left(timeline, interval.start_s - OVERLAP_S - drift, key=_start_s)
+        high = bisect.bisect_right(timeline, interval.start_s + OVERLAP_S + drift, lo=low, key=_start_s)
+    index = low + sum(1 for other in timeline[low:high] if comes_before(other))
     if index > 0:
         before = timeline[index - 1]
-        if before.end_s is None or before.end_s > interval.start_s + 1e-9:
+        if before.end_s is None or before.end_s > interval.start_s + OVERLAP_S:
             return None
-    if index < len(timeline) and (interval.end_s is None or interval.end_s > timeline[index].start_s + 1e-9):
+    if index < len(timeline) and (interval.end_s is None or interval.end_s > timeline[index].start_s + OVERLAP_S):
         return None
     return index

@@ -18,8 +18,11 @@ Where the energies come from, as in the paper:
 
 Networks by name (:func:`build_network`): ``cbd7`` (the shipped layout), ``cbd36`` (cbd7 plus
 29 generated nodes in a larger CBD, neighbours joined), ``full:N`` (the first N nodes of
-cbd36, every pair joined, 7 <= N <= 36) and ``random:N[:SEED]`` (a random geometric network
-of N nodes at cbd7's density, for scale tests).
+cbd36, every pair joined, 7 <= N <= 36), ``random:N[:SEED]`` (a random geometric network
+of N nodes at cbd7's density, for scale tests), ``city:N[:SEED]`` (a city-sized skyway,
+:mod:`epds.city`) and ``file:PATH`` (a skyway read from a GeoJSON or CSV file, also named by a
+path ending in .geojson, .json or .csv). Every one takes its segments' times and energies from
+:func:`assemble`.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import networkx as nx
@@ -56,6 +60,7 @@ _NETWORK_SPEC = {
     "random_density_per_m2": Field(float, minimum=0.0, exclusive_minimum=True),
     "random_radius_m": Field(float, minimum=0.0, exclusive_minimum=True),
     "random_seed": Field(int, minimum=0),
+    "city": Field(str, required=False, default="assets/cities/city.toml"),
 }
 _FLIGHT_SPEC = {"plan": Field(str)}
 MAX_FULL_NODES = 36
@@ -79,6 +84,8 @@ class NetworkSettings:
     random_radius_m: float
     random_seed: int
     kinematics: PlanSettings
+    city: str = "assets/cities/city.toml"
+    """The city generator's parameter file (:func:`epds.city.load_city_settings`)."""
 
 
 def network_settings(network: dict, flight: dict, where: str) -> NetworkSettings:
@@ -135,10 +142,17 @@ class Measurements:
     crashes: dict[tuple[str, str], tuple[RecordedSegment, ...]]
 
     def mean_flight_s(self, key: tuple[str, str]) -> float:
-        return float(np.mean([r.flight_s for r in self.by_segment[key]]))
+        return self._means[key][0]
 
     def mean_energy_mah(self, key: tuple[str, str]) -> float:
-        return float(np.mean([r.energy_mah for r in self.by_segment[key]]))
+        return self._means[key][1]
+
+    @cached_property
+    def _means(self) -> dict[tuple[str, str], tuple[float, float]]:
+        """Each direction's mean flight time and energy, worked out once (a replay asks for
+        them at every segment it serves)."""
+        return {key: (float(np.mean([r.flight_s for r in records])), float(np.mean([r.energy_mah for r in records])))
+                for key, records in self.by_segment.items()}
 
 
 def load_measurements(dataset: str | Path, drone: DroneSpec) -> Measurements:
@@ -220,6 +234,9 @@ class SkywayNetwork:
         self.reference_speed_mps = measurements.speed_mps
         self._adjacency: dict[float, dict[str, tuple[tuple[str, float, float], ...]]] = {}
         self._energy_per_m: dict[float, float] = {}
+        self._xy = {node: tuple(data["position"][:2]) for node, data in graph.nodes(data=True)}
+        self._segments = {(u, v): data for u, v, data in graph.edges(data=True)}
+        self._memo: dict[tuple, object] = {}
 
     def with_drone(self, drone: DroneSpec) -> SkywayNetwork:
         """The same network flown by another drone (its graph and measurements shared)."""
@@ -252,6 +269,9 @@ class SkywayNetwork:
 
     def segment(self, u: str, v: str) -> dict:
         """Attributes of the directed segment ``u -> v``."""
+        data = self._segments.get((u, v))
+        if data is not None:
+            return data
         self.check_node(u)
         self.check_node(v)
         if not self.graph.has_edge(u, v):
@@ -269,8 +289,19 @@ class SkywayNetwork:
         return data["energy_ref_mah"] * flight / data["flight_ref_s"] * self.drone.payload_factor(payload_g)
 
     def horizontal_m(self, a: str, b: str) -> float:
-        pa, pb = self.position(a), self.position(b)
+        pa, pb = self._xy.get(a), self._xy.get(b)
+        if pa is None or pb is None:
+            self.check_node(a)
+            self.check_node(b)
         return math.hypot(pa[0] - pb[0], pa[1] - pb[1])
+
+    def memo(self, key: tuple, build):
+        """A table derived from this network once and kept (``build()`` makes it): the planners'
+        per-request costs, which thousands of requests with the same drone share."""
+        value = self._memo.get(key)
+        if value is None:
+            value = self._memo[key] = build()
+        return value
 
     def adjacency(self, speed_mps: float) -> dict[str, tuple[tuple[str, float, float], ...]]:
         """``{u: ((v, flight_s, empty energy mAh), ...)}`` at ``speed_mps``, neighbours sorted."""
@@ -454,19 +485,20 @@ def _generated_sites(base: Sequence[Site], count: int, ground: tuple[float, floa
     return sites
 
 
-def _corridor(a: Site, b: Site, settings: NetworkSettings) -> Corridor:
+def level_corridor(a: Site, b: Site, settings: NetworkSettings) -> Corridor:
+    """A generated segment's corridor: the taller end roof plus the clearance."""
     return Corridor(a.id, b.id, max(a.position[2], b.position[2]) + settings.clearance_m)
 
 
-def _gabriel_pairs(sites: Sequence[Site], max_length: float) -> list[tuple[int, int]]:
+def gabriel_pairs(sites: Sequence[Site], max_length: float) -> list[tuple[int, int]]:
     """Pairs no closer third node sits between (Gabriel graph), up to ``max_length`` long."""
     xy = np.array([s.position[:2] for s in sites])
     pairs = []
     for i in range(len(sites)):
-        for j in range(i + 1, len(sites)):
-            length = float(np.hypot(*(xy[i] - xy[j])))
-            if length > max_length:
-                continue
+        lengths = np.hypot(*(xy[i + 1:] - xy[i]).T)
+        for offset in np.flatnonzero(lengths <= max_length):
+            j = i + 1 + int(offset)
+            length = float(lengths[offset])
             middle = (xy[i] + xy[j]) / 2
             radius = length / 2
             distances = np.hypot(*(xy - middle).T)
@@ -513,7 +545,7 @@ def cbd36(drone: DroneSpec, measurements: Measurements, settings: NetworkSetting
     sites = cbd36_sites(settings, layout)
     index = {s.id: i for i, s in enumerate(sites)}
     pairs = {tuple(sorted((index[c.a], index[c.b]))) for c in base_corridors.values()}
-    for i, j in _gabriel_pairs(sites, settings.max_segment_m):
+    for i, j in gabriel_pairs(sites, settings.max_segment_m):
         if sites[i].id in base_sites and sites[j].id in base_sites:
             continue
         pairs.add((i, j))
@@ -521,7 +553,7 @@ def cbd36(drone: DroneSpec, measurements: Measurements, settings: NetworkSetting
     corridors = []
     for i, j in sorted(pairs):
         key = frozenset((sites[i].id, sites[j].id))
-        corridors.append(base_corridors.get(key) or _corridor(sites[i], sites[j], settings))
+        corridors.append(base_corridors.get(key) or level_corridor(sites[i], sites[j], settings))
     name = "cbd36" if settings.cbd36_nodes == 36 else f"cbd{settings.cbd36_nodes}"
     return assemble(name, sites, corridors, drone, measurements, settings, base_sites, base_corridors)
 
@@ -539,7 +571,7 @@ def full(count: int, drone: DroneSpec, measurements: Measurements, settings: Net
     for i in range(len(sites)):
         for j in range(i + 1, len(sites)):
             key = frozenset((sites[i].id, sites[j].id))
-            corridors.append(base_corridors.get(key) or _corridor(sites[i], sites[j], settings))
+            corridors.append(base_corridors.get(key) or level_corridor(sites[i], sites[j], settings))
     return assemble(f"full:{count}", sites, corridors, drone, measurements, settings, base_sites, base_corridors)
 
 
@@ -548,8 +580,6 @@ def random_geometric(count: int, seed: int, drone: DroneSpec, measurements: Meas
     """``count`` nodes on a square at cbd7's density, joined when closer than the radius."""
     if count < 2:
         raise ConfigError(f"random:{count}: a network needs at least 2 nodes")
-    layout = layout or load_layout()
-    base_sites, base_corridors = layout_sites(layout)
     side = math.sqrt(count / settings.random_density_per_m2)
     rng = np.random.default_rng(seed)
     sites = _generated_sites([], count, (0.0, side, 0.0, side), rng, settings, "R")
@@ -559,16 +589,43 @@ def random_geometric(count: int, seed: int, drone: DroneSpec, measurements: Meas
     for i in range(count):
         gaps = np.hypot(*(xy[i + 1:] - xy[i]).T)
         for offset in np.flatnonzero(gaps <= settings.random_radius_m):
-            corridors.append(_corridor(sites[i], sites[i + 1 + int(offset)], settings))
-    name = f"random:{count}:{seed}"
+            corridors.append(level_corridor(sites[i], sites[i + 1 + int(offset)], settings))
+    return generated(f"random:{count}:{seed}", sites, corridors, drone, measurements, settings, layout)
+
+
+def generated(name: str, sites: Sequence[Site], corridors: Iterable[Corridor], drone: DroneSpec,
+              measurements: Measurements, settings: NetworkSettings,
+              layout: CityLayout | None = None) -> SkywayNetwork:
+    """A network of new sites, every segment's time and energy matched to cbd7's measured ones."""
+    base_sites, base_corridors = layout_sites(layout or load_layout())
     return assemble(name, sites, corridors, drone, measurements, settings, base_sites, base_corridors)
 
 
+SKYWAY_FILE_SUFFIXES = (".geojson", ".json", ".csv")
+"""A network name ending in one of these is a skyway file (:mod:`epds.city`)."""
+NETWORK_KINDS = "cbd7, cbd36, full:N (7-36), random:N[:SEED], city:N[:SEED] or file:PATH (.geojson, .json or .csv)"
+
+
+def network_file(spec: str) -> Path | None:
+    """The skyway file a network name stands for (``file:PATH`` or a path with a file suffix)."""
+    text = spec.strip()
+    path = text[len("file:"):] if text.startswith("file:") else text
+    if not text.startswith("file:") and not path.lower().endswith(SKYWAY_FILE_SUFFIXES):
+        return None
+    if not path.lower().endswith(SKYWAY_FILE_SUFFIXES):
+        raise ConfigError(f"network '{spec}': a skyway file must end in {', '.join(SKYWAY_FILE_SUFFIXES)} "
+                          "(GeoJSON or CSV; see epds.city)")
+    return Path(path)
+
+
 def parse_network_name(spec: str) -> tuple[str, int | None, int | None]:
-    """``("cbd7"|"cbd36"|"full"|"random", N, seed)`` from a network name on the command line."""
+    """``("cbd7"|"cbd36"|"full"|"random"|"city"|"file", N, seed)`` from a network name on the
+    command line; a file's path is :func:`network_file`'s."""
     text = spec.strip()
     if text in ("cbd7", "cbd36"):
         return text, None, None
+    if network_file(text) is not None:
+        return "file", None, None
     kind, _, rest = text.partition(":")
     parts = rest.split(":") if rest else []
     try:
@@ -577,16 +634,18 @@ def parse_network_name(spec: str) -> tuple[str, int | None, int | None]:
         numbers = []
     if kind == "full" and len(numbers) == 1:
         return kind, numbers[0], None
-    if kind == "random" and len(numbers) in (1, 2):
+    if kind in ("random", "city") and len(numbers) in (1, 2):
         if not 2 <= numbers[0] <= MAX_NODES or (len(numbers) == 2 and not 0 <= numbers[1] <= MAX_SEED):
-            raise ConfigError(f"network '{spec}': random:N takes 2 to {MAX_NODES} nodes and a seed of 0 to {MAX_SEED}")
+            raise ConfigError(f"network '{spec}': {kind}:N takes 2 to {MAX_NODES} nodes and a seed of 0 to "
+                              f"{MAX_SEED}")
         return kind, numbers[0], numbers[1] if len(numbers) == 2 else None
-    raise ConfigError(f"network '{spec}' is unknown; use cbd7, cbd36, full:N (7-36) or random:N[:SEED]")
+    raise ConfigError(f"network '{spec}' is unknown; use {NETWORK_KINDS}")
 
 
 def build_network(spec: str, drone: DroneSpec, measurements: Measurements,
                   settings: NetworkSettings | None = None) -> SkywayNetwork:
-    """A network by name: ``cbd7``, ``cbd36``, ``full:N`` or ``random:N[:SEED]``.
+    """A network by name: ``cbd7``, ``cbd36``, ``full:N``, ``random:N[:SEED]``, ``city:N[:SEED]``
+    or ``file:PATH``.
 
     >>> from epds.simulation import load_settings
     >>> s = load_settings()
@@ -602,12 +661,18 @@ def build_network(spec: str, drone: DroneSpec, measurements: Measurements,
         return cbd36(drone, measurements, settings)
     if kind == "full":
         return full(count, drone, measurements, settings)
+    if kind in ("city", "file"):
+        from epds.city import skyway_geometry
+
+        name, sites, corridors = skyway_geometry(spec, settings)
+        return generated(name, sites, corridors, drone, measurements, settings)
     return random_geometric(count, settings.random_seed if seed is None else seed, drone, measurements, settings)
 
 
 __all__ = [
     "Corridor",
     "Measurements",
+    "NETWORK_KINDS",
     "NetworkSettings",
     "RecordedSegment",
     "Site",
@@ -619,8 +684,12 @@ __all__ = [
     "cbd36_sites",
     "cosine_similarity",
     "full",
+    "gabriel_pairs",
+    "generated",
+    "level_corridor",
     "load_measurements",
     "load_network_settings",
+    "network_file",
     "network_settings",
     "parse_network_name",
     "random_geometric"

@@ -2,7 +2,7 @@
 
 ::
 
-    epds optimum --network cbd7|cbd36|full:N|random:N[:SEED] --drones N [--seed S]
+    epds optimum --network cbd7|cbd36|full:N|random:N[:SEED]|city:N[:SEED]|file:PATH --drones N [--seed S]
                  [--time-limit 60] [--fcfs] [--k-paths 0] [--speed 0.06]
                  [--stop-recharge-s 150 | --charge-time-scale 1] [--dataset DIR] [--config FILE]
                  [--solver-config FILE] [--json]
@@ -24,6 +24,7 @@ from pathlib import Path
 from epds.core.atomic import json_text
 from epds.core.commands import number, whole
 from epds.core.limits import MAX_OPTIMUM_DRONES, MAX_SEED
+from epds.network import NETWORK_KINDS
 from epds.simulate_cli import add_pace_options
 
 EXIT_REPLAY_DISAGREES = 1
@@ -38,7 +39,7 @@ def register(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("optimum", help="the optimal schedule of a simulation's requests (CP-SAT) and its "
                                               "proven lower bound",
                               description=__doc__.splitlines()[0])
-    p.add_argument("--network", default="cbd7", help="cbd7, cbd36, full:N (7-36) or random:N[:SEED]")
+    p.add_argument("--network", default="cbd7", help=NETWORK_KINDS)
     p.add_argument("--drones", type=whole(1, MAX_OPTIMUM_DRONES), default=None,
                    help=f"drones, one request each (at most {MAX_OPTIMUM_DRONES}; default: the config's "
                         "[simulation] drones)")

@@ -2,7 +2,7 @@
 
 ::
 
-    epds simulate --network cbd7|cbd36|full:N|random:N[:SEED] --drones N
+    epds simulate --network cbd7|cbd36|full:N|random:N[:SEED]|city:N[:SEED]|file:PATH --drones N
                   --approach epds|astar|dijkstra|bellman-ford|brute-force|PLANNER/REGIME
                   [--speed 0.06] [--stop-recharge-s 150 | --charge-time-scale 1] [--seed S] [--share 0.2]
                   [--dataset DIR] [--model MODEL|none] [--config FILE] [--json]
@@ -29,7 +29,8 @@ from epds.composition.approaches import APPROACHES, approach, describe_approache
 from epds.core.atomic import json_text
 from epds.core.commands import Parser, number, run_command, whole
 from epds.core.errors import ConfigError
-from epds.core.limits import MAX_DRONES, MAX_SEED
+from epds.core.limits import MAX_DRONES, MAX_REQUESTS, MAX_SEED
+from epds.network import NETWORK_KINDS
 
 EXIT_SOME_FAILED = 1
 NO_MODEL = "none"
@@ -39,10 +40,17 @@ def register(subparsers) -> argparse.ArgumentParser:
     """Add the ``simulate`` subcommand to an ``argparse`` subparsers object."""
     p = subparsers.add_parser("simulate", help="simulate drone deliveries on a skyway network",
                               description=__doc__.splitlines()[0])
-    p.add_argument("--network", default="cbd7", help="cbd7, cbd36, full:N (7-36) or random:N[:SEED]")
+    p.add_argument("--network", default="cbd7", help=NETWORK_KINDS)
     p.add_argument("--drones", type=whole(1, MAX_DRONES), default=None,
                    help=f"drones, one request each (paper: 10-50; at most {MAX_DRONES}; default: the config's "
                         "[simulation] drones)")
+    p.add_argument("--requests", type=whole(1, MAX_REQUESTS), default=None,
+                   help=f"requests served by the --drones in turn, each from where its drone's previous delivery "
+                        f"ended (a day of operation; at most {MAX_REQUESTS}; default: the config's [simulation] "
+                        "requests, else one request per drone)")
+    p.add_argument("--release-interval-s", type=number(0.0, 86_400.0, unit="s"), default=None,
+                   help="mean gap between request releases, s (exponential gaps; 0 releases all at once; "
+                        "default: the config's [simulation] release_interval_s)")
     p.add_argument("--approach", choices=list(APPROACHES), default="epds", metavar="APPROACH",
                    help=describe_approaches())
     add_pace_options(p)
@@ -122,7 +130,9 @@ def run_settings(args: argparse.Namespace, **more):
     if args.stop_recharge_s is not None and args.charge_time_scale is not None:
         raise ConfigError("give --stop-recharge-s or --charge-time-scale, not both: each sets the pads' pace")
     overrides = {"drones": args.drones, "speed_mps": args.speed, "charge_time_scale": args.charge_time_scale,
-                 "stop_recharge_s": args.stop_recharge_s, "seed": args.seed, **more}
+                 "stop_recharge_s": args.stop_recharge_s, "seed": args.seed,
+                 "requests": getattr(args, "requests", None),
+                 "release_interval_s": getattr(args, "release_interval_s", None), **more}
     settings = load_settings(args.config).with_values(**{k: v for k, v in overrides.items() if v is not None})
     return load_run(args.network, settings, args.dataset)
 

@@ -128,6 +128,7 @@ def _config_cases() -> list[Case]:
         ("epds", ("evaluate", "--model", _r("model_ok"), "--dataset", _r("ds_ok"), "--config", IN)),
         ("epds", ("experiments", "--out", _r("fresh/experiments"), "--config", IN)),
         ("epds", ("ecp-report", "--dataset", _r("ds_ok"), "--out", _r("fresh/ecp"), "--config", IN)),
+        ("epds", ("city", "--out", _r("fresh/city.csv"), "--config", IN)),
     ]
     return _crossed(commands, TOML_INPUTS, "{} config")
 
@@ -192,6 +193,44 @@ DATASETS = {
     "missing": "missing_ds", "empty folder": "adir",
 }
 """Damaged copies of the shipped sample dataset."""
+
+
+SKYWAYS = {
+    "binary": "sky_binary.csv", "latin-1": "sky_latin1.csv", "header only": "sky_header_only.csv",
+    "NaN coordinate": "sky_nan.csv", "coordinate 1e9 m": "sky_far.csv", "duplicate id": "sky_duplicate.csv",
+    "zero pads": "sky_zero_pads.csv", "edge to an unknown node": "sky_unknown_node.csv",
+    "self-loop": "sky_self_loop.csv", "disconnected": "sky_disconnected.csv", "pads column missing": "sky_no_pads.csv",
+    "unknown column": "sky_unknown_column.csv", "1001 nodes": "sky_too_many.csv", "ragged row": "sky_ragged.csv",
+    "broken JSON": "sky_broken.geojson", "NaN in GeoJSON": "sky_nan.geojson", "a Polygon": "sky_polygon.geojson",
+    "LineString off its nodes": "sky_line_off.geojson", "not a FeatureCollection": "sky_feature.geojson",
+    "a folder": "sky_dir.csv", "missing": "sky_missing.geojson",
+}
+"""Skyway files (``--network file:PATH``), broken in every way the loader refuses."""
+
+
+def _skyway_cases() -> list[Case]:
+    commands = [
+        ("epds", ("simulate", "--network", f"file:{IN}", "--drones", "2")),
+        ("epds", ("city", "--network", f"file:{IN}", "--out", _r("fresh/copy.geojson"))),
+    ]
+    cases = _crossed(commands, SKYWAYS, "skyway file {}")
+    cases += [Case(f"epds {' '.join(argv)}".replace(ROOT + "/", ""), "epds", argv) for argv in (
+        ("city", "--network", "cbd7", "--out", _r("fresh/city.csv")),
+        ("city", "--network", "city:20", "--out", _r("fresh/city.txt")),
+        ("city", "--network", "city:20", "--out", _r("adir")),
+        ("city", "--network", "city:20", "--out", "/proc/skyway/city.csv"),
+        ("city", "--network", "city:20", "--out", _r("fresh/city.csv"), "--config", _r("sim_city_shares.toml")),
+        ("city", "--network", "city:20", "--out", _r("fresh/city.csv"), "--config", _r("sim_city_missing.toml")),
+        ("bench-planning", "--network", "city:100000"), ("bench-planning", "--network", "city:1"),
+        ("bench-planning", "--network", "city:nan"), ("bench-planning", "--planners", "teleport"),
+        ("bench-planning", "--planners", "astar,astar"), ("simulate", "--network", "file:"),
+        ("bench-day", "--approaches", "teleport"), ("bench-day", "--approaches", ","),
+        ("bench-day", "--out", _r("fresh")), ("bench-day", "--network", "city:1"),
+        ("simulate", "--requests", "100001"), ("simulate", "--drones", "3", "--requests", "-4"),
+        ("experiments", "--quick", "--address", "127.0.0.1:6379", "--out", _r("fresh/x")),
+        ("experiments", "--quick", "--backend", "dask", "--out", _r("fresh/x")),
+    )]
+    return cases
 
 
 def _dataset_cases() -> list[Case]:
@@ -315,12 +354,16 @@ def _accepted_cases() -> list[Case]:
              accept=True),
         Case("epds simulate random:40", "epds", ("simulate", "--network", "random:40", "--drones", "20", "--json"),
              accept=True),
+        Case("epds city city:30 written to CSV", "epds", ("city", "--network", "city:30", "--out",
+                                                             _r("fresh/city30.csv")), accept=True, outputs=("fresh",)),
+        Case("epds bench-planning city:30", "epds", ("bench-planning", "--network", "city:30", "--requests", "5",
+                                                     "--json"), accept=True),
     ]
 
 
 def all_cases() -> list[Case]:
     return (_option_cases() + _config_cases() + _semantic_cases() + _log_cases() + _dataset_cases()
-            + _model_cases() + _output_cases() + _size_cases() + _accepted_cases())
+            + _model_cases() + _output_cases() + _size_cases() + _skyway_cases() + _accepted_cases())
 
 
 def _slug(what: str) -> str:
@@ -351,6 +394,7 @@ def materialise(root: Path) -> None:
     _logs(root)
     _datasets(root)
     _models(root)
+    _skyways(root)
 
 
 def _scenarios(root: Path) -> None:
@@ -399,6 +443,55 @@ def _logs(root: Path) -> None:
     (root / "log_text.parquet").write_text(_log_text(good))
     telemetry = (PROJECT / "data" / "sample_dataset" / "telemetry.parquet").read_bytes()
     (root / "log_truncated.parquet").write_bytes(telemetry[: len(telemetry) // 2])
+
+
+def _skyways(root: Path) -> None:
+    lines = (PROJECT / "assets" / "cities" / "city_example.csv").read_text().splitlines()
+    header, rows = lines[0], lines[1:]
+
+    def table(name: str, body: list[str], first: str = header) -> None:
+        (root / name).write_text("\n".join([first, *body]) + "\n")
+
+    def cells(row: str, column: int, value: str) -> str:
+        parts = row.split(",")
+        parts[column] = value
+        return ",".join(parts)
+
+    (root / "sky_binary.csv").write_bytes(BINARY)
+    (root / "sky_latin1.csv").write_bytes((header + "\ncaf\u00e9,0,0,0.4,1,\n").encode("latin-1"))
+    table("sky_header_only.csv", [])
+    table("sky_nan.csv", [cells(rows[0], 1, "nan"), *rows[1:]])
+    table("sky_far.csv", [cells(rows[0], 1, "1e9"), *rows[1:]])
+    table("sky_duplicate.csv", [rows[0], cells(rows[1], 0, "C1"), *rows[2:]])
+    table("sky_zero_pads.csv", [cells(rows[0], 4, "0"), *rows[1:]])
+    table("sky_unknown_node.csv", [rows[0] + " C999", *rows[1:]])
+    table("sky_self_loop.csv", [rows[0] + " C1", *rows[1:]])
+    table("sky_disconnected.csv", [*rows, "Z1,20.0,20.0,0.4,1,Z2", "Z2,20.8,20.0,0.4,1,"])
+    table("sky_no_pads.csv", [",".join(r.split(",")[:4] + r.split(",")[5:]) for r in rows], "id,x,y,z,edges")
+    table("sky_unknown_column.csv", [r + ",red" for r in rows], header + ",colour")
+    table("sky_too_many.csv", [f"N{i},{0.7 * i},0.0,0.4,1,N{i + 1}" for i in range(1001)])
+    table("sky_ragged.csv", [rows[0], "C2,1.0", *rows[2:]])
+    example = json.loads((PROJECT / "assets" / "cities" / "city_example.geojson").read_text())
+    (root / "sky_broken.geojson").write_text(json.dumps(example)[:500])
+    nan = json.loads(json.dumps(example))
+    nan["features"][0]["geometry"]["coordinates"][0] = math.nan
+    (root / "sky_nan.geojson").write_text(json.dumps(nan))
+    polygon = json.loads(json.dumps(example))
+    polygon["features"][0]["geometry"] = {"type": "Polygon", "coordinates": [[[0, 0], [1, 0], [1, 1], [0, 0]]]}
+    (root / "sky_polygon.geojson").write_text(json.dumps(polygon))
+    off = json.loads(json.dumps(example))
+    line = next(f for f in off["features"] if f["geometry"]["type"] == "LineString")
+    line["geometry"]["coordinates"][0][0] += 0.5
+    (root / "sky_line_off.geojson").write_text(json.dumps(off))
+    (root / "sky_feature.geojson").write_text(json.dumps(example["features"][0]))
+    (root / "sky_dir.csv").mkdir()
+    simulation = (PROJECT / "configs" / "simulation.toml").read_text()
+    city = (PROJECT / "assets" / "cities" / "city.toml").read_text()
+    (root / "city_shares.toml").write_text(city.replace("pad_shares = [0.5714285714285714, 0.4285714285714286]",
+                                                        "pad_shares = [0.5, 0.9]"))
+    for name, target in (("sim_city_shares.toml", root / "city_shares.toml"),
+                         ("sim_city_missing.toml", root / "no_city.toml")):
+        (root / name).write_text(simulation.replace('city = "assets/cities/city.toml"', f'city = "{target}"'))
 
 
 def _datasets(root: Path) -> None:

@@ -78,3 +78,20 @@ def test_bad_output_suffix_leaves_nothing_behind(tmp_path):
     proc = run_cli("fly", "--route", "N1,N2", "--telemetry", str(target))
     assert proc.returncode == 2 and ".parquet or .csv" in proc.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("program, argv, flag", [
+    ("epds", ["simulate", "--drones=--"], "--drones"),
+    ("epds", ["bench-planning", "--seed=--"], "--seed"),
+    ("epds", ["experiments", "--workers=--"], "--workers"),
+    ("skysim", ["fly", "--speed=--"], "--speed"),
+])
+def test_an_option_given_the_end_of_options_marker_as_its_value_is_refused_by_name(program, argv, flag, capsys):
+    """``--flag=--`` hands argparse's option an empty list past its type check unless the parser
+    treats ``--`` as the value it is."""
+    from epds.cli import main as epds_main
+    from skysim.cli import main as skysim_main
+
+    assert {"epds": epds_main, "skysim": skysim_main}[program](argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and flag in err[0] and "'--'" in err[0], err

@@ -528,3 +528,54 @@ def test_an_equality_of_exact_counts_holds_and_an_inequality_of_them_does_not():
     assert same.verdict == HOLDS and same.reason == "differing runs is 0, which equals 0"
     assert Claim("identical plans", Estimate.exact("differing runs", 2), "=", Estimate.exact("", 0)).verdict == FAILS
     assert Claim("more", Estimate.exact("runs", 3), ">", Estimate.exact("", 3)).verdict == FAILS
+
+
+def test_ray_tasks_give_the_process_pools_results_byte_for_byte(tiny_run, tiny_config, tmp_path):
+    """The units run as Ray tasks on a local instance started for the run: every unit's result
+    and every data file is the local run's, apart from the wall-clock timings."""
+    pytest.importorskip("ray")
+    reference, _ = tiny_run
+    out = tmp_path / "ray"
+    summary = run_experiments(out, config_path=tiny_config, dataset=SAMPLE, workers=2, progress=False, log=_quiet,
+                              backend="ray")
+    assert summary["complete"] and summary["units_computed"] == summary["units_total"]
+    assert _results(out) == _results(reference)
+    for name, (data_file, _) in DATA_FILES.items():
+        ours, theirs = _rows(out / data_file), _rows(reference / data_file)
+        if any(k.startswith(TIMING_COLUMNS) for k in (ours[0] if ours else {})):
+            assert _without_timing(ours) == _without_timing(theirs), name
+        else:
+            assert (out / data_file).read_bytes() == (reference / data_file).read_bytes(), name
+
+
+def test_a_backend_is_checked_before_any_work(tmp_path):
+    from epds.experiments.engines import check_backend
+
+    with pytest.raises(ConfigError, match="unknown"):
+        check_backend("dask", None)
+    with pytest.raises(ConfigError, match="add --backend ray"):
+        check_backend("process", "127.0.0.1:6379")
+    assert not (tmp_path / "never").exists()
+
+
+def test_a_ray_unit_whose_worker_dies_is_run_again(tmp_path, monkeypatch):
+    pytest.importorskip("ray")
+    import epds.experiments.engines as engines
+
+    attempts = tmp_path / "attempts"
+
+    def dies_once(unit, context):
+        import os
+
+        count = int(attempts.read_text()) if attempts.exists() else 0
+        attempts.write_text(str(count + 1))
+        if count == 0:
+            os._exit(1)
+        return {**unit, "attempt": count + 1}
+
+    monkeypatch.setattr(engines, "_ray_execute", dies_once)
+    runner = engines.RayEngine(1, None)
+    try:
+        assert runner.result(runner.submit({"key": "u"}, {})) == {"key": "u", "attempt": 2}
+    finally:
+        runner.close()

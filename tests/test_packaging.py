@@ -91,7 +91,7 @@ def test_a_scenario_is_found_by_shipped_name_or_project_path_from_any_folder(tmp
     own = tmp_path / "demo.toml"
     own.write_text("x = 1\n")
     assert find_scenario("demo.toml") == Path("demo.toml")
-    with pytest.raises(ConfigError, match=r"not found.*shipped scenario \(demo\)"):
+    with pytest.raises(ConfigError, match=r"not found.*shipped scenario \(demo, fleet100\)"):
         find_scenario("no-such-scenario")
 
 

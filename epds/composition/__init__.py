@@ -13,6 +13,7 @@ from epds.composition.approaches import (
     PLANNERS,
     REASON_CRASH,
     REASON_INVALID,
+    REASON_NO_DRONE,
     REASON_PAYLOAD,
     REASON_UNREACHABLE,
     Approach,
@@ -41,8 +42,8 @@ from epds.composition.predictors import (
 )
 
 __all__ = [
-    "ALIASES", "APPROACHES", "PLANNERS", "Approach", "REASON_CRASH", "REASON_INVALID", "REASON_PAYLOAD",
-    "REASON_UNREACHABLE", "Changes",
+    "ALIASES", "APPROACHES", "PLANNERS", "Approach", "REASON_CRASH", "REASON_INVALID", "REASON_NO_DRONE",
+    "REASON_PAYLOAD", "REASON_UNREACHABLE", "Changes",
     "ControlCenter", "EcpSegmentPredictor", "Failure", "Grant", "InitialComposition", "RecordedEnergyPredictor",
     "Regime", "SegmentInfo", "SegmentMeanPredictor", "SegmentPredictor", "approach", "classify", "compose", "fcfs_key",
     "initial_composition", "load_ecp_predictor", "plan_requests", "regime", "usable_energy",

@@ -86,6 +86,8 @@ REASON_INVALID = "invalid request"
 REASON_CRASH = str(Outcome.CRASH)
 """A flight that ended in the air (a crash, a battery spent hovering); a failed landing gives
 its own outcome, ``off_pad`` or ``blown_away`` (:class:`~epds.core.events.Outcome`)."""
+REASON_NO_DRONE = "its drone was lost"
+"""A request whose drone failed an earlier request it served (drones that serve several in turn)."""
 
 
 def approach(name: str) -> Approach:

@@ -30,11 +30,16 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from epds.composition.approaches import Regime
-from epds.model import PRED_RECHARGING, RECHARGING, Node
+from epds.model import PRED_RECHARGING, RECHARGING, Interval, Node
 from epds.network import SkywayNetwork
+
+PRUNE_ABOVE = 8
+"""A pad's timeline longer than this has its ended stays archived (:meth:`ControlCenter._prune`)."""
+PRUNE_MARGIN_S = 1.0
+"""Only stays that ended at least this long ago are archived: far beyond any rounding of times."""
 
 
 @dataclass(frozen=True)
@@ -97,6 +102,8 @@ class ControlCenter:
         self.bookings: dict[int, _Booking] = {}
         self.grants: list[Grant] = []
         self.cpu_s = 0.0
+        self.archive: dict[str, list[list[Interval]]] = {}
+        """Stays over and done with, taken off the live timelines (:meth:`_prune`)."""
 
     def request(self, drone: int, node: str, *, ready_s: float, priority_s: float, rank: int, flight_s: float,
                 now_s: float, stay_s: float | None = None) -> Changes:
@@ -179,9 +186,38 @@ class ControlCenter:
         self.cpu_s += time.perf_counter() - started
         return changes
 
+    def history(self) -> dict[str, Node]:
+        """Every node with all its stays, the archived ones and the live ones (what a run reports)."""
+        out = {}
+        for name, node in self.nodes.items():
+            kept = self.archive.get(name)
+            out[name] = node if kept is None else replace(
+                node, status=tuple(tuple(done) + live for done, live in zip(kept, node.status)))
+        return out
+
     def _settle(self, node: str, now_s: float) -> Changes:
+        self._prune(node, now_s)
         changes = self._refresh(node, now_s)
         return changes.merge(self._serve(node, now_s))
+
+    def _prune(self, node: str, now_s: float) -> None:
+        """Archive the stays that ended before ``now_s`` at the head of long timelines, so that a
+        day of operation does not scan its whole past at every decision. Each pad keeps its
+        last stay, which gives its availability; every other rule reads an ended stay only as
+        "free by now", which the stays left say as well, so no decision changes."""
+        state = self.nodes[node]
+        if max(len(t) for t in state.status) <= PRUNE_ABOVE:
+            return
+        timelines = []
+        for pad, timeline in enumerate(state.status):
+            cut = 0
+            while (cut < len(timeline) - 1 and timeline[cut].status == RECHARGING and timeline[cut].end_s is not None
+                   and timeline[cut].end_s < now_s - PRUNE_MARGIN_S and timeline[cut].drone not in self.bookings):
+                cut += 1
+            if cut:
+                self.archive.setdefault(node, [[] for _ in state.status])[pad].extend(timeline[:cut])
+            timelines.append(timeline[cut:])
+        self.nodes[node] = replace(state, status=tuple(timelines))
 
     def _serve(self, node: str, now_s: float) -> Changes:
         """Grant the pending requests for ``node`` in FCFS order while its availability is known,

@@ -95,6 +95,7 @@ def compose(requests: Sequence[ER], network: SkywayNetwork, plans: Mapping[int, 
         request, path = by_id[rid], plans[rid].path
         ready = request.release_s
         services = []
+        visited: set[str] = set()
         for index, (u, v) in enumerate(itertools.pairwise(path)):
             flight = network.flight_s(u, v, speed)
             energy = network.energy_mah(u, v, speed, request.payload_g)
@@ -102,7 +103,9 @@ def compose(requests: Sequence[ER], network: SkywayNetwork, plans: Mapping[int, 
             stay = drone.recharge_s(energy) if (not last or recharge_at_destination) else 0.0
             pad, landing = nodes[v].earliest_slot(ready + flight, stay)
             takeoff = landing - flight
-            nodes[v], _ = nodes[v].reserve(rid, landing, landing + stay, PRED_RECHARGING, pad)
+            nodes[v], _ = nodes[v].reserve(rid, landing, landing + stay, PRED_RECHARGING, pad,
+                                           fresh=v not in visited)
+            visited.add(v)
             services.append(EPDS(f"{rid}/{index}", u, v, takeoff, flight, landing, energy))
             ready = landing + stay
         compositions.append(ECS(rid, tuple(services), path, request))

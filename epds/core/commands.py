@@ -77,6 +77,15 @@ class Parser(argparse.ArgumentParser):
     def error(self, message: str):
         self.exit(EXIT_INPUT_ERROR, f"{self.prog}: error: {message}; see {self.prog} --help\n")
 
+    def _get_values(self, action, arg_strings):
+        """``--flag=--`` is the value ``--``, checked like any other. argparse would drop it as the
+        end-of-options marker and hand the option an empty list past its type check."""
+        if action.nargs is None and arg_strings == ["--"] and action.option_strings:
+            value = self._get_value(action, "--")
+            self._check_value(action, value)
+            return value
+        return super()._get_values(action, arg_strings)
+
 
 def package_version(fallback: str) -> str:
     """The installed distribution's version; ``fallback`` (the package's __version__) when run

@@ -57,6 +57,17 @@ def save_figure(figure, path: str | Path, *, tight: bool = False) -> Path:
     return path
 
 
+def plain_log(ax, axis: str = "y") -> None:
+    """A log ``axis`` ("x" or "y") of ``ax`` labelled 0.5, 1, 2, 5, 10 ... instead of powers of ten."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    getattr(ax, f"set_{axis}scale")("log")
+    scale = getattr(ax, f"{axis}axis")
+    scale.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+    scale.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    scale.set_minor_formatter(NullFormatter())
+
+
 def text_colour_on(rgba) -> str:
     """Black or white, whichever reads on a cell of colour ``rgba`` (by its relative luminance)."""
     r, g, b = (c / 12.92 if c <= 0.04045 else ((c + 0.055) / 1.055) ** 2.4 for c in tuple(rgba)[:3])

@@ -10,11 +10,27 @@ MAX_SEED = 2**32 - 1
 """Seeds are 32-bit, as numpy's generators take them."""
 MAX_DRONES = 10_000
 """``epds simulate --drones``: 1,000 drones take about 2 s on two cores, 10,000 about 80 s."""
+MAX_REQUESTS = 100_000
+"""``epds simulate --requests`` (drones serving several requests in turn): 20,000 requests on a
+500-node city take well under a minute."""
 MAX_OPTIMUM_DRONES = 200
 """``epds optimum --drones``: the model grows with the square of the stays at a node; 10 drones
 solve in about a second on cbd7."""
 MAX_NODES = 1_000
-"""``random:N`` networks (placing N nodes apart grows with N squared)."""
+"""``random:N`` and ``city:N`` networks and skyway files (placing N nodes apart and finding
+their neighbours grow with N squared; a 500-node city is generated in under 0.1 s and built,
+its segments' energies included, in about 0.3 s)."""
+MAX_EDGES = 20_000
+"""Undirected segments of a skyway file: a generated city has about 2.4 per node, so a full
+``MAX_NODES`` city needs far fewer; more is a file that joins nearly every pair."""
+MAX_PADS = 64
+"""Pads on one rooftop node (cbd7's have one or two); more is a typing slip."""
+MAX_SKYWAY_FILE_BYTES = 20_000_000
+"""A skyway file (GeoJSON or CSV): a ``MAX_NODES`` city written out takes about 0.7 MB as
+GeoJSON, 80 kB as CSV."""
+MAX_SKYWAY_EXTENT_M = 1_000.0
+"""How far a skyway file's node may lie from the origin, and how high its roof, in the
+network's metres (a 1:100 model of a city 100 km across)."""
 MAX_SEGMENT_S = 3_600.0
 """A segment's planned flight time (``epds predict --segment-s``): a charge lasts about 7 min."""
 MAX_LOG_S = 7_200.0
@@ -23,6 +39,9 @@ MAX_BENCH_DRONES = 500
 """``skysim bench --drones``."""
 MAX_BENCH_S = 3_600.0
 """``skysim bench --seconds``."""
+MAX_BENCH_REQUESTS = 100_000
+"""``epds bench-planning --requests``: 1,000 requests take about 6 s over every planner on a
+500-node city."""
 VBAT_RANGE_V = (2.5, 4.5)
 """A 1S LiPo reads within this range from empty under load to above full; a logged vbat outside
 it is not a battery voltage."""

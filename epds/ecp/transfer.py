@@ -29,7 +29,7 @@ import numpy as np
 
 from epds import __version__
 from epds.core.atomic import write_json, write_with
-from epds.core.figures import figure_suffix, save_figure
+from epds.core.figures import figure_suffix, plain_log, save_figure
 from epds.ecp.augment import measure
 from epds.ecp.baselines import fit_nominal_current
 from epds.ecp.checkpoint import Checkpoint, finetune_checkpoint, train_checkpoint
@@ -237,7 +237,7 @@ def plot(report: dict, path: Path) -> Path:
         left.errorbar(mean, row, xerr=[[err[0]], [err[1]]], fmt="o", color=colour, capsize=3)
     left.set_yticks(range(len(names)), names)
     left.invert_yaxis()
-    _plain_log_x(left)
+    plain_log(left, "x")
     left.grid(axis="x", which="both", alpha=0.3)
     left.set_xlabel("vbat RMSE on held-out real flights, mV (log scale; mean over folds, 95 % interval)")
     left.set_title("vbat RMSE on held-out real flights: trained in simulation (blue),\n"
@@ -256,16 +256,6 @@ def plot(report: dict, path: Path) -> Path:
     out = save_figure(fig, path, tight=True)
     plt.close(fig)
     return out
-
-
-def _plain_log_x(ax) -> None:
-    """A log x axis labelled 2, 5, 10, 20 ... instead of powers of ten."""
-    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
-
-    ax.set_xscale("log")
-    ax.xaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
-    ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
-    ax.xaxis.set_minor_formatter(NullFormatter())
 
 
 def run_transfer(sim_dataset, real: Dataset, out_dir, config: EcpConfig, *, quick: bool = False,

@@ -3,6 +3,7 @@
 ::
 
     epds experiments [--out results/] [--quick] [--only NAME ...] [--workers N]
+                     [--backend process|ray [--address ADDR]]
                      [--dataset DIR] [--config FILE] [--quiet] [--format png|pdf|svg]
 
 An interrupted run picks up where it stopped when the same command is run again; a folder
@@ -18,6 +19,7 @@ from pathlib import Path
 
 from epds.core.commands import whole
 from epds.core.figures import add_format_option
+from epds.experiments.engines import BACKENDS
 from epds.experiments.units import EXPERIMENTS
 
 
@@ -31,6 +33,11 @@ def register(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--only", nargs="+", choices=list(EXPERIMENTS), default=None, metavar="NAME",
                    help=f"run only these experiments and write only their files: {', '.join(EXPERIMENTS)}")
     p.add_argument("--workers", type=whole(1, 64), default=None, help="worker processes (default [run] workers)")
+    p.add_argument("--backend", choices=BACKENDS, default="process",
+                   help="where the units run: the local process pool, or Ray tasks (the `ray` extra; a local "
+                        "Ray instance for the run unless --address names a cluster); the results are the same")
+    p.add_argument("--address", default=None,
+                   help="a running Ray cluster's address (HEAD:6379 or ray://HEAD:10001), with --backend ray")
     p.add_argument("--dataset", type=Path, default=None,
                    help="use this dataset folder instead of generating the campaign into OUT/dataset")
     p.add_argument("--config", type=Path, default=None,
@@ -48,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
     log = (lambda line: None) if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
     summary = run_experiments(args.out, config_path=args.config, quick=args.quick, only=args.only,
                               workers=args.workers, dataset=args.dataset, progress=not args.quiet, log=log,
-                              figure_format=args.figure_format)
+                              figure_format=args.figure_format, backend=args.backend, address=args.address)
     print(f"{summary['units_computed']} of {summary['units_total']} units computed in {summary['wall_s']:.0f} s; "
           f"report: {summary['files'].get('report')}")
     return 0

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from epds.core.figures import save_figure, text_colour_on
+from epds.core.figures import plain_log, save_figure, text_colour_on
 
 STYLE = {
     "epds": {"color": "tab:green", "label": "EPDS (Bi-LSTM predictions)", "linestyle": "-", "marker": "o",
@@ -131,16 +131,6 @@ def _bound(ax, rows, x: str, scale: float = 1.0, **match) -> None:
         _line(ax, xs, mean, low, high, scale=scale, marker=None, band=True, **BOUND)
 
 
-def _plain_log(ax) -> None:
-    """A log y axis labelled 0.5, 1, 2, 5, 10 ... instead of powers of ten."""
-    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
-
-    ax.set_yscale("log")
-    ax.yaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
-    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
-    ax.yaxis.set_minor_formatter(NullFormatter())
-
-
 def _finish(ax, xlabel: str, ylabel: str, title: str, legend: str = "best") -> None:
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
@@ -223,7 +213,7 @@ def execution_time(rows: Sequence[dict], networks: Sequence[str], path: Path) ->
                        {"color": "tab:green", "linestyle": ":", "marker": "P",
                         "label": "EPDS with rescheduling in flight and Bi-LSTM inference"}))
         _curves(ax, curves)
-        _plain_log(ax)
+        plain_log(ax)
         _finish(ax, "number of drones (one request each)", "execution time (ms, log scale)",
                 f"Execution time (paths + initial FCFS plan) vs drones, {name},\n{_over_seeds(rows)}")
     return _save(fig, path)
@@ -320,7 +310,7 @@ def network_size(delivery_rows: Sequence[dict], execution_rows: Sequence[dict], 
     fig, (exe, dt) = plt.subplots(1, 2, figsize=(12, 4.8))
     _curves(exe, [(_series(execution_rows, "nodes", "execution_ms", approach=a), STYLE[a])
                   for a in ("bellman-ford", "dijkstra", "astar", "epds")])
-    _plain_log(exe)
+    plain_log(exe)
     _finish(exe, "nodes (fully connected)", "execution time (ms, log scale)",
             f"Execution time (paths + initial FCFS plan) vs network size,\n{_over_seeds(execution_rows)}")
     _variant_lines(dt, delivery_rows, "nodes", ("epds", "astar", "dijkstra", "bellman-ford"))

@@ -22,8 +22,6 @@ import time
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from multiprocessing import get_context
 from pathlib import Path
 
 from epds.core.atomic import atomic_path, write_json
@@ -35,6 +33,7 @@ from epds.core.processes import die_with_parent
 from epds.experiments import delivery, gap, plots, prediction, report
 from epds.experiments.cache import clear_cache
 from epds.experiments.config import ExperimentsConfig, digest, load_config
+from epds.experiments.engines import check_backend, engine
 from epds.experiments.stats import interval
 from epds.experiments.store import Store
 from epds.experiments.units import EXPERIMENTS, NEEDS_SCHEDULER_MODEL, SCHEDULER_KEY, Unit, plan_units
@@ -58,12 +57,14 @@ def run_experiments(out: str | Path, *, config_path: str | Path | None = None, q
                     only: Sequence[str] | None = None, workers: int | None = None,
                     dataset: str | Path | None = None, progress: bool = True,
                     log: Callable[[str], None] = print, stop_after: int | None = None,
-                    figure_format: str | None = None) -> dict:
+                    figure_format: str | None = None, backend: str = "process", address: str | None = None) -> dict:
     """Run (or finish) the experiments into ``out``; return the run's summary.
 
     ``stop_after`` ends the run after that many units have been computed, as an
     interruption would (what is saved stays, and a rerun computes the rest). The figures are
     written as ``figure_format`` (png, pdf or svg); only the chosen experiments' files are written.
+    ``backend`` runs the units in the local process pool or as Ray tasks (at ``address``, or on a
+    local instance started for the run); the results are the same.
     """
     started = time.perf_counter()
     suffix = figure_suffix(figure_format)
@@ -73,14 +74,15 @@ def run_experiments(out: str | Path, *, config_path: str | Path | None = None, q
     if workers < 1:
         raise ConfigError(f"--workers must be at least 1, got {workers}")
     out = Path(out)
+    check_backend(backend, address)
     with OutputFolder(out, "epds experiments", digest(config, {"quick": quick})):
         return _run_locked(Store(out), config, experiments, workers, quick, dataset, progress, log, stop_after,
-                           started, suffix)
+                           started, suffix, backend, address)
 
 
 def _run_locked(store: Store, config: ExperimentsConfig, experiments: tuple[str, ...], workers: int, quick: bool,
                 dataset: str | Path | None, progress: bool, log: Callable[[str], None], stop_after: int | None,
-                started: float, suffix: str = ".png") -> dict:
+                started: float, suffix: str = ".png", backend: str = "process", address: str | None = None) -> dict:
     out = store.out
     data_dir, identity = prepare_dataset(out, config, dataset, workers, log, progress=progress)
     store.open(digest(config, identity), {"config": config.values(), "quick": quick, "dataset": identity})
@@ -89,9 +91,9 @@ def _run_locked(store: Store, config: ExperimentsConfig, experiments: tuple[str,
     units = plan_units(config, experiments)
     missing = [u for u in units if store.load(u.key) is None or (u.key == SCHEDULER_KEY and not _model_saved(out))]
     log(f"{len(units)} units for {', '.join(experiments)}: {len(units) - len(missing)} saved, "
-        f"{len(missing)} to compute on {workers} worker(s)")
+        f"{len(missing)} to compute on {workers} worker(s) ({backend})")
     computed = compute(missing, context, workers, store, progress=progress, done=len(units) - len(missing),
-                       total=len(units), stop_after=stop_after)
+                       total=len(units), stop_after=stop_after, backend=backend, address=address)
     wall = time.perf_counter() - started
     run = {"started_unix_s": round(time.time() - wall, 1), "wall_s": round(wall, 1), "units_total": len(units),
            "units_computed": computed, "workers": workers, "cpu_count": os.cpu_count(),
@@ -144,8 +146,9 @@ def _model_saved(out: Path) -> bool:
 
 
 def compute(units: list[Unit], context: dict, workers: int, store: Store, *, progress: bool, done: int, total: int,
-            stop_after: int | None = None) -> int:
-    """Run the units (the scheduler's model before the units that fly with it); how many ran."""
+            stop_after: int | None = None, backend: str = "process", address: str | None = None) -> int:
+    """Run the units (the scheduler's model before the units that fly with it) on the ``backend``'s
+    engine (:mod:`epds.experiments.engines`); how many ran. One local worker runs them here."""
     from epds.core.progress import ProgressBar
 
     bar = ProgressBar(total, "units", enabled=progress)
@@ -161,26 +164,24 @@ def compute(units: list[Unit], context: dict, workers: int, store: Store, *, pro
     if not units:
         bar.close()
         return 0
-    if workers == 1:
+    if workers == 1 and backend == "process":
         computed = _compute_here(queue, waiting, context, store, bar, limit)
         bar.close()
         return computed
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"), initializer=start_worker,
-                               initargs=(os.getpid(),))
-    running: dict[Future, Unit] = {}
+    runner = engine(backend, workers, address)
+    running: dict = {}
     submitted = 0
     try:
         while queue or running or waiting:
             while queue and len(running) < workers + 1 and submitted < limit:
                 unit = queue.popleft()
-                running[pool.submit(execute, unit.to_dict(), context)] = unit
+                running[runner.submit(unit.to_dict(), context)] = unit
                 submitted += 1
             if not running:
                 break
-            finished, _ = wait(running, return_when=FIRST_COMPLETED)
-            for future in finished:
-                unit = running.pop(future)
-                _result(future, unit)
+            for handle in runner.first_done(running):
+                unit = running.pop(handle)
+                _result(runner, handle, unit)
                 store.confirm(unit.key)
                 computed += 1
                 bar.advance()
@@ -188,7 +189,7 @@ def compute(units: list[Unit], context: dict, workers: int, store: Store, *, pro
                     queue.extend(waiting)
                     waiting = []
     finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+        runner.close()
         bar.close()
     return computed
 
@@ -223,9 +224,9 @@ def _call(unit: Unit, context: dict) -> dict:
         raise SkywayError(f"unit {unit.key}: {exc}") from exc
 
 
-def _result(future: Future, unit: Unit) -> dict:
+def _result(runner, handle, unit: Unit) -> dict:
     try:
-        return future.result()
+        return runner.result(handle)
     except SkywayError as exc:
         raise SkywayError(f"unit {unit.key}: {exc}") from exc
 

@@ -98,26 +98,43 @@ class Problem:
         self.wait_at = wait_at
         self.factor = network.drone.payload_factor(payload_g)
         self.adjacency = network.adjacency(speed)
+        self.costs = network.memo(("planning costs", speed, self.factor, recharge_rate, self.capacity_mah),
+                                  self._usable_costs)
+        """``{u: ((v, flight_s, recharge_s at v), ...)}`` over the usable segments, shared by
+        the requests of one drone and payload."""
         self.expanded = 0
+
+    def _usable_costs(self) -> dict[str, tuple[tuple[str, float, float], ...]]:
+        return {u: tuple((v, flight, self.recharge_s(energy)) for v, flight, energy in rows if self.usable(energy))
+                for u, rows in self.adjacency.items()}
+
+    def recharge_s(self, energy_empty_mah: float) -> float:
+        return energy_empty_mah * self.factor / self.recharge_rate
 
     def usable(self, energy_empty_mah: float) -> bool:
         return energy_empty_mah * self.factor <= self.capacity_mah
 
-    def successors(self, u: str, elapsed_s: float) -> Iterator[tuple[str, float]]:
+    def successors(self, u: str, elapsed_s: float) -> list[tuple[str, float]]:
         """(v, time ready to leave v, or the landing time at the destination) for usable segments."""
         self.expanded += 1
-        for v, flight, energy in self.adjacency[u]:
-            if energy * self.factor > self.capacity_mah:
-                continue
-            yield v, self.step(v, elapsed_s, flight, energy)
+        if self.wait_at is not None:
+            return [(v, self._ready_s(v, elapsed_s, flight, recharge)) for v, flight, recharge in self.costs[u]]
+        dst = self.dst
+        return [(v, elapsed_s + flight) if v == dst else (v, elapsed_s + flight + recharge)
+                for v, flight, recharge in self.costs[u]]
 
     def step(self, v: str, elapsed_s: float, flight: float, energy: float) -> float:
+        return self._ready_s(v, elapsed_s, flight, self.recharge_s(energy))
+
+    def _ready_s(self, v: str, elapsed_s: float, flight: float, recharge: float) -> float:
+        """The one rule :meth:`successors` also follows (written out there for speed): the
+        arrival, any wait for a pad, then the recharge, none at the destination."""
         arrival = elapsed_s + flight
         if self.wait_at is not None:
             arrival += max(self.wait_at(v, arrival), 0.0)
         if v == self.dst:
             return arrival
-        return arrival + energy * self.factor / self.recharge_rate
+        return arrival + recharge
 
     def edges(self) -> Iterator[tuple[str, str, float, float]]:
         """Every usable segment (u, v, flight_s, empty energy), in a fixed order."""

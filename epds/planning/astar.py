@@ -49,16 +49,11 @@ def search(problem: Problem, heuristic: Callable[[str], float], algorithm: str, 
 
 
 def straight_line_time(network: SkywayNetwork, dst: str, speed: float) -> Callable[[str], float]:
-    """n -> D(n, dst) / V."""
-    cache: dict[str, float] = {}
-
-    def h(node: str) -> float:
-        value = cache.get(node)
-        if value is None:
-            value = cache[node] = network.horizontal_m(node, dst) / speed
-        return value
-
-    return h
+    """n -> D(n, dst) / V, for every node at once, kept with the network for the next request
+    to the same destination."""
+    table = network.memo(("straight-line time", dst, speed),
+                         lambda: {node: network.horizontal_m(node, dst) / speed for node in network.nodes})
+    return table.__getitem__
 
 
 def plan(network: SkywayNetwork, src: str, dst: str, *, speed: float, recharge_rate: float, payload_g: float,

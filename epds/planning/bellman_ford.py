@@ -1,7 +1,10 @@
 """Bellman-Ford on delivery time: relax every segment until no label improves.
 
 At most |V| rounds over all |E| segments (|V| - 1 settle the times, one more settles the
-tie-breaks), O(|V| |E|); it stops early once a round changes nothing. Costs are never
+tie-breaks), O(|V| |E|); it stops early once a round changes nothing. A round passes over the
+segments leaving a node whose label has not changed since they were last relaxed: relaxing
+them again could improve nothing, so the rounds, labels and tie-breaks are those of relaxing
+every segment, at a fraction of the work on a large network. Costs are never
 negative here, so it finds the same optimum as Dijkstra; ties go to the predecessor with the
 smaller node id, as in :mod:`epds.planning.dijkstra`, so the two return the same plans (the
 paper reports the same).
@@ -27,19 +30,27 @@ def plan(network: SkywayNetwork, src: str, dst: str, *, speed: float, recharge_r
     started = time.perf_counter()
     problem = Problem(network, src, dst, speed=speed, recharge_rate=recharge_rate, payload_g=payload_g,
                       capacity_mah=capacity_mah, wait_at=wait_at)
-    edges = list(problem.edges())
+    blocks: dict[str, list[tuple[str, float, float]]] = {}
+    for u, v, flight, energy in problem.edges():
+        if u != dst and v != src:
+            blocks.setdefault(u, []).append((v, flight, energy))
     best = {src: 0.0}
     previous: dict[str, str] = {}
+    dirty = {src}
     for _ in range(len(problem.adjacency)):
         changed = False
-        for u, v, flight, energy in edges:
-            if u not in best or u == dst or v == src:
+        for u, rows in blocks.items():
+            if u not in dirty:
                 continue
-            label = problem.step(v, best[u], flight, energy)
-            if better(label, best.get(v, math.inf), u, previous.get(v)):
-                best[v] = label
-                previous[v] = u
-                changed = True
+            dirty.discard(u)
+            start = best[u]
+            for v, flight, energy in rows:
+                label = problem.step(v, start, flight, energy)
+                if better(label, best.get(v, math.inf), u, previous.get(v)):
+                    best[v] = label
+                    previous[v] = u
+                    dirty.add(v)
+                    changed = True
         problem.expanded += 1
         if not changed:
             break

@@ -27,11 +27,13 @@ from epds.planning.astar import straight_line_time
 
 UNPRUNED_MAX_NODES = 12
 """Above this many nodes an unpruned enumeration takes too long to be a baseline."""
+PRUNED_MAX_NODES = 60
+"""Above this many nodes even the pruned enumeration is refused: its paths grow exponentially."""
 
 
 def plan(network: SkywayNetwork, src: str, dst: str, *, speed: float, recharge_rate: float, payload_g: float,
          capacity_mah: float | None = None, wait_at: WaitFunction | None = None, prune: bool = True,
-         max_nodes: int = 60) -> PlanResult:
+         max_nodes: int = PRUNED_MAX_NODES) -> PlanResult:
     """The fastest feasible path from ``src`` to ``dst`` by enumeration (exact)."""
     started = time.perf_counter()
     problem = Problem(network, src, dst, speed=speed, recharge_rate=recharge_rate, payload_g=payload_g,

@@ -1,7 +1,8 @@
 """Discrete-event delivery simulation: the paper's simulation model, module by module.
 
 - *request dispatcher* (:func:`dispatch_requests`): seeded random requests ER <S, D, P>;
-- *drone*: one per request, with its path, battery and leg records;
+- *drone*: one per request, with its path, battery and leg records, or a fleet whose drones
+  serve several requests in turn (:func:`~epds.simulation.requests.drone_chains`);
 - *node* and *skyway network*: :mod:`epds.model`, :mod:`epds.network`;
 - *path planner*: :mod:`epds.planning`, chosen by the approach, and its information regime
   (:class:`~epds.composition.Regime`: when a drone's stay on a pad becomes known);
@@ -118,7 +119,7 @@ def collect(run: Scheduler, requests: Sequence[ER], approach_name: str, started:
                         wall_s=time.perf_counter() - started,
                         events=run.events)
     return SimulationResult(approach_name, network.name, getattr(run.predictor, "name", None), backend.name, outcomes,
-                            tuple(run.center.grants), dict(run.center.nodes), initial, summary, tuple(run.log),
+                            tuple(run.center.grants), run.center.history(), initial, summary, tuple(run.log),
                             tuple(run.reservations), tuple(run.predictions.forecasts))
 
 
@@ -135,7 +136,10 @@ def run_simulation(*, network: str = "cbd7", drones: int | None = None, approach
 
 
 def run_requests(network: SkywayNetwork, settings: SimulationSettings, drones: int | None = None) -> list[ER]:
-    """The requests a run dispatches: ``drones`` of them (the settings' count by default), seeded."""
-    return dispatch_requests(network, drones if drones is not None else settings.drones, seed=settings.seed,
-                             payload_min_g=settings.payload_min_g, payload_max_g=settings.payload_max_g,
-                             release_interval_s=settings.release_interval_s)
+    """The requests a run dispatches, seeded: one for each of ``drones`` (the settings' count by
+    default), or the settings' ``requests`` served by that many drones in turn."""
+    fleet = drones if drones is not None else settings.drones
+    count, serving = (fleet, None) if settings.requests is None else (settings.requests, fleet)
+    return dispatch_requests(network, count, seed=settings.seed, payload_min_g=settings.payload_min_g,
+                             payload_max_g=settings.payload_max_g, release_interval_s=settings.release_interval_s,
+                             fleet=serving)

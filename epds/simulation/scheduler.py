@@ -28,6 +28,7 @@ import numpy as np
 from epds.backend import FlightBackend, FlightEvent
 from epds.composition import (
     REASON_CRASH,
+    REASON_NO_DRONE,
     REASON_UNREACHABLE,
     Changes,
     ControlCenter,
@@ -42,6 +43,7 @@ from epds.core.events import EventKind, Outcome
 from epds.core.units import MAH_PER_AMP_SECOND
 from epds.model import ER
 from epds.network import SkywayNetwork
+from epds.simulation.requests import drone_chains
 from epds.simulation.results import DELIVERED, FAILED, Forecast, LegRecord, Reservation, ScheduleEvent
 from epds.simulation.settings import SimulationSettings
 
@@ -57,7 +59,9 @@ class Timer(Enum):
 
 @dataclass
 class DroneState:
-    """One drone (one request) as the scheduler follows it."""
+    """One request and its drone as the scheduler follows them. ``ready_s`` is when the drone
+    was ready to fly its leg; for a request's first leg, its release (so that waiting for a
+    drone busy with an earlier request counts as ground wait)."""
 
     request: ER
     path: tuple[str, ...]
@@ -163,6 +167,8 @@ class Scheduler:
         self.events = 0
         self.log: list[ScheduleEvent] = []
         self.reservations: list[Reservation] = []
+        self.successor: dict[int, int] = {}
+        """The request each request's drone serves next (drones that serve several in turn)."""
         self._timers = {Timer.RELEASE: self.on_release, Timer.TAKEOFF: self.on_takeoff,
                         Timer.PREDICT: self.on_predict, Timer.EMPTY: self.on_empty}
         self._flights = {EventKind.ARRIVED: self.on_arrived, EventKind.LANDED: self.on_landed,
@@ -171,23 +177,47 @@ class Scheduler:
     # -- the loop ------------------------------------------------------------------------------
 
     def run(self) -> None:
+        self.start()
+        while self.step():
+            pass
+        self.finish()
+
+    def start(self) -> None:
+        """One state per composed request, each released by a timer; a request whose drone
+        serves another before it waits for that one to end (:meth:`pass_on`)."""
         rank = self.initial.rank()
+        refused = {f.request.id: f for f in self.initial.failures}
+        requests = [ecs.request for ecs in self.initial.compositions] + [f.request for f in refused.values()]
+        for chain in drone_chains(requests):
+            self.successor.update(itertools.pairwise(chain))
+        waiting = set(self.successor.values())
         for ecs in self.initial.compositions:
             drone = DroneState(ecs.request, ecs.path, rank[ecs.request.id], battery_mah=self.settings.drone.capacity_mah)
             self.drones[drone.id] = drone
-            self.push(ecs.request.release_s, Timer.RELEASE, drone.id)
-        while True:
-            next_time = self.queue[0][0] if self.queue else math.inf
-            event = self.backend.advance(next_time)
-            if event is not None:
-                self.events += 1
-                self._flights[event.kind](self.drones[event.drone_id], event)
-                continue
-            if not self.queue:
-                break
-            time_s, _, timer, drone_id, token = heapq.heappop(self.queue)
+            if drone.id not in waiting:
+                self.push(ecs.request.release_s, Timer.RELEASE, drone.id)
+        for rid, failure in sorted(refused.items()):
+            if rid not in waiting:
+                self.lose_successors(rid, failure.request.release_s)
+
+    def step(self) -> bool:
+        """Handle the next event, the backend's first when it is due; False when none is left.
+        One event at a time, so that a caller can stop between two (:mod:`epds.gym`)."""
+        next_time = self.queue[0][0] if self.queue else math.inf
+        event = self.backend.advance(next_time)
+        if event is not None:
             self.events += 1
-            self._timers[timer](self.drones[drone_id], time_s, token)
+            self._flights[event.kind](self.drones[event.drone_id], event)
+            return True
+        if not self.queue:
+            return False
+        time_s, _, timer, drone_id, token = heapq.heappop(self.queue)
+        self.events += 1
+        self._timers[timer](self.drones[drone_id], time_s, token)
+        return True
+
+    def finish(self) -> None:
+        """Every request must have ended, delivered or failed."""
         stuck = sorted(d.id for d in self.drones.values() if not d.done)
         if stuck:
             raise RuntimeError(f"the schedule stalled with requests {stuck} unfinished; this is a scheduling bug")
@@ -239,7 +269,10 @@ class Scheduler:
         self.apply(changes, now_s)
 
     def on_release(self, drone: DroneState, now_s: float, token: int) -> None:
+        if drone.done:
+            return
         self.request_next(drone, now_s, now_s)
+        drone.ready_s = drone.request.release_s
 
     def on_takeoff(self, drone: DroneState, now_s: float, token: int) -> None:
         if token != drone.token or drone.done:
@@ -247,6 +280,10 @@ class Scheduler:
         if drone.charging:
             drone.takeoff_waits = True
             return
+        self.depart(drone, now_s)
+
+    def depart(self, drone: DroneState, now_s: float) -> None:
+        """The drone leaves for its next node now, if its battery holds the segment."""
         u, v = drone.segment
         needed = self.network.energy_mah(u, v, self.speed, drone.request.payload_g)
         if drone.battery_mah + 1e-9 < needed:
@@ -451,6 +488,33 @@ class Scheduler:
         last = drone.legs[-1]
         self.note(now_s, drone.id, EventKind.LEAVE, f"stay on {last.dst}/{last.pad} ended", last.dst, last.pad)
         self.land_hovering(last.dst, now_s)
+        if final and drone.status == DELIVERED:
+            self.pass_on(drone, now_s)
+
+    def pass_on(self, drone: DroneState, now_s: float) -> None:
+        """A drone done with its request serves its next from here, with the charge it has
+        left, once that request is released. Waiting for a busy drone counts as ground wait."""
+        following = self.successor.get(drone.id)
+        if following is None:
+            return
+        after = self.drones.get(following)
+        if after is None:
+            self.lose_successors(following, now_s)
+            return
+        after.battery_mah = drone.battery_mah
+        self.push(max(after.request.release_s, now_s), Timer.RELEASE, following)
+
+    def lose_successors(self, request_id: int, now_s: float) -> None:
+        """The drone that failed ``request_id`` (or was refused it) is not where its later
+        requests start: they fail, unflown."""
+        following = self.successor.get(request_id)
+        while following is not None:
+            after = self.drones.get(following)
+            if after is not None and not after.done:
+                after.done, after.status, after.reason = True, FAILED, REASON_NO_DRONE
+                after.message = f"its drone did not complete request {request_id}"
+                self.note(now_s, following, EventKind.FAILED, f"{REASON_NO_DRONE}: {after.message}")
+            following = self.successor.get(following)
 
     def fail(self, drone: DroneState, reason: str, message: str, now_s: float, flown: FlightEvent | None = None,
              hover_s: float = 0.0) -> None:
@@ -469,6 +533,7 @@ class Scheduler:
         drone.message = message
         drone.token += 1
         self.note(now_s, drone.id, EventKind.FAILED, f"{reason}: {message}")
+        self.lose_successors(drone.id, now_s)
         if flown is None and math.isfinite(now_s):
             self.backend.leave_pad(drone.id, now_s, True)
         if math.isfinite(now_s):

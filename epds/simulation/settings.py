@@ -22,7 +22,7 @@ from epds.core.config import Field, check_section, check_sections, check_value, 
 from epds.core.drone import load_build
 from epds.core.errors import ConfigError
 from epds.core.flight_plan import load_plan_settings
-from epds.core.limits import MAX_DRONES, MAX_SEED
+from epds.core.limits import MAX_DRONES, MAX_REQUESTS, MAX_SEED
 from epds.core.paths import shipped
 from epds.core.power_file import electronics_current_a
 from epds.model import DroneSpec
@@ -49,6 +49,7 @@ def simulation_spec() -> dict[str, Field]:
     plan = load_plan_settings()
     return {
         "drones": Field(int, minimum=1, maximum=MAX_DRONES),
+        "requests": Field(int, minimum=1, maximum=MAX_REQUESTS, required=False, default=None),
         "speed_mps": plan.speed_field(required=False),
         "charge_time_scale": Field(float, minimum=0.0, exclusive_minimum=True, maximum=1000.0, required=False,
                                    default=load_charging().charge_time_scale),
@@ -65,9 +66,12 @@ def simulation_spec() -> dict[str, Field]:
 
 @dataclass(frozen=True)
 class SimulationSettings:
-    """The validated ``configs/simulation.toml``."""
+    """The validated ``configs/simulation.toml``. ``requests`` None gives each of the
+    ``drones`` one request; a count gives that many requests to the ``drones``, each serving
+    several in turn (:mod:`epds.simulation.requests`)."""
 
     drones: int
+    requests: int | None
     speed_mps: float
     charge_time_scale: float
     stop_recharge_s: float | None
@@ -88,7 +92,7 @@ class SimulationSettings:
         for name, value in values.items():
             if name not in spec:
                 raise ConfigError(f"'{name}' is not a [simulation] setting; valid: {sorted(spec)}")
-            if value is not None or name != "stop_recharge_s":
+            if value is not None or name not in ("stop_recharge_s", "requests"):
                 values[name] = check_value(value, spec[name], f"setting '{name}'")
         if "charge_time_scale" in values and "stop_recharge_s" not in values:
             values["stop_recharge_s"] = None
