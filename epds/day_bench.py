@@ -104,11 +104,13 @@ def scaling(seed: int, day_s: float, tick=None) -> dict:
     by_nodes = []
     for nodes in NODE_SWEEP:
         by_nodes.append(run_child(f"city:{nodes}", SWEEP_DRONES, SWEEP_REQUESTS, day_s, "astar", seed))
-        tick and tick()
+        if tick is not None:
+            tick()
     by_drones = []
     for drones in DRONE_SWEEP:
         by_drones.append(run_child("city:500", drones, REQUESTS_PER_DRONE * drones, day_s, "astar", seed))
-        tick and tick()
+        if tick is not None:
+            tick()
     return {"by_nodes": by_nodes, "by_drones": by_drones,
             "nodes_exponent": fitted_exponent(NODE_SWEEP, [r["wall_s"] for r in by_nodes]),
             "drones_exponent": fitted_exponent(DRONE_SWEEP, [r["wall_s"] for r in by_drones])}

@@ -18,6 +18,8 @@ schedule (:mod:`epds.gym.decisions`).
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
+
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -39,7 +41,7 @@ META = "policy.json"
 POLICY_FORMAT = 1
 
 
-class Policy:
+class Policy(ABC):
     """An action for each observation. ``regime``: the information regime the policy is meant
     for (None: the scenario's)."""
 
@@ -49,8 +51,9 @@ class Policy:
     def reset(self, seed: int) -> None:
         """A new episode of seed ``seed`` starts (a random policy reseeds from it)."""
 
+    @abstractmethod
     def act(self, observation: np.ndarray, space: spaces.Space):
-        raise NotImplementedError
+        """The action for ``observation`` in the environment's action ``space``."""
 
 
 def go(space: spaces.Space):
