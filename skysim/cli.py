@@ -14,6 +14,7 @@ from pathlib import Path
 from epds.core.atomic import check_writable, json_text
 from epds.core.commands import Parser, add_quiet, add_version, number, run_command, whole
 from epds.core.errors import ConfigError
+from epds.core.engines import BACKENDS
 from epds.core.events import Outcome
 from epds.core.figures import add_format_option
 from epds.core.limits import MAX_BENCH_DRONES, MAX_BENCH_S, MAX_SEED
@@ -73,7 +74,12 @@ def _parser() -> Parser:
                          help="figure of the first flight's current draw profile (.png, .pdf or .svg; "
                               "default: none)")
     dataset.add_argument("--workers", type=whole(1, 64), default=None,
-                         help="parallel processes (default: one per core)")
+                         help="parallel processes, or Ray tasks in flight (default: one per core)")
+    dataset.add_argument("--backend", choices=BACKENDS, default="process",
+                         help="where the sessions fly: local processes, or Ray tasks (a local Ray instance "
+                              "for the run unless --address names a cluster); the dataset is the same")
+    dataset.add_argument("--address", default=None,
+                         help="a running Ray cluster's address (HEAD:6379 or ray://HEAD:10001), with --backend ray")
     add_quiet(dataset)
 
     demo = sub.add_parser("demo", help="fly a few drones on the default city, write outputs")
@@ -184,6 +190,9 @@ def _parser() -> Parser:
                        help="simulated time per fleet size, s")
     bench.add_argument("--wind", default="const:0,-1.694,0",
                        help="wind during the benchmark (default 6.1 km/h from the North)")
+    bench.add_argument("--profile", action="store_true",
+                       help="fly each window again under cProfile and print Bullet's share of it and the "
+                            "functions with the most time of their own")
     bench.add_argument("--json", action="store_true", help="print the rows as one JSON object")
     add_quiet(bench)
 
@@ -242,7 +251,7 @@ def _dataset(args) -> int:
         check_figure_path(args.plot_current)
     start = time.perf_counter()
     manifest = run_campaign(config, args.out, csv=args.csv, workers=args.workers,
-                            show_progress=not args.quiet)
+                            show_progress=not args.quiet, backend=args.backend, address=args.address)
     wall = time.perf_counter() - start
     print(f"dataset: {args.out}  ({manifest['rows']['flights']} segments of "
           f"{config.flights} flights, {manifest['rows']['telemetry']} telemetry rows, "
@@ -510,7 +519,7 @@ def _bench(args) -> int:
     with ProgressBar(len(sizes), "fleet sizes", enabled=not args.quiet) as bar:
         rows = []
         for n in sizes:
-            rows.append(measure(n, args.seconds, wind=args.wind))
+            rows.append(measure(n, args.seconds, wind=args.wind, profile=args.profile))
             bar.advance()
     if args.json:
         print(json_text(rows, indent=None))
@@ -522,7 +531,21 @@ def _bench(args) -> int:
         print(f"{r['drones']:>6} {r['sim_seconds']:>7.1f} {r['wall_seconds']:>8.3f} "
               f"{r['real_time_factor']:>12.1f} {r['physics_hz']:>11} {r['control_hz']:>11.1f} "
               f"{r['telemetry_rows']:>7}")
+    for r in rows:
+        if "profile" in r:
+            _print_profile(r["profile"])
     return 0
+
+
+def _print_profile(p: dict) -> None:
+    per_update = 1e6 * p["profiled_total_seconds"] / max(p["control_updates"], 1)
+    calls = ", ".join(f"{name.removeprefix('pybullet.')} {100 * c['share']:.1f} %"
+                      for name, c in p["bullet_calls"].items())
+    print(f"profile of {p['drones']} drone(s) under cProfile ({p['profiled_wall_seconds']:.3f} s wall, "
+          f"{per_update:.0f} us a control update): Bullet's calls {100 * p['bullet_share']:.1f} % ({calls})")
+    print(f"  {'own %':>6} {'calls':>8} {'us/call':>8}  function")
+    for f in p["top"]:
+        print(f"  {100 * f['own_share']:>6.1f} {f['calls']:>8} {f['own_us_per_call']:>8.2f}  {f['function']}")
 
 
 def _bench_operation(args) -> int:

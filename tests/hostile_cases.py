@@ -301,6 +301,13 @@ def _output_cases() -> list[Case]:
         ("skysim dataset --plot-current unwritable", "skysim", ("dataset", "--config", "configs/campaign_sample.toml",
                                                                 "--out", _r("fresh/dataset"), "--plot-current",
                                                                 "/proc/skyway/c.png")),
+        ("skysim dataset --backend dask", "skysim", ("dataset", "--config", "configs/campaign_sample.toml", "--out",
+                                                     _r("fresh/dataset"), "--backend", "dask")),
+        ("skysim dataset --address without Ray", "skysim", ("dataset", "--config", "configs/campaign_sample.toml",
+                                                            "--out", _r("fresh/dataset"), "--address", "127.0.0.1:6379")),
+        ("skysim dataset --address no cluster", "skysim", ("dataset", "--config", "configs/campaign_sample.toml",
+                                                           "--out", _r("fresh/dataset"), "--backend", "ray",
+                                                           "--address", "127.0.0.1:1")),
     ]
     cases += [Case(name, program, argv) for name, program, argv in files]
     return cases

@@ -124,6 +124,34 @@ def test_interrupted_campaign_resumes_with_no_flight_lost_or_duplicated(small, t
     assert again["checksums"] == json.loads((resumed / "manifest.json").read_text())["checksums"]
 
 
+def test_sessions_flown_as_ray_tasks_give_the_same_dataset_byte_for_byte(small, tmp_path):
+    """A local Ray instance flies the sessions; the tables are the one-process run's, byte for byte,
+    and an interruption under Ray is finished by the process pool with nothing lost."""
+    pytest.importorskip("ray")
+    config, out, manifest = small
+    ray_out = tmp_path / "ray"
+    ray_manifest = run_campaign(config, ray_out, csv=True, workers=2, show_progress=False, backend="ray")
+    for name in ("telemetry.parquet", "flights.parquet", "telemetry.csv", "flights.csv"):
+        assert (ray_out / name).read_bytes() == (out / name).read_bytes(), name
+    assert ray_manifest["checksums"] == manifest["checksums"]
+    resumed = tmp_path / "resumed"
+    partial = run_campaign(config, resumed, workers=1, show_progress=False, stop_after=1, backend="ray")
+    assert partial == {"complete": False, "sessions_saved": 1}
+    assert not (resumed / "manifest.json").exists()
+    run_campaign(config, resumed, workers=2, show_progress=False)
+    for name in ("telemetry.parquet", "flights.parquet"):
+        assert (resumed / name).read_bytes() == (out / name).read_bytes(), name
+
+
+def test_a_campaign_backend_is_checked_before_the_folder_is_touched(small, tmp_path):
+    config, _, _ = small
+    with pytest.raises(ConfigError, match="unknown"):
+        run_campaign(config, tmp_path / "never", workers=1, show_progress=False, backend="dask")
+    with pytest.raises(ConfigError, match="add --backend ray"):
+        run_campaign(config, tmp_path / "never", workers=1, show_progress=False, address="127.0.0.1:6379")
+    assert not (tmp_path / "never").exists()
+
+
 def test_foreign_damaged_or_other_config_folders_are_refused(small, tmp_path):
     config, out, _ = small
     foreign = tmp_path / "foreign"

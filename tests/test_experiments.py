@@ -549,7 +549,7 @@ def test_ray_tasks_give_the_process_pools_results_byte_for_byte(tiny_run, tiny_c
 
 
 def test_a_backend_is_checked_before_any_work(tmp_path):
-    from epds.experiments.engines import check_backend
+    from epds.core.engines import check_backend
 
     with pytest.raises(ConfigError, match="unknown"):
         check_backend("dask", None)
@@ -558,9 +558,29 @@ def test_a_backend_is_checked_before_any_work(tmp_path):
     assert not (tmp_path / "never").exists()
 
 
-def test_a_ray_unit_whose_worker_dies_is_run_again(tmp_path, monkeypatch):
+def test_a_cluster_address_is_refused_at_once_where_nothing_listens_or_it_is_malformed():
+    """Ray would retry an unreachable address for many minutes; the check answers in one line."""
+    import socket
+
+    from epds.core.engines import check_reachable
+
+    with socket.socket() as server:
+        server.bind(("127.0.0.1", 0))
+        server.listen()
+        port = server.getsockname()[1]
+        check_reachable(f"127.0.0.1:{port}")
+        check_reachable(f"ray://127.0.0.1:{port}")
+    with pytest.raises(ConfigError, match=f"cannot reach a Ray cluster at 127.0.0.1:{port}"):
+        check_reachable(f"127.0.0.1:{port}")
+    for bad in ("nohost", "ray://:5", "head:0", "head:65536", "head:port"):
+        with pytest.raises(ConfigError, match="is not a cluster address"):
+            check_reachable(bad)
+    check_reachable("auto")
+
+
+def test_a_ray_unit_whose_worker_dies_is_run_again(tmp_path):
     pytest.importorskip("ray")
-    import epds.experiments.engines as engines
+    from epds.core.engines import RayEngine
 
     attempts = tmp_path / "attempts"
 
@@ -573,8 +593,7 @@ def test_a_ray_unit_whose_worker_dies_is_run_again(tmp_path, monkeypatch):
             os._exit(1)
         return {**unit, "attempt": count + 1}
 
-    monkeypatch.setattr(engines, "_ray_execute", dies_once)
-    runner = engines.RayEngine(1, None)
+    runner = RayEngine(1, None, dies_once)
     try:
         assert runner.result(runner.submit({"key": "u"}, {})) == {"key": "u", "attempt": 2}
     finally:

@@ -175,3 +175,22 @@ def test_city_flow_of_some_calm_points_is_that_of_the_moving_ones_alone():
     assert np.array_equal(met[calm], base[calm])
     for i in np.flatnonzero(~calm):
         assert np.array_equal(met[i], wind.meet(base[i:i + 1], points[i:i + 1])[0])
+
+
+def test_the_bench_profile_counts_every_physics_step_and_bullets_share_of_the_window():
+    """The profiled window makes one stepSimulation call per physics step and one force and one
+    torque call per drone per step, and Bullet's share is a share of the window's own time."""
+    from skysim.campaign.bench import measure
+
+    row = measure(2, 2.0, profile=True)
+    profile = row["profile"]
+    steps = round(2.0 * row["physics_hz"])
+    calls = profile["bullet_calls"]
+    assert calls["pybullet.stepSimulation"]["calls"] == steps
+    assert calls["pybullet.applyExternalForce"]["calls"] == 2 * steps
+    assert profile["control_updates"] == round(2.0 * row["control_hz"])
+    shares = [c["share"] for c in calls.values()]
+    assert 0.0 < profile["bullet_share"] < 1.0
+    assert abs(profile["bullet_share"] - sum(shares)) < 1e-3
+    assert all(0.0 <= f["own_share"] <= 1.0 for f in profile["top"])
+    assert [f["own_share"] for f in profile["top"]] == sorted((f["own_share"] for f in profile["top"]), reverse=True)

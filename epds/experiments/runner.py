@@ -84,7 +84,8 @@ def _run_locked(store: Store, config: ExperimentsConfig, experiments: tuple[str,
                 dataset: str | Path | None, progress: bool, log: Callable[[str], None], stop_after: int | None,
                 started: float, suffix: str = ".png", backend: str = "process", address: str | None = None) -> dict:
     out = store.out
-    data_dir, identity = prepare_dataset(out, config, dataset, workers, log, progress=progress)
+    data_dir, identity = prepare_dataset(out, config, dataset, workers, log, progress=progress, backend=backend,
+                                         address=address)
     store.open(digest(config, identity), {"config": config.values(), "quick": quick, "dataset": identity})
     context = {"out": str(out), "dataset": str(data_dir), "model": str(out / MODEL_DIR),
                "config": config.values()}
@@ -107,9 +108,11 @@ def _run_locked(store: Store, config: ExperimentsConfig, experiments: tuple[str,
 
 
 def prepare_dataset(out: Path, config: ExperimentsConfig, dataset: str | Path | None, workers: int,
-                    log: Callable[[str], None], *, progress: bool = False) -> tuple[Path, dict]:
+                    log: Callable[[str], None], *, progress: bool = False, backend: str = "process",
+                    address: str | None = None) -> tuple[Path, dict]:
     """The dataset folder and what identifies it (its files' checksums). With ``progress`` on a
-    terminal, the campaign's own progress bar shows on stderr while it is generated."""
+    terminal, the campaign's own progress bar shows on stderr while it is generated. The campaign
+    flies its sessions on the run's ``backend`` (``skysim dataset --backend``)."""
     if dataset is not None:
         folder = Path(dataset)
         return folder.resolve(), {"dataset": str(folder.resolve()), "checksums": _checksums(folder)}
@@ -123,7 +126,8 @@ def prepare_dataset(out: Path, config: ExperimentsConfig, dataset: str | Path | 
 
     shown = progress and is_terminal(sys.stderr)
     command = [sys.executable, "-m", "skysim.cli", "dataset", "--config", str(campaign), "--out", str(folder),
-               "--workers", str(workers)] + ([] if shown else ["--quiet"])
+               "--workers", str(workers), "--backend", backend] + ([] if address is None else ["--address", address]) \
+        + ([] if shown else ["--quiet"])
     parent = os.getpid()
     done = subprocess.run(command, stdout=subprocess.PIPE, stderr=None if shown else subprocess.PIPE, text=True,
                           check=False, preexec_fn=lambda: die_with_parent(parent))

@@ -2,11 +2,18 @@
 
 Each drone flies its own straight lane between two towers of a generated city, so that all
 drones are in the air for the whole measured window (physics at the configured rate,
-controller, drag, wind, battery and telemetry all on).
+controller, drag, wind, battery and telemetry all on). With ``profile``, the window is flown
+a second time under :mod:`cProfile` to say where the time goes: the share spent inside
+Bullet's calls (the ``pybullet`` extension, which the profiler times without slowing it) and
+the functions with the most time of their own. The profiler adds a cost to every Python call,
+so the shares it reports understate Bullet's share of an unprofiled run; the real-time factor
+is always that of the unprofiled run.
 """
 
 from __future__ import annotations
 
+import cProfile
+import pstats
 import time
 
 from epds.core.layout import CityLayout, parse_layout
@@ -19,6 +26,9 @@ TOWER_SIZE_M = 0.2
 TOWER_HEIGHT_M = 0.3
 WARMUP_S = 4.0
 BENCH_SPEED_MPS = 0.1
+PROFILE_TOP = 8
+"""Functions listed in a profile, by their own time."""
+BULLET_MODULE = "pybullet"
 
 
 def lanes_layout(n_drones: int, seconds: float) -> CityLayout:
@@ -50,8 +60,9 @@ def lanes_layout(n_drones: int, seconds: float) -> CityLayout:
     return parse_layout(data, "bench lanes")
 
 
-def measure(n_drones: int, seconds: float, wind: str = "const:0,-1.694,0", seed: int = 0) -> dict:
-    """Fly ``n_drones`` at once; return the real-time factor over ``seconds`` of cruise."""
+def _fly(n_drones: int, seconds: float, wind: str, seed: int, profiler: cProfile.Profile | None = None
+         ) -> tuple[float, int, int, Fleet]:
+    """The measured window's wall time, the drones flying at its end, the telemetry rows."""
     layout = lanes_layout(n_drones, seconds)
     with Fleet(layout, n_drones, seed=seed,
                wind=wind_from_spec(wind, layout.bounds(), seed, buildings=layout.buildings.values())) as fleet:
@@ -59,11 +70,55 @@ def measure(n_drones: int, seconds: float, wind: str = "const:0,-1.694,0", seed:
             fleet.place(i, f"A{i}")
             fleet.schedule(i, f"B{i}", 0.0, speed=BENCH_SPEED_MPS, flight_id=i)
         fleet.run(until_s=WARMUP_S)
+        if profiler is not None:
+            profiler.enable()
         start = time.perf_counter()
         fleet.run(until_s=WARMUP_S + seconds, stop_on=frozenset({EventKind.CRASHED}))
         wall = time.perf_counter() - start
+        if profiler is not None:
+            profiler.disable()
         flying = int((fleet.mode == Mode.FLYING).sum())
         rows = len(fleet.telemetry()["time_ms"])
+    return wall, flying, rows, fleet
+
+
+def _function_name(key: tuple) -> str:
+    path, line, name = key
+    if path == "~":
+        return name.strip("<>").removeprefix("built-in method ")
+    parts = path.replace("\\", "/").split("/")
+    tail = "/".join(parts[-2:]) if len(parts) > 1 else path
+    return f"{tail}:{line}({name})"
+
+
+def profile_window(n_drones: int, seconds: float, wind: str = "const:0,-1.694,0", seed: int = 0,
+                   top: int = PROFILE_TOP) -> dict:
+    """The measured window flown under cProfile: Bullet's share of it and the costliest functions."""
+    profiler = cProfile.Profile()
+    wall, _, _, fleet = _fly(n_drones, seconds, wind, seed, profiler)
+    stats = pstats.Stats(profiler).stats
+    bullet = {_function_name(k): (v[1], v[2]) for k, v in stats.items()
+              if k[0] == "~" and f"{BULLET_MODULE}." in k[2]}
+    total = sum(v[2] for v in stats.values())
+    ranked = sorted(stats.items(), key=lambda kv: kv[1][2], reverse=True)[:top]
+    updates = round(seconds / fleet.settings.control_dt)
+    return {
+        "drones": n_drones, "profiled_wall_seconds": round(wall, 4), "profiled_total_seconds": round(total, 4),
+        "bullet_share": round(sum(t for _, t in bullet.values()) / total, 4),
+        "bullet_calls": {name: {"calls": calls, "share": round(t / total, 4)}
+                         for name, (calls, t) in sorted(bullet.items(), key=lambda kv: -kv[1][1])},
+        "top": [{"function": _function_name(k), "calls": v[1], "own_share": round(v[2] / total, 4),
+                 "own_us_per_call": round(1e6 * v[2] / max(v[1], 1), 2)} for k, v in ranked],
+        "control_updates": updates,
+    }
+
+
+def measure(n_drones: int, seconds: float, wind: str = "const:0,-1.694,0", seed: int = 0,
+            profile: bool = False) -> dict:
+    """Fly ``n_drones`` at once; return the real-time factor over ``seconds`` of cruise (and,
+    with ``profile``, where a second, profiled flight of the window spent its time)."""
+    wall, flying, rows, fleet = _fly(n_drones, seconds, wind, seed)
+    extra = {"profile": profile_window(n_drones, seconds, wind, seed)} if profile else {}
     return {
         "drones": n_drones,
         "sim_seconds": seconds,
@@ -74,4 +129,5 @@ def measure(n_drones: int, seconds: float, wind: str = "const:0,-1.694,0", seed:
         "flying_at_end": flying,
         "telemetry_rows": rows,
         "cruise_speed_mps": BENCH_SPEED_MPS,
+        **extra,
     }

@@ -3,9 +3,11 @@
 A campaign shares its flights out among wind conditions; each condition is one *session*:
 the campaign's drones (the same cells every session) fly their routes together in one
 world under that wind, waiting first-come-first-served for pads and recharging at every
-stop. Sessions do not depend on each other, so they run in parallel processes; each is
-saved as soon as it is done, which makes an interrupted campaign resumable: a rerun with
-the same arguments completes the missing sessions only.
+stop. Sessions do not depend on each other, so they run in parallel: in local processes, or
+as Ray tasks (``backend="ray"``, :mod:`epds.core.engines`) on a local instance or a cluster.
+Each is saved by this process as soon as it is done, which makes an interrupted campaign
+resumable, whichever backend ran it: a rerun with the same arguments completes the missing
+sessions only. A session is deterministic, so the backend changes no byte of the dataset.
 
 Output directory:
 - ``telemetry.parquet`` every flight's 100 ms telemetry (``epds.core.telemetry`` schema);
@@ -28,6 +30,7 @@ import numpy as np
 from epds import __version__
 from epds.core.atomic import atomic_path, digest_of, sha256_file, write_json
 from epds.core.dataset_files import FLIGHTS, MANIFEST, TELEMETRY, read_manifest, verified, verified_dataset
+from epds.core.engines import RayEngine, check_backend
 from epds.core.config import Field, check_section, check_value, read_json_object, read_toml
 from epds.core.errors import ConfigError
 from epds.core.layout import CityLayout, load_layout
@@ -383,22 +386,30 @@ def _session_job(args) -> tuple[int, dict]:
     return session.index, run_session(config, session, progress=lambda _result: _progress_queue.put(1))
 
 
+def _ray_session(config: CampaignConfig, session: Session) -> tuple[int, dict]:
+    """A session in a Ray worker; its flights show in the progress bar when it is done."""
+    return session.index, run_session(config, session)
+
+
 def run_campaign(config: CampaignConfig, out: Path, *, csv: bool = False,
                  workers: int | None = None, show_progress: bool = True,
-                 stop_after: int | None = None) -> dict:
+                 stop_after: int | None = None, backend: str = "process", address: str | None = None) -> dict:
     """Run (or finish) a campaign into ``out``; return its manifest.
 
     The folder is claimed for ``skysim dataset`` and locked while the campaign runs
     (:class:`epds.core.outputs.OutputFolder`): another command aimed at it is refused at once.
     ``stop_after`` ends the run after that many sessions have been saved, as an
-    interruption would (the campaign is then incomplete and resumable).
+    interruption would (the campaign is then incomplete and resumable). ``backend`` flies the
+    sessions in local processes or as Ray tasks (at ``address``, or on a local instance
+    started for the run); the dataset is the same.
     """
+    check_backend(backend, address)
     with OutputFolder(out, "skysim dataset", config.digest()):
-        return _run_claimed(config, Path(out), csv, workers, show_progress, stop_after)
+        return _run_claimed(config, Path(out), csv, workers, show_progress, stop_after, backend, address)
 
 
 def _run_claimed(config: CampaignConfig, out: Path, csv: bool, workers: int | None, show_progress: bool,
-                 stop_after: int | None) -> dict:
+                 stop_after: int | None, backend: str = "process", address: str | None = None) -> dict:
     layout = config.load_layout()
     sessions = plan_sessions(config, layout)
     store = CampaignStore(out, config)
@@ -412,7 +423,11 @@ def _run_claimed(config: CampaignConfig, out: Path, csv: bool, workers: int | No
     saved = 0
     workers = max(1, min(workers or os.cpu_count() or 1, len(todo) or 1))
     start = time.perf_counter()
-    if workers == 1:
+    if backend == "ray" and todo:
+        saved = _run_on_ray(config, todo, store, workers, address, bar, stop_after)
+        if stop_after is not None and saved >= stop_after:
+            return {"complete": False, "sessions_saved": saved}
+    elif workers == 1:
         for session in todo:
             result = run_session(config, session, progress=lambda _r: bar.advance(1))
             store.save_session(session.index, result)
@@ -448,6 +463,32 @@ def _run_claimed(config: CampaignConfig, out: Path, csv: bool, workers: int | No
     manifest = store.finalize(sessions, csv)
     manifest["wall_s"] = round(time.perf_counter() - start, 2)
     return manifest
+
+
+def _run_on_ray(config: CampaignConfig, todo: list[Session], store: CampaignStore, workers: int,
+                address: str | None, bar: ProgressBar, stop_after: int | None) -> int:
+    """The sessions as Ray tasks, at most ``workers`` + 1 in flight; how many were saved."""
+    engine = RayEngine(workers, address, _ray_session)
+    orders = {s.index: len(s.orders) for s in todo}
+    queue = list(reversed(todo))
+    running: list = []
+    saved = 0
+    try:
+        while queue or running:
+            while queue and len(running) < workers + 1:
+                running.append(engine.submit(config, queue.pop()))
+            for handle in engine.first_done(running):
+                running.remove(handle)
+                index, result = engine.result(handle)
+                store.save_session(index, result)
+                bar.advance(orders[index])
+                saved += 1
+                if stop_after is not None and saved >= stop_after:
+                    bar.close()
+                    return saved
+    finally:
+        engine.close()
+    return saved
 
 
 def campaign_recording(out: Path, record: Path | RecordingTarget, config: CampaignConfig) -> Path | None:
