@@ -144,6 +144,41 @@ def test_mission_log_with_t_x_y_z_vbat_leaves_out_the_floor(tmp_path, config):
     assert len(seg) == 200 and seg.vbat.max() <= 3.9 + 1e-9
 
 
+@pytest.mark.parametrize("style", ["byte-order mark", "semicolons, decimal commas", "tabs", "mark and semicolons"])
+def test_a_mission_log_as_a_spreadsheet_writes_it_reads_as_the_plain_one(tmp_path, config, style):
+    """Excel's "CSV UTF-8" starts with a byte-order mark; in many locales it separates fields with
+    semicolons and writes decimal commas; loggers often write tabs. Each reads to the same flight."""
+    plain = _mission_log(tmp_path / "plain.csv")
+    lines = plain.read_text().splitlines()
+    if "semicolons" in style:
+        lines = [line.replace(",", ";") for line in lines]
+        lines = [lines[0]] + [re.sub(r"(\d)\.(\d)", r"\1,\2", line) for line in lines[1:]]
+    if style == "tabs":
+        lines = [line.replace(",", "\t") for line in lines]
+    text = "\r\n".join(lines) + "\r\n"
+    styled = tmp_path / "styled.csv"
+    styled.write_bytes(("\ufeff" if "mark" in style else "").encode() + text.encode())
+    assert "3,9" in styled.read_text(encoding="utf-8-sig") or "semicolons" not in style
+    ours, theirs = read_columns(styled), read_columns(plain)
+    assert list(ours) == ["t", "x", "y", "z", "vbat"]
+    for name in ours:
+        np.testing.assert_array_equal(ours[name], theirs[name])
+    seg, = load_logs([styled], config).segments
+    reference, = load_logs([plain], config).segments
+    np.testing.assert_array_equal(seg.vbat, reference.vbat)
+
+
+def test_a_millisecond_mission_clock_is_refused_with_how_to_name_its_unit(tmp_path, config):
+    plain = _mission_log(tmp_path / "plain.csv")
+    rows = list(csv.reader(plain.read_text().splitlines()))
+    in_ms = [[str(int(round(float(r[0]) * 1000)))] + r[1:] for r in rows[1:]]
+    with pytest.raises(ConfigError, match=re.escape("e.g. 't (ms)'")):
+        load_logs([_write(tmp_path / "ms.csv", rows[0], in_ms)], config)
+    named = load_logs([_write(tmp_path / "named.csv", ["t (ms)"] + rows[0][1:], in_ms)], config).segments
+    reference = load_logs([plain], config).segments
+    np.testing.assert_allclose(named[0].time_s, reference[0].time_s)
+
+
 def test_crazyflie_client_names_and_its_millisecond_timestamp(tmp_path, config):
     header = ["timestamp", "pm.vbat", "stateEstimate.x", "stateEstimate.y", "stateEstimate.z", "stateEstimate.yaw"]
     rows = [[123450 + 10 * i, REST_V, 0.0, 0.0, 0.01, 90.0] for i in range(100)]

@@ -116,6 +116,9 @@ def test_log_formats_are_recognised_by_their_columns(tmp_path):
         path = tmp_path / f"{kind}.csv"
         path.write_text(",".join(columns) + "\n")
         assert log_format(path) == kind
+        styled = tmp_path / f"{kind}_spreadsheet.csv"
+        styled.write_bytes(b"\xef\xbb\xbf" + ";".join(columns).encode() + b"\r\n")
+        assert log_format(styled) == kind
     odd = tmp_path / "odd.csv"
     odd.write_text("time,vbat,current\n0,4.0,1.0\n")
     with pytest.raises(ConfigError, match="t,x,y,z,vbat"):

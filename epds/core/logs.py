@@ -3,7 +3,9 @@
 The one reader of logs, for the energy prediction (:mod:`epds.ecp`) and the simulator's log
 replay (``skysim replay-log``) alike. Real Crazyflie logs name their columns differently from
 the simulator (``timestamp (s)``, ``battery_voltage (V)``, ``pm.vbat``, ``stateEstimate.z``,
-``x_estimate``, ``t``...); :func:`standardise_columns` gives every source the schema's names
+``x_estimate``, ``t``...), and CSV files come as loggers and spreadsheets write them (with or
+without a UTF-8 byte-order mark; commas, semicolons with decimal commas, or tabs:
+:func:`read_csv_text`); :func:`standardise_columns` gives every source the schema's names
 (matched without regard to case, a unit in parentheses or brackets read and converted) and a
 ``time_s`` column, so everything downstream sees one format. A battery voltage outside what a
 1S cell can read, a time span or a position range no flight log has, a thrust command outside
@@ -76,6 +78,35 @@ keeps its header name when it gives one."""
 _WITH_UNIT = re.compile(r"(.*?)\s*[(\[]\s*([^()\[\]]*?)\s*[)\]]")
 
 
+CSV_DELIMITERS = (",", ";", "\t")
+"""Field separators a CSV log may use; its header line tells which (the one it holds most of)."""
+_DECIMAL_COMMA = re.compile(r"[+-]?\d*,\d+(?:[eE][+-]?\d+)?")
+
+
+def _delimiter(header_line: str) -> str:
+    counts = {d: header_line.count(d) for d in CSV_DELIMITERS}
+    best = max(CSV_DELIMITERS, key=lambda d: counts[d])
+    return best if counts[best] else ","
+
+
+def read_csv_text(path: Path, header_only: bool = False) -> tuple[list[str], list[list[str]]]:
+    """The header (names stripped) and the non-empty rows of a CSV log, as written by loggers and
+    spreadsheets alike: a UTF-8 byte-order mark is dropped, the separator is the one the header
+    line uses (comma, semicolon or tab), and in a semicolon file a decimal comma (``3,95``) is
+    read as a decimal point. ConfigError for a file that is not text."""
+    try:
+        with open(path, newline="", encoding="utf-8-sig") as fh:
+            first = fh.readline()
+            delimiter = _delimiter(first)
+            header = next(csv.reader([first], delimiter=delimiter), [])
+            rows = [] if header_only else [r for r in csv.reader(fh, delimiter=delimiter) if any(f.strip() for f in r)]
+    except (UnicodeDecodeError, csv.Error) as exc:
+        raise ConfigError(f"{path} is not a CSV text file ({' '.join(str(exc).split())[:160]})") from exc
+    if delimiter == ";":
+        rows = [[f.replace(",", ".") if _DECIMAL_COMMA.fullmatch(f.strip()) else f for f in r] for r in rows]
+    return [h.strip() for h in header], rows
+
+
 def read_columns(path: str | Path) -> dict[str, np.ndarray]:
     """Every column of a Parquet or CSV file, numeric where the values parse as numbers."""
     path = Path(path)
@@ -92,18 +123,11 @@ def read_columns(path: str | Path) -> dict[str, np.ndarray]:
         return {n: arrow.column(n).to_numpy(zero_copy_only=False) for n in arrow.column_names}
     if suffix != ".csv":
         raise ConfigError(f"telemetry file {path} must end in .parquet or .csv")
-    try:
-        with open(path, newline="", encoding="utf-8") as fh:
-            reader = csv.reader(fh)
-            header = next(reader, None)
-            rows = [r for r in reader if r]
-    except (UnicodeDecodeError, csv.Error) as exc:
-        raise ConfigError(f"{path} is not a CSV text file ({' '.join(str(exc).split())[:160]})") from exc
+    header, rows = read_csv_text(path)
     if not header:
         raise ConfigError(f"telemetry file {path} is empty")
     if not rows:
         raise ConfigError(f"telemetry file {path} has a header and no rows")
-    header = [h.strip() for h in header]
     bad = [i + 2 for i, r in enumerate(rows) if len(r) != len(header)]
     if bad:
         raise ConfigError(f"{path}: row(s) {bad[:5]} do not have {len(header)} fields like the header")
@@ -126,11 +150,7 @@ def has_column(path: str | Path, name: str) -> bool:
         except (OSError, ValueError) as exc:
             raise ConfigError(f"{path} is not a readable Parquet file ({' '.join(str(exc).split())[:160]})") from exc
     else:
-        try:
-            with open(path, newline="", encoding="utf-8") as fh:
-                headers = next(csv.reader(fh), None) or []
-        except (UnicodeDecodeError, csv.Error) as exc:
-            raise ConfigError(f"{path} is not a CSV text file ({' '.join(str(exc).split())[:160]})") from exc
+        headers, _ = read_csv_text(path, header_only=True)
     return any(column_name(str(h), str(path))[0] == name for h in headers)
 
 
@@ -276,7 +296,8 @@ def _check_span(table: dict[str, np.ndarray], where: str) -> None:
     span = float(np.max(last - first, initial=0.0, where=np.isfinite(first)))
     if span > MAX_LOG_S:
         raise ConfigError(f"{where}: the log spans {span:.0f} s, more than the "
-                          f"{MAX_LOG_S:.0f} s a flight log may span; check the time column and its unit")
+                          f"{MAX_LOG_S:.0f} s a flight log may span; check the time column and its unit "
+                          "(a header may give it in parentheses, e.g. 't (ms)')")
 
 
 def flight_groups(table: dict[str, np.ndarray]) -> np.ndarray:

@@ -20,7 +20,6 @@ a reference take-off of a healthy CF2.1 cell, and the targets beside the measure
 
 from __future__ import annotations
 
-import csv
 import os
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
@@ -33,6 +32,7 @@ import numpy as np
 from epds.core.atomic import atomic_path, write_json
 from epds.core.cell import load_cell_params, voltage_trace
 from epds.core.drone import load_build
+from epds.core.logs import read_csv_text
 from epds.core.errors import ConfigError
 from epds.core.outputs import OutputFolder
 from epds.core.telemetry import TELEMETRY_PERIOD_S
@@ -72,11 +72,10 @@ def log_format(path: Path) -> str | None:
     """The format of a CSV from its header: a key of :data:`FORMATS`, None for a CSV that is not
     a battery log; ConfigError for one with a voltage column in no known layout."""
     try:
-        with open(path, newline="", encoding="utf-8") as handle:
-            header = next(csv.reader(handle), [])
-    except (OSError, UnicodeDecodeError) as exc:
+        header, _ = read_csv_text(path, header_only=True)
+    except OSError as exc:
         raise ConfigError(f"{path}: cannot read its header ({exc}); is it a CSV log?") from exc
-    columns = {name.strip().lower() for name in header}
+    columns = {name.lower() for name in header}
     for kind, needed in FORMATS.items():
         if set(needed) <= columns:
             return kind
