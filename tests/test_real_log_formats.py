@@ -179,6 +179,45 @@ def test_a_millisecond_mission_clock_is_refused_with_how_to_name_its_unit(tmp_pa
     np.testing.assert_allclose(named[0].time_s, reference[0].time_s)
 
 
+def _two_hop_mission(path, stay=60, stay_v=REST_V):
+    """A mission with a stop: 20 rows on the floor, 200 flying, ``stay`` rows back on the floor
+    reading ``stay_v``, 150 flying again, 30 on the floor; t (s), x, y, z, vbat every 100 ms."""
+    rows, t = [], 0
+    for count, z, volts in ((20, 0.0, [REST_V] * 20), (200, 0.5, _sag(200)), (stay, 0.01, [stay_v] * stay),
+                            (150, 0.5, _sag(150)), (30, 0.02, [LANDED_V] * 30)):
+        rows += [[round(0.1 * (t + i), 2), 0.01 * (t + i), 0.0, z, v] for i, v in enumerate(volts)]
+        t += count
+    return _write(path, ["t", "x", "y", "z", "vbat"], rows)
+
+
+def test_a_mission_with_a_stop_gives_one_segment_per_hop_without_the_stop(tmp_path, config):
+    """The drone lands, its motors stop (vbat recovers to its rest) and it takes off again."""
+    first, second = load_logs([_two_hop_mission(tmp_path / "mission.csv")], config).segments
+    assert (first.flight_id, first.segment, second.flight_id, second.segment) == (0, 0, 0, 1)
+    assert first.time_s[0] == pytest.approx(2.0) and first.time_s[-1] == pytest.approx(21.9)
+    assert second.time_s[0] == pytest.approx(28.0) and second.time_s[-1] == pytest.approx(42.9)
+    assert len(first) == 200 and len(second) == 150 and max(first.vbat.max(), second.vbat.max()) <= 3.9 + 1e-9
+
+
+@pytest.mark.parametrize("stay, stay_v", [(60, 3.8), (15, REST_V)])
+def test_a_height_dip_with_the_motors_running_or_a_brief_touch_stays_one_segment(tmp_path, config, stay, stay_v):
+    """Without a thrust column, a stay below the airborne height whose vbat does not rise (the
+    motors ran: a height estimate's dip), or one shorter than ground_stop_s, is part of the flight."""
+    seg, = load_logs([_two_hop_mission(tmp_path / "mission.csv", stay=stay, stay_v=stay_v)], config).segments
+    assert seg.segment == 0 and seg.time_s[0] == pytest.approx(2.0)
+    assert len(seg) == 200 + stay + 150
+
+
+def test_a_hover_log_whose_motors_stop_and_start_again_gives_two_segments(tmp_path, config):
+    """By the thrust command: 2 s with the motors off between two runs at 40000 split the test."""
+    rows = _hover_test(TEST_A, 100.0, 10, 105, 20)
+    rows += [[round(113.5 + 0.1 * i, 3), v, 40000, TEST_A] for i, v in enumerate(_sag(60))]
+    rows += [[round(119.5 + 0.1 * i, 3), LANDED_V, 0, TEST_A] for i in range(10)]
+    first, second = load_logs([_write(tmp_path / "hover.csv", HOVER_HEADER, rows)], config).segments
+    assert (first.segment, second.segment) == (0, 1) and first.flight_id == second.flight_id
+    assert first.time_s[-1] < 111.5 and second.time_s[0] == pytest.approx(113.5)
+
+
 def test_crazyflie_client_names_and_its_millisecond_timestamp(tmp_path, config):
     header = ["timestamp", "pm.vbat", "stateEstimate.x", "stateEstimate.y", "stateEstimate.z", "stateEstimate.yaw"]
     rows = [[123450 + 10 * i, REST_V, 0.0, 0.0, 0.01, 90.0] for i in range(100)]

@@ -29,6 +29,8 @@ _DATA_SPEC = {
     "max_gap_s": Field(float, minimum=0.0),
     "airborne_height_m": Field(float, minimum=0.0),
     "motors_off_thrust": Field(float, minimum=0.0, maximum=65535.0),
+    "ground_stop_s": Field(float, minimum=0.0, exclusive_minimum=True, maximum=3600.0),
+    "stop_vbat_rise_v": Field(float, minimum=0.0, maximum=1.0),
     "min_segment_samples": Field(int, minimum=2),
     "test_fraction": Field(float, minimum=0.0, exclusive_minimum=True, maximum=0.9),
     "val_fraction": Field(float, minimum=0.0, exclusive_minimum=True, maximum=0.9),

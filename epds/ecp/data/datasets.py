@@ -156,37 +156,56 @@ def _read_files(files: Sequence[tuple[Path, Path | None]], config: EcpConfig, dt
     return segments, report
 
 
-def _airborne(table: dict[str, np.ndarray], idx: np.ndarray, data: dict) -> tuple[np.ndarray, str]:
-    """One flight's rows of a log without flight phases from take-off to landing, in time order.
+def _airborne(table: dict[str, np.ndarray], idx: np.ndarray, data: dict) -> tuple[list[np.ndarray], str]:
+    """One flight's airborne rows of a log without flight phases, in time order, one array per hop.
 
-    Judged by height where the log has z (from the first to the last row more than
-    ``airborne_height_m`` above the flight's first height) and by the motors where it has a
-    thrust command (from the first to the last command above ``motors_off_thrust``); with both,
-    the rows both allow. Without either every row counts. No row airborne: an empty array and
-    what the flight never does.
+    A row is airborne by height where the log has z (more than ``airborne_height_m`` above the
+    flight's first height) and by the motors where it has a thrust command (a command above
+    ``motors_off_thrust``); with both, the rows both allow. Without either every row counts. The
+    ground before take-off and after landing is left out, and a stay on the ground of at least
+    ``ground_stop_s`` between two airborne rows (a stop at a station) ends one hop and starts the
+    next; a shorter one is part of the flight. Without a thrust command a stay is a stop only where
+    vbat rises over it by ``stop_vbat_rise_v`` (the motors stopped; a height estimate can dip with
+    them running). No row airborne: no hop, and what the flight never does.
     """
     times = np.asarray(table["time_s"], dtype=float)[idx]
-    idx = idx[np.argsort(times, kind="stable")]
-    start, end = 0, len(idx) - 1
+    order = np.argsort(times, kind="stable")
+    idx, times = idx[order], times[order]
+    up = np.ones(len(idx), dtype=bool)
     if "z" in table:
         z = np.asarray(table["z"], dtype=float)[idx]
         finite = np.isfinite(z)
         if finite.any():
             height, ground = data["airborne_height_m"], float(z[finite][0])
-            up = np.flatnonzero(finite & (z > ground + height))
-            if not up.size:
-                return idx[:0], f"never rises more than {height:g} m above its first height ({ground:.2f} m)"
-            start, end = max(start, int(up[0])), min(end, int(up[-1]))
+            up &= finite & (z > ground + height)
+            if not up.any():
+                return [], f"never rises more than {height:g} m above its first height ({ground:.2f} m)"
     if "thrust" in table:
         thrust = np.asarray(table["thrust"], dtype=float)[idx]
         off = data["motors_off_thrust"]
-        on = np.flatnonzero(np.isfinite(thrust) & (thrust > off))
-        if not on.size:
-            return idx[:0], f"never runs its motors (no thrust command above motors_off_thrust = {off:g})"
-        if start > int(on[-1]) or end < int(on[0]):
-            return idx[:0], "is never above its first height while its motors run"
-        start, end = max(start, int(on[0])), min(end, int(on[-1]))
-    return idx[start:end + 1], ""
+        running = np.isfinite(thrust) & (thrust > off)
+        if not running.any():
+            return [], f"never runs its motors (no thrust command above motors_off_thrust = {off:g})"
+        up &= running
+        if not up.any():
+            return [], "is never above its first height while its motors run"
+    rows = np.flatnonzero(up)
+    stops = np.flatnonzero(np.diff(times[rows]) >= data["ground_stop_s"])
+    if "thrust" not in table and "vbat" in table and stops.size:
+        stops = stops[[_motors_stopped(np.asarray(table["vbat"], dtype=float)[idx], times, rows[k], rows[k + 1],
+                                       data["stop_vbat_rise_v"]) for k in stops]]
+    starts = np.concatenate([[rows[0]], rows[stops + 1]])
+    ends = np.concatenate([rows[stops], [rows[-1]]])
+    return [idx[a:b + 1] for a, b in zip(starts, ends)], ""
+
+
+def _motors_stopped(vbat: np.ndarray, times: np.ndarray, last_up: int, next_up: int, rise_v: float) -> bool:
+    """Whether vbat over the stay between two airborne rows rises by ``rise_v`` above the second before it."""
+    before = vbat[(times > times[last_up] - 1.0) & (times <= times[last_up])]
+    stay = vbat[last_up + 1:next_up]
+    if not (np.isfinite(before).any() and np.isfinite(stay).any()):
+        return False
+    return bool(np.nanmedian(stay) - np.nanmedian(before) >= rise_v)
 
 
 def _test_names(table: dict[str, np.ndarray], path: Path) -> np.ndarray | None:
@@ -236,22 +255,37 @@ def _segments_of_file(path: Path, flights_path: Path | None, config: EcpConfig, 
     bounds = np.flatnonzero(np.any(np.diff(keys_sorted, axis=0) != 0, axis=1)) + 1
     found, grounded = [], []
     groups = np.split(order, bounds)
-    for idx in groups:
-        f, s = int(keys[idx[0], 0]), int(keys[idx[0], 1])
+    hops: dict[int, int] = {}
+    for group in groups:
+        f, s = int(keys[group[0], 0]), int(keys[group[0], 1])
         info = flight_info.get((f, s), {})
-        crashed = phases is not None and np.any(np.asarray(phases, dtype=object)[idx] == "crashed")
+        crashed = phases is not None and np.any(np.asarray(phases, dtype=object)[group] == "crashed")
         if crashed or info.get("outcome", "ok") != "ok":
             report["skipped_outcome"] += 1
             continue
-        test = str(tests[idx[0]]) if tests is not None else None
+        test = str(tests[group[0]]) if tests is not None else None
         if in_flight is not None:
-            idx = idx[in_flight[idx]]
+            parts = [(group[in_flight[group]], s)]
         else:
-            idx, why = _airborne(table, idx, config.data)
-            if not len(idx):
+            runs, why = _airborne(table, group, config.data)
+            if not runs:
                 report["skipped_ground"] += 1
                 grounded.append((test, why))
                 continue
+            first = hops.get(f, s)
+            parts = [(run, first + k) for k, run in enumerate(runs)]
+            hops[f] = first + len(runs)
+        found.extend(_cleaned_parts(parts, table, f, test, path, info, period, gap, report, shortest))
+    if grounded and len(grounded) == len(groups):
+        _refuse_ground(path, grounded, config)
+    return found
+
+
+def _cleaned_parts(parts: list[tuple[np.ndarray, int]], table: dict[str, np.ndarray], f: int, test: str | None,
+                   path: Path, info: dict, period: float, gap: float, report: dict, shortest: int) -> list[Segment]:
+    """The cleaned segments of one flight's parts (rows and segment number each)."""
+    found = []
+    for idx, s in parts:
         if len(idx) < 2:
             report["skipped_short"] += 1
             continue
@@ -269,8 +303,6 @@ def _segments_of_file(path: Path, flights_path: Path | None, config: EcpConfig, 
             report["skipped_short"] += 1
             continue
         found.append(cleaned)
-    if grounded and len(grounded) == len(groups):
-        _refuse_ground(path, grounded, config)
     return found
 
 
