@@ -111,6 +111,32 @@ def test_a_mission_log_never_seen_validates_against_its_own_simulation(mission_c
     assert not [p for p in out.rglob("*") if p.name.endswith(".tmp")]
 
 
+def test_a_mission_with_a_stop_is_validated_hop_by_hop(mission_csv, tmp_path):
+    """Two logged hops of the paper's drone, the second taking off from where the first landed
+    after its motors stopped: each hop is replayed on its own and reads its own voltages."""
+    first = _hover_profile(hover_s=6.0, rest_s=1.0)
+    first_replay = replay_flight(first, resolve_build("cf21"), initial_voltage=4.1)
+    second = _hover_profile(hover_s=5.0, rest_s=3.0)
+    rested = float(first_replay.sim_vbat[-1])
+    second_replay = replay_flight(second, resolve_build("cf21"), initial_voltage=min(rested + 0.01, 4.2))
+    folder = tmp_path / "missions"
+    folder.mkdir()
+    rows = ["t,x,y,z,vbat"]
+    offset = float(first.times[-1]) + TELEMETRY_PERIOD_S
+    for flight, replay, shift in ((first, first_replay, 0.0), (second, second_replay, offset)):
+        for t, (x, y, z), v in zip(flight.times, flight.positions, replay.sim_vbat):
+            rows.append(f"{t + shift:.1f},{x:.3f},{y:.3f},{z:.3f},{v:.4f}")
+    (folder / "two_hops.csv").write_text("\n".join(rows) + "\n")
+    report = validate(folder, tmp_path / "report", jobs=1)
+    logs = report["logs"]
+    assert [log["log"] for log in logs] == [f"{folder / 'two_hops.csv'} [hop {k} of 2]" for k in (1, 2)]
+    for log in logs:
+        assert log["outcome"] == "ok" and log["vbat_rmse_v"] < 0.02
+        assert log["real_jump_v"] > 0.1 and abs(log["diff_jump_v"]) < 0.03
+        assert Path(log["plot"]).is_file()
+    assert len({log["plot"] for log in logs}) == 2
+
+
 def test_log_formats_are_recognised_by_their_columns(tmp_path):
     for kind, columns in FORMATS.items():
         path = tmp_path / f"{kind}.csv"

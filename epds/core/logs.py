@@ -300,6 +300,58 @@ def _check_span(table: dict[str, np.ndarray], where: str) -> None:
                           "(a header may give it in parentheses, e.g. 't (ms)')")
 
 
+def airborne_hops(times: np.ndarray, z: np.ndarray | None, thrust: np.ndarray | None, vbat: np.ndarray | None, *,
+                  airborne_height_m: float, motors_off_thrust: float, ground_stop_s: float, stop_vbat_rise_v: float,
+                  ) -> tuple[list[tuple[int, int]], str]:
+    """The hops of one logged flight (rows in time order): the first and last row of each, inclusive.
+
+    A row is airborne by height where there is z (more than ``airborne_height_m`` above the
+    first height) and by the motors where there is a thrust command (above
+    ``motors_off_thrust``); with both, the rows both allow; with neither, every row. The ground
+    before take-off and after landing is left out, and a stay on the ground of at least
+    ``ground_stop_s`` between two airborne rows (a stop at a station) ends one hop and starts
+    the next; a shorter one is part of the hop. Without a thrust command a stay is a stop only
+    where the median vbat over it rises ``stop_vbat_rise_v`` above that of the second before it
+    (the motors stopped), because a height estimate can dip with the motors running. No
+    airborne row: no hop, and what the flight never does.
+    """
+    times = np.asarray(times, dtype=float)
+    up = np.ones(len(times), dtype=bool)
+    if z is not None:
+        z = np.asarray(z, dtype=float)
+        finite = np.isfinite(z)
+        if finite.any():
+            ground = float(z[finite][0])
+            up &= finite & (z > ground + airborne_height_m)
+            if not up.any():
+                return [], f"never rises more than {airborne_height_m:g} m above its first height ({ground:.2f} m)"
+    if thrust is not None:
+        thrust = np.asarray(thrust, dtype=float)
+        running = np.isfinite(thrust) & (thrust > motors_off_thrust)
+        if not running.any():
+            return [], f"never runs its motors (no thrust command above motors_off_thrust = {motors_off_thrust:g})"
+        up &= running
+        if not up.any():
+            return [], "is never above its first height while its motors run"
+    rows = np.flatnonzero(up)
+    stops = np.flatnonzero(np.diff(times[rows]) >= ground_stop_s)
+    if thrust is None and vbat is not None and stops.size:
+        vbat = np.asarray(vbat, dtype=float)
+        stops = stops[[_motors_stopped(vbat, times, rows[k], rows[k + 1], stop_vbat_rise_v) for k in stops]]
+    starts = np.concatenate([[rows[0]], rows[stops + 1]])
+    ends = np.concatenate([rows[stops], [rows[-1]]])
+    return [(int(a), int(b)) for a, b in zip(starts, ends)], ""
+
+
+def _motors_stopped(vbat: np.ndarray, times: np.ndarray, last_up: int, next_up: int, rise_v: float) -> bool:
+    """Whether vbat over the stay between two airborne rows rises ``rise_v`` above the second before it."""
+    before = vbat[(times > times[last_up] - 1.0) & (times <= times[last_up])]
+    stay = vbat[last_up + 1:next_up]
+    if not (np.isfinite(before).any() and np.isfinite(stay).any()):
+        return False
+    return bool(np.nanmedian(stay) - np.nanmedian(before) >= rise_v)
+
+
 def flight_groups(table: dict[str, np.ndarray]) -> np.ndarray:
     """Each row's flight, numbered 0, 1, ... in order of first appearance in the file.
 

@@ -32,7 +32,7 @@ import numpy as np
 from epds.core.atomic import atomic_path, write_json
 from epds.core.cell import load_cell_params, voltage_trace
 from epds.core.drone import load_build
-from epds.core.logs import read_csv_text
+from epds.core.logs import airborne_hops, read_csv_text
 from epds.core.errors import ConfigError
 from epds.core.outputs import OutputFolder
 from epds.core.telemetry import TELEMETRY_PERIOD_S
@@ -154,16 +154,42 @@ def _hover_results(path: Path, settings: dict[str, Any], plot_dir: Path | None) 
     return results
 
 
-def _flight_result(found: FoundLog, settings: dict[str, Any], plot_dir: Path | None) -> dict[str, Any]:
-    """A CF2.0 flight or a mission log, flown with its build."""
+def _flight_result(found: FoundLog, settings: dict[str, Any], plot_dir: Path | None) -> list[dict[str, Any]]:
+    """A CF2.0 flight or a mission log, flown with its build: one result per hop where the log
+    lands, stops its motors and takes off again (:func:`hops`)."""
     priors = load_priors()
     if found.kind == "cf20_flight":
         build, flight = resolve_build("cf20"), read_log(found.path, dt=priors["cf20"]["log_period_s"])
     else:
         build, flight = load_build(settings["mission_build"]), read_log(found.path)
+    parts = hops(flight)
+    return [_hop_result(found, part, build, settings, plot_dir,
+                        str(found.path) if len(parts) == 1 else f"{found.path} [hop {k + 1} of {len(parts)}]")
+            for k, part in enumerate(parts)]
+
+
+def hops(flight: LoggedFlight) -> list[LoggedFlight]:
+    """The flight cut at the middle of each stop on the ground between two hops, by the rule the
+    energy prediction splits logs with (:func:`epds.core.logs.airborne_hops`, ``configs/ecp.toml``
+    ``[data]``), each part with its clock from zero; the flight itself when it has no stop."""
+    from epds.ecp.data import load_config
+    from epds.ecp.data.datasets import airborne_settings
+
+    found, _ = airborne_hops(flight.times, flight.positions[:, 2], None, flight.vbat,
+                             **airborne_settings(load_config().data))
+    if len(found) < 2:
+        return [flight]
+    cuts = [0] + [(a_end + b_start) // 2 for (_, a_end), (b_start, _) in zip(found, found[1:])] + [len(flight.times)]
+    return [LoggedFlight(flight.times[a:b] - flight.times[a], flight.positions[a:b],
+                         None if flight.vbat is None else flight.vbat[a:b], f"{flight.source} [hop {k + 1}]")
+            for k, (a, b) in enumerate(zip(cuts, cuts[1:]))]
+
+
+def _hop_result(found: FoundLog, flight: LoggedFlight, build, settings: dict[str, Any], plot_dir: Path | None,
+                name: str) -> dict[str, Any]:
     replay = replay_flight(flight, build)
     phases = replay.phases
-    result: dict[str, Any] = {"log": str(found.path), "kind": found.kind, "build": build.name,
+    result: dict[str, Any] = {"log": name, "kind": found.kind, "build": build.name,
                               "outcome": replay.outcome, "detail": replay.detail,
                               "motor_on_s": round(float(flight.times[phases.motor_on]), 2),
                               "motor_off_s": None if phases.motor_off is None
@@ -175,7 +201,7 @@ def _flight_result(found: FoundLog, settings: dict[str, Any], plot_dir: Path | N
                                                 settings))
     result.update(_rounded(metrics))
     if plot_dir is not None:
-        result["plot"] = str(_plot(plot_dir, str(found.path), flight.times, flight.vbat, replay.sim_vbat,
+        result["plot"] = str(_plot(plot_dir, name, flight.times, flight.vbat, replay.sim_vbat,
                                    phases.motor_on, phases.motor_off))
     return result
 
@@ -209,7 +235,7 @@ def _one(args: tuple[FoundLog, dict[str, Any], Path | None]) -> list[dict[str, A
     found, settings, plot_dir = args
     if found.kind == "cf21_hover":
         return _hover_results(found.path, settings, plot_dir)
-    return [_flight_result(found, settings, plot_dir)]
+    return _flight_result(found, settings, plot_dir)
 
 
 REFERENCE_BUILDS = ("cf21_paper", "cf21_bare")

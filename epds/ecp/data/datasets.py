@@ -17,7 +17,7 @@ import numpy as np
 
 from epds.core.dataset_files import FLIGHTS, TELEMETRY, check_not_orphaned, is_dataset, verified_dataset
 from epds.core.errors import ConfigError
-from epds.core.logs import flight_groups, read_columns, standardise_columns
+from epds.core.logs import airborne_hops, flight_groups, read_columns, standardise_columns
 from epds.ecp.data.cleaning import Segment, clean_segment, in_flight_mask, segment_rows
 from epds.ecp.data.config import EcpConfig, load_config
 
@@ -157,55 +157,23 @@ def _read_files(files: Sequence[tuple[Path, Path | None]], config: EcpConfig, dt
 
 
 def _airborne(table: dict[str, np.ndarray], idx: np.ndarray, data: dict) -> tuple[list[np.ndarray], str]:
-    """One flight's airborne rows of a log without flight phases, in time order, one array per hop.
-
-    A row is airborne by height where the log has z (more than ``airborne_height_m`` above the
-    flight's first height) and by the motors where it has a thrust command (a command above
-    ``motors_off_thrust``); with both, the rows both allow. Without either every row counts. The
-    ground before take-off and after landing is left out, and a stay on the ground of at least
-    ``ground_stop_s`` between two airborne rows (a stop at a station) ends one hop and starts the
-    next; a shorter one is part of the flight. Without a thrust command a stay is a stop only where
-    vbat rises over it by ``stop_vbat_rise_v`` (the motors stopped; a height estimate can dip with
-    them running). No row airborne: no hop, and what the flight never does.
-    """
+    """One flight's airborne rows of a log without flight phases, in time order, one array per hop
+    (:func:`epds.core.logs.airborne_hops`, with the ``[data]`` settings)."""
     times = np.asarray(table["time_s"], dtype=float)[idx]
     order = np.argsort(times, kind="stable")
     idx, times = idx[order], times[order]
-    up = np.ones(len(idx), dtype=bool)
-    if "z" in table:
-        z = np.asarray(table["z"], dtype=float)[idx]
-        finite = np.isfinite(z)
-        if finite.any():
-            height, ground = data["airborne_height_m"], float(z[finite][0])
-            up &= finite & (z > ground + height)
-            if not up.any():
-                return [], f"never rises more than {height:g} m above its first height ({ground:.2f} m)"
-    if "thrust" in table:
-        thrust = np.asarray(table["thrust"], dtype=float)[idx]
-        off = data["motors_off_thrust"]
-        running = np.isfinite(thrust) & (thrust > off)
-        if not running.any():
-            return [], f"never runs its motors (no thrust command above motors_off_thrust = {off:g})"
-        up &= running
-        if not up.any():
-            return [], "is never above its first height while its motors run"
-    rows = np.flatnonzero(up)
-    stops = np.flatnonzero(np.diff(times[rows]) >= data["ground_stop_s"])
-    if "thrust" not in table and "vbat" in table and stops.size:
-        stops = stops[[_motors_stopped(np.asarray(table["vbat"], dtype=float)[idx], times, rows[k], rows[k + 1],
-                                       data["stop_vbat_rise_v"]) for k in stops]]
-    starts = np.concatenate([[rows[0]], rows[stops + 1]])
-    ends = np.concatenate([rows[stops], [rows[-1]]])
-    return [idx[a:b + 1] for a, b in zip(starts, ends)], ""
+
+    def column(name: str) -> np.ndarray | None:
+        return np.asarray(table[name], dtype=float)[idx] if name in table else None
+
+    hops, why = airborne_hops(times, column("z"), column("thrust"), column("vbat"), **airborne_settings(data))
+    return [idx[a:b + 1] for a, b in hops], why
 
 
-def _motors_stopped(vbat: np.ndarray, times: np.ndarray, last_up: int, next_up: int, rise_v: float) -> bool:
-    """Whether vbat over the stay between two airborne rows rises by ``rise_v`` above the second before it."""
-    before = vbat[(times > times[last_up] - 1.0) & (times <= times[last_up])]
-    stay = vbat[last_up + 1:next_up]
-    if not (np.isfinite(before).any() and np.isfinite(stay).any()):
-        return False
-    return bool(np.nanmedian(stay) - np.nanmedian(before) >= rise_v)
+def airborne_settings(data: dict) -> dict[str, float]:
+    """The ``[data]`` settings of :func:`epds.core.logs.airborne_hops` (``configs/ecp.toml``)."""
+    return {name: data[name] for name in ("airborne_height_m", "motors_off_thrust", "ground_stop_s",
+                                          "stop_vbat_rise_v")}
 
 
 def _test_names(table: dict[str, np.ndarray], path: Path) -> np.ndarray | None:
