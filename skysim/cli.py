@@ -327,7 +327,11 @@ def _validate(args) -> int:
         print(f"{target['figure']:<66} {value:>9}  target {target['target']:<14} {target['status']}")
     for kind, summary in report["summary"].items():
         print(f"{kind}: {summary['logs']} logs, {summary['ok']} flown, {summary['crash']} crashed, "
-              f"median vbat RMSE {summary['median_vbat_rmse_v']} V")
+              f"{summary['refused']} refused, median vbat RMSE "
+              f"{'-' if summary['median_vbat_rmse_v'] is None else summary['median_vbat_rmse_v']} V")
+    for log in report["logs"]:
+        if log["outcome"] == "refused":
+            print(f"refused {log['log']}: {log['detail']}")
     if "report" in report:
         print(f"report: {report['report']}")
     return 0

@@ -164,6 +164,30 @@ def test_validate_errors_are_one_line_and_a_nonzero_exit(tmp_path, capsys):
     assert "expected one of" in capsys.readouterr().err
 
 
+def test_a_log_that_cannot_be_replayed_is_refused_and_the_others_are_validated(mission_csv, tmp_path, capsys):
+    """One bad file in a folder of logs (a clock in ms with no unit, a voltage log in no known
+    layout) is listed with its reason; the good log is validated and the command succeeds."""
+    folder = tmp_path / "mixed"
+    folder.mkdir()
+    good = folder / mission_csv.name
+    good.write_text(mission_csv.read_text())
+    lines = mission_csv.read_text().splitlines()
+    in_ms = [lines[0]] + [",".join([str(int(round(float(r.split(",")[0]) * 1000)))] + r.split(",")[1:])
+                          for r in lines[1:]]
+    (folder / "clock_in_ms.csv").write_text("\n".join(in_ms) + "\n")
+    (folder / "odd.csv").write_text("when,vbat\n0,4.0\n")
+    out = tmp_path / "report"
+    assert skysim_main(["validate", "--data", str(folder), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "refused" in printed and "e.g. 't (ms)'" in printed and "unknown log format" in printed
+    report = json.loads((out / "metrics.json").read_text())
+    outcomes = {Path(log["log"]).name: log["outcome"] for log in report["logs"]}
+    assert outcomes == {"clock_in_ms.csv": "refused", mission_csv.name: "ok", "odd.csv": "refused"}
+    assert report["summary"]["mission"]["refused"] == 1 and report["summary"]["unknown"]["refused"] == 1
+    assert report["summary"]["mission"]["median_vbat_rmse_v"] < 0.02
+    assert "clock_in_ms.csv" in (out / "report.md").read_text().split("Refused")[1]
+
+
 def test_replay_log_command_takes_the_airframe(mission_csv, capsys):
     assert skysim_main(["replay-log", str(mission_csv), "--airframe", "cf21", "--json"]) == 0
     result = json.loads(capsys.readouterr().out)

@@ -62,10 +62,18 @@ METRICS = ("vbat_rmse_v", "real_sag_v", "sim_sag_v", "diff_sag_v", "real_slope_v
            "slope_relative", "real_jump_v", "sim_jump_v", "diff_jump_v")
 
 
+UNKNOWN_FORMAT = "unknown"
+"""The kind of a CSV with a battery-voltage column in no known layout: listed, refused, not replayed."""
+REFUSED = "refused"
+"""The outcome of a log that cannot be replayed (its format, its clock, its values): the reason is its
+``detail``; the other logs are validated all the same."""
+
+
 @dataclass(frozen=True)
 class FoundLog:
     path: Path
     kind: str
+    refusal: str | None = None
 
 
 def log_format(path: Path) -> str | None:
@@ -97,7 +105,11 @@ def find_logs(data: Path) -> tuple[list[FoundLog], list[str]]:
         raise ConfigError(f"--data {data} does not exist; give a folder of real logs")
     found, skipped = [], []
     for path in paths:
-        kind = log_format(path)
+        try:
+            kind = log_format(path)
+        except ConfigError as exc:
+            found.append(FoundLog(path, UNKNOWN_FORMAT, str(exc)))
+            continue
         if kind is None:
             skipped.append(str(path))
         else:
@@ -232,10 +244,20 @@ def _plot(plot_dir: Path, name: str, times: np.ndarray, real: np.ndarray, sim: n
 
 
 def _one(args: tuple[FoundLog, dict[str, Any], Path | None]) -> list[dict[str, Any]]:
+    """The results of one log file; a log that cannot be replayed is one refused result."""
     found, settings, plot_dir = args
-    if found.kind == "cf21_hover":
-        return _hover_results(found.path, settings, plot_dir)
-    return _flight_result(found, settings, plot_dir)
+    if found.refusal is not None:
+        return [_refused(found, found.refusal)]
+    try:
+        if found.kind == "cf21_hover":
+            return _hover_results(found.path, settings, plot_dir)
+        return _flight_result(found, settings, plot_dir)
+    except ConfigError as exc:
+        return [_refused(found, str(exc))]
+
+
+def _refused(found: FoundLog, reason: str) -> dict[str, Any]:
+    return {"log": str(found.path), "kind": found.kind, "build": None, "outcome": REFUSED, "detail": reason}
 
 
 REFERENCE_BUILDS = ("cf21_paper", "cf21_bare")
@@ -275,12 +297,13 @@ def _median(results: list[dict[str, Any]], key: str) -> float | None:
 def summarise(results: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
     """Per format: how many logs, how many flew, and the median of every metric."""
     summary = {}
-    for kind in FORMATS:
+    for kind in (*FORMATS, UNKNOWN_FORMAT):
         mine = [r for r in results if r["kind"] == kind]
         if not mine:
             continue
         summary[kind] = {"logs": len(mine), "ok": sum(r["outcome"] == "ok" for r in mine),
                          "crash": sum(r["outcome"] == "crash" for r in mine),
+                         "refused": sum(r["outcome"] == REFUSED for r in mine),
                          **{f"median_{k}": _median(mine, k) for k in METRICS}}
         if kind == "cf21_hover":
             summary[kind]["median_real_jump_per_a_ohm"] = _median(mine, "real_jump_per_a_ohm")
@@ -353,6 +376,10 @@ def _validate(data: str | Path, found: list[FoundLog], skipped: list[str], setti
                 batches.append(batch)
                 tell(len(batches), len(tasks))
     results = [r for batch in batches for r in batch]
+    if all(r["outcome"] == REFUSED for r in results):
+        raise ConfigError(results[0]["detail"] if len(results) == 1 else
+                          f"none of the {len(results)} logs under {data} can be replayed; the first, "
+                          f"{results[0]['log']}: {results[0]['detail']}")
     references = {name: reference_takeoff(settings, name) for name in REFERENCE_BUILDS}
     summary = summarise(results)
     report = {"data": str(data), "logs": results, "skipped": skipped, "summary": summary,
@@ -382,18 +409,23 @@ def write_report(path: Path, report: dict[str, Any]) -> Path:
                      f"{REFERENCE_HOVER_M} m drawing {_cell(ref['hover_current_a'])} A, outcome {ref['outcome']}: sag "
                      f"{_cell(ref['sag_v'])} V, motor-off jump {_cell(ref['jump_v'])} V.")
     lines += ["", "## Medians per log format", "",
-              "| format | logs | ok | crash | " + " | ".join(METRICS) + " |",
-              "|---|---|---|---|" + "---|" * len(METRICS)]
+              "| format | logs | ok | crash | refused | " + " | ".join(METRICS) + " |",
+              "|---|---|---|---|---|" + "---|" * len(METRICS)]
     for kind, s in report["summary"].items():
-        lines.append(f"| {kind} | {s['logs']} | {s['ok']} | {s['crash']} | "
+        lines.append(f"| {kind} | {s['logs']} | {s['ok']} | {s['crash']} | {s['refused']} | "
                      + " | ".join(_cell(s[f"median_{k}"]) for k in METRICS) + " |")
     lines += ["", "## Per log", "", "| log | build | outcome | rmse V | sag real | sag sim | slope rel | "
               "jump real | jump sim | plot |", "|---|---|---|---|---|---|---|---|---|---|"]
     for r in report["logs"]:
         plot = f"[png]({Path(r['plot']).relative_to(path.parent).as_posix()})" if r.get("plot") else "-"
-        lines.append(f"| {Path(r['log']).name} | {r['build']} | {r['outcome']} | {_cell(r.get('vbat_rmse_v'))} | "
+        lines.append(f"| {Path(r['log']).name} | {r['build'] or '-'} | {r['outcome']} | "
+                     f"{_cell(r.get('vbat_rmse_v'))} | "
                      f"{_cell(r.get('real_sag_v'))} | {_cell(r.get('sim_sag_v'))} | {_cell(r.get('slope_relative'))} | "
                      f"{_cell(r.get('real_jump_v'))} | {_cell(r.get('sim_jump_v'))} | {plot} |")
+    refused = [r for r in report["logs"] if r["outcome"] == REFUSED]
+    if refused:
+        lines += ["", "Refused (not replayed; every other log was):", ""]
+        lines += [f"- `{r['log']}`: {r['detail']}" for r in refused]
     if report["skipped"]:
         lines += ["", "Skipped (no battery-voltage column): " + ", ".join(f"`{s}`" for s in report["skipped"])]
     with atomic_path(path) as tmp:
