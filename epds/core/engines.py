@@ -1,7 +1,8 @@
 """Where independent jobs run: a local process pool (the default) or Ray tasks.
 
 An engine runs one job function on many argument tuples. ``submit(*args)`` hands back a
-handle, ``first_done(handles)`` waits for at least one to finish, ``result(handle)`` gives its
+handle, ``first_done(handles[, timeout_s])`` waits for at least one to finish (or the timeout
+to pass: then none), ``result(handle)`` gives its
 return value (a :class:`~epds.core.errors.SkywayError` raised in the job is raised again here,
 as it was). The experiments' units and the dataset campaign's sessions both run this way; each
 caller keeps its own store, so which engine ran a job, and in what order, changes nothing that
@@ -45,8 +46,8 @@ class ProcessEngine:
     def submit(self, *args) -> Future:
         return self.pool.submit(self.job, *args)
 
-    def first_done(self, running) -> list:
-        finished, _ = wait(running, return_when=FIRST_COMPLETED)
+    def first_done(self, running, timeout_s: float | None = None) -> list:
+        finished, _ = wait(running, timeout=timeout_s, return_when=FIRST_COMPLETED)
         return list(finished)
 
     def result(self, handle: Future):
@@ -80,8 +81,8 @@ class RayEngine:
     def submit(self, *args):
         return self.task.remote(*args)
 
-    def first_done(self, running) -> list:
-        finished, _ = self.ray.wait(list(running), num_returns=1)
+    def first_done(self, running, timeout_s: float | None = None) -> list:
+        finished, _ = self.ray.wait(list(running), num_returns=1, timeout=timeout_s)
         return finished
 
     def result(self, handle):

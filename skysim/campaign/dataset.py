@@ -3,7 +3,7 @@
 A campaign shares its flights out among wind conditions; each condition is one *session*:
 the campaign's drones (the same cells every session) fly their routes together in one
 world under that wind, waiting first-come-first-served for pads and recharging at every
-stop. Sessions do not depend on each other, so they run in parallel: in local processes, or
+stop. Sessions do not depend on each other, so they run in parallel on one engine: in local processes, or
 as Ray tasks (``backend="ray"``, :mod:`epds.core.engines`) on a local instance or a cluster.
 Each is saved by this process as soon as it is done, which makes an interrupted campaign
 resumable, whichever backend ran it: a rerun with the same arguments completes the missing
@@ -30,7 +30,7 @@ import numpy as np
 from epds import __version__
 from epds.core.atomic import atomic_path, digest_of, sha256_file, write_json
 from epds.core.dataset_files import FLIGHTS, MANIFEST, TELEMETRY, read_manifest, verified, verified_dataset
-from epds.core.engines import RayEngine, check_backend
+from epds.core.engines import ProcessEngine, RayEngine, check_backend
 from epds.core.config import Field, check_section, check_value, read_json_object, read_toml
 from epds.core.errors import ConfigError
 from epds.core.layout import CityLayout, load_layout
@@ -381,14 +381,11 @@ def _start_session_worker(queue, parent_pid: int) -> None:
     _progress_queue = queue
 
 
-def _session_job(args) -> tuple[int, dict]:
-    config, session = args
-    return session.index, run_session(config, session, progress=lambda _result: _progress_queue.put(1))
-
-
-def _ray_session(config: CampaignConfig, session: Session) -> tuple[int, dict]:
-    """A session in a Ray worker; its flights show in the progress bar when it is done."""
-    return session.index, run_session(config, session)
+def _session_job(config: CampaignConfig, session: Session) -> tuple[int, dict]:
+    """A session in a worker: each finished flight is reported on the progress queue where the
+    worker has one (local processes); a Ray task's flights show when its session is done."""
+    queue = _progress_queue
+    return session.index, run_session(config, session, progress=None if queue is None else lambda _r: queue.put(1))
 
 
 def run_campaign(config: CampaignConfig, out: Path, *, csv: bool = False,
@@ -423,11 +420,7 @@ def _run_claimed(config: CampaignConfig, out: Path, csv: bool, workers: int | No
     saved = 0
     workers = max(1, min(workers or os.cpu_count() or 1, len(todo) or 1))
     start = time.perf_counter()
-    if backend == "ray" and todo:
-        saved = _run_on_ray(config, todo, store, workers, address, bar, stop_after)
-        if stop_after is not None and saved >= stop_after:
-            return {"complete": False, "sessions_saved": saved}
-    elif workers == 1:
+    if workers == 1 and backend == "process":
         for session in todo:
             result = run_session(config, session, progress=lambda _r: bar.advance(1))
             store.save_session(session.index, result)
@@ -435,57 +428,57 @@ def _run_claimed(config: CampaignConfig, out: Path, csv: bool, workers: int | No
             if stop_after is not None and saved >= stop_after:
                 bar.close()
                 return {"complete": False, "sessions_saved": saved}
-    else:
-        ctx = multiprocessing.get_context("spawn")
-        queue = ctx.Queue()
-        with ctx.Pool(workers, initializer=_start_session_worker, initargs=(queue, os.getpid())) as pool:
-            jobs = pool.imap_unordered(_session_job, [(config, s) for s in todo])
-            pending = len(todo)
-            while pending:
-                try:
-                    index, result = jobs.next(timeout=0.2)
-                except multiprocessing.TimeoutError:
-                    index = None
-                while not queue.empty():
-                    bar.advance(queue.get())
-                if index is None:
-                    continue
-                store.save_session(index, result)
-                pending -= 1
-                saved += 1
-                if stop_after is not None and saved >= stop_after:
-                    pool.terminate()
-                    bar.close()
-                    return {"complete": False, "sessions_saved": saved}
-            while not queue.empty():
-                bar.advance(queue.get())
+    elif todo:
+        saved = _run_on_engine(config, todo, store, workers, backend, address, bar, stop_after)
+        if stop_after is not None and saved >= stop_after:
+            bar.close()
+            return {"complete": False, "sessions_saved": saved}
     bar.close()
     manifest = store.finalize(sessions, csv)
     manifest["wall_s"] = round(time.perf_counter() - start, 2)
     return manifest
 
 
-def _run_on_ray(config: CampaignConfig, todo: list[Session], store: CampaignStore, workers: int,
-                address: str | None, bar: ProgressBar, stop_after: int | None) -> int:
-    """The sessions as Ray tasks, at most ``workers`` + 1 in flight; how many were saved."""
-    engine = RayEngine(workers, address, _ray_session)
-    orders = {s.index: len(s.orders) for s in todo}
-    queue = list(reversed(todo))
+PROGRESS_POLL_S = 0.2
+"""How often the progress bar takes the flights that local workers report while sessions run."""
+
+
+def _run_on_engine(config: CampaignConfig, todo: list[Session], store: CampaignStore, workers: int, backend: str,
+                   address: str | None, bar: ProgressBar, stop_after: int | None) -> int:
+    """The sessions on the backend's engine (:mod:`epds.core.engines`), at most ``workers`` + 1 in
+    flight, each saved here as it arrives; how many were saved. Local processes report each
+    finished flight, Ray tasks each finished session."""
+    queue = None
+    if backend == "ray":
+        engine = RayEngine(workers, address, _session_job)
+    else:
+        queue = multiprocessing.get_context("spawn").Queue()
+        engine = ProcessEngine(workers, _session_job, _start_session_worker, (queue, os.getpid()))
+    flights = {s.index: len(s.orders) for s in todo}
+    waiting = list(reversed(todo))
     running: list = []
     saved = 0
+
+    def take_reports() -> None:
+        while queue is not None and not queue.empty():
+            bar.advance(queue.get())
+
     try:
-        while queue or running:
-            while queue and len(running) < workers + 1:
-                running.append(engine.submit(config, queue.pop()))
-            for handle in engine.first_done(running):
+        while waiting or running:
+            while waiting and len(running) < workers + 1:
+                running.append(engine.submit(config, waiting.pop()))
+            done = engine.first_done(running, PROGRESS_POLL_S)
+            take_reports()
+            for handle in done:
                 running.remove(handle)
                 index, result = engine.result(handle)
                 store.save_session(index, result)
-                bar.advance(orders[index])
+                if queue is None:
+                    bar.advance(flights[index])
                 saved += 1
                 if stop_after is not None and saved >= stop_after:
-                    bar.close()
                     return saved
+        take_reports()
     finally:
         engine.close()
     return saved
