@@ -289,7 +289,8 @@ def _fit_battery(args) -> int:
         if args.cf20_out.suffix.lower() != ".json":
             raise ConfigError(f"--cf20-out {args.cf20_out}: the cell parameters are written as a .json file")
         check_writable(args.cf20_out)
-    result = fit_battery(args.data, args.out, args.cf20_out)
+    result = fit_battery(args.data, args.out, args.cf20_out,
+                         progress=lambda line: print(line, file=sys.stderr, flush=True))
     print(json_text(result))
     return 0
 

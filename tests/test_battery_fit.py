@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +18,11 @@ from skysim.energy.power import load_power_model
 
 SAMPLE = Path(__file__).resolve().parents[1] / "data" / "battery" / "sample"
 RMSE_BOUND_V = 0.05
-"""Measured on the sample: about 0.023 V (training tests) and 0.019 V (held-out tests)."""
+"""Measured on the sample: about 0.021 V over the fitted sessions."""
+CV_RMSE_BOUND_V = 0.08
+"""Cross-validated over the sample's 6 sessions in 3 folds (4 sessions fitted per fold): about
+0.055 V. A session's level differs from the others' by more than the cell explains, so a
+session the fit has not seen is scored well above the fitted ones."""
 CF20_FLIGHT_RMSE_BOUND_V = 0.1
 """Median over the held-out CF2.0 flights of each flight's RMSE: measured about 0.04 V."""
 
@@ -31,9 +36,9 @@ def sample_fit(tmp_path_factory):
 def test_fit_on_the_sample_matches_the_logged_voltages(sample_fit):
     metrics, out = sample_fit
     assert json.loads(json.dumps(metrics)) == metrics
-    assert metrics["n_hover_train"] >= 3 and metrics["n_hover_test"] >= 1
+    assert metrics["n_hover_train"] >= 3 and metrics["n_hover_test"] == metrics["n_hover_train"]
     assert metrics["rmse_hover_train_v"] < RMSE_BOUND_V
-    assert metrics["rmse_hover_test_v"] < RMSE_BOUND_V
+    assert metrics["rmse_hover_train_v"] < metrics["rmse_hover_test_v"] < CV_RMSE_BOUND_V
     assert metrics["rmse_cf20_v"] is None and metrics["n_cf20_test"] == 0
     assert metrics["parameters_at_search_bound"] == []
     cell = load_cell_params(out)
@@ -74,11 +79,13 @@ def test_cell_bank_reproduces_the_fit_simulation():
 def test_shipped_parameters_come_from_the_fit_on_real_logs():
     document = json.loads(shipped(*DEFAULT_CELL_PARAMS).read_text())
     fit = document["fit"]
-    assert fit["rmse_hover_train_v"] < RMSE_BOUND_V and fit["rmse_hover_test_v"] < RMSE_BOUND_V
+    assert fit["rmse_hover_train_v"] < RMSE_BOUND_V and fit["rmse_hover_test_v"] < CV_RMSE_BOUND_V
     assert fit["median_flight_rmse_cf20_v"] < CF20_FLIGHT_RMSE_BOUND_V and fit["n_cf20_test"] >= 10
-    train = {name for session in fit["hover_train_sessions"] for name in session}
-    test = {name for session in fit["hover_test_sessions"] for name in session}
-    assert train and test and not train & test
+    # every fitted session is scored once, by the fold that leaves it out
+    sessions = [tuple(session) for session in fit["hover_train_sessions"]]
+    scored = [tuple(session) for fold in fit["hover_cv_folds"] for session in fold]
+    assert len(fit["hover_cv_folds"]) >= 2 and sorted(scored) == sorted(sessions)
+    assert fit["n_hover_test"] == len(sessions) == fit["n_hover_train"]
     assert not set(fit["cf20_fit_files"]) & set(fit["cf20_test_files"])
     assert fit["parameters_at_search_bound"] == []
     cell = load_cell_params()
@@ -109,9 +116,14 @@ def test_priors_record_their_sources():
     assert priors["rc_pairs"] == 2 and "recover" in priors["rc_pairs_source"]
 
 
+MOTOR_TAIL = 10
+"""Samples at the end of the motor test after its motors stop, as the real tests log them."""
+
+
 def _session_folder(folder: Path) -> Path:
     """A motor test and, logged right after it on the same power-up, a motors-off test: the
-    shipped cell's voltage under the hover current of the command, then its recovery."""
+    shipped cell's voltage under the hover current of the command (the motors stopped for the
+    test's last second), then its recovery."""
     from epds.core.cell import load_cell_params
     from skysim.energy.fit import HoverLog, session_trace
     from skysim.vehicle.build import build_power
@@ -119,7 +131,7 @@ def _session_folder(folder: Path) -> Path:
     power = build_power(load_build("cf21_bare"))
     cell = load_cell_params().without_spread()
     period, n = 0.1, 100
-    command = np.concatenate([np.full(n, 40000.0), np.zeros(n)])
+    command = np.concatenate([np.full(n - MOTOR_TAIL, 40000.0), np.zeros(n + MOTOR_TAIL)])
     vbat = np.full(2 * n, 3.9)
     for _ in range(3):
         loaded = HoverLog("a", vbat[:n], command[:n], period, np.arange(n) * period)
@@ -147,7 +159,36 @@ def test_a_motors_off_test_after_a_motor_test_is_the_recovery(tmp_path):
     trace = session_trace(sessions[0], build_power(load_build("cf21_bare")))
     assert not trace.recovery[:100].any() and trace.recovery[100:].all()
     # the voltage rises after the motors stop, which is what the recovery samples show
-    assert trace.vbat[105] > trace.vbat[95] + 0.1 and trace.vbat[-1] > trace.vbat[105]
+    assert trace.vbat[105] > trace.vbat[85] + 0.1 and trace.vbat[-1] > trace.vbat[105]
+
+
+def test_the_recovery_rise_is_the_rc_pairs_relaxation(tmp_path):
+    """The rise from the motor test's motors-off tail to the next test's mean is what the RC
+    pairs charged under the load give back: sum of r_k dI (1 - exp(-T/tau_k)) exp(-t0/tau_k)
+    (1 - mean of exp(-t/tau_k) over the test); a motor test that ends under load has none."""
+    from epds.core.cell import load_cell_params
+    from skysim.energy.fit import recovery_rise, session_trace
+    from skysim.vehicle.build import build_power
+
+    power = build_power(load_build("cf21_bare"))
+    cell = load_cell_params().without_spread()
+    trace = session_trace(read_hover_logs(_session_folder(tmp_path) / HOVER_CSV), power)
+    loaded = trace.current_a > power.electronics_current_a
+    step_a = float(np.mean(trace.current_a[loaded])) - power.electronics_current_a
+    load_s, period = np.count_nonzero(loaded) * trace.period_s, trace.period_s
+    after_s = (MOTOR_TAIL - 1) * period  # from the load's end to the tail's last reading
+    rest_s = (np.arange(1, 101)) * period  # the recovering test's readings after that one
+    expected = sum(r * step_a * (1 - np.exp(-load_s / tau)) * np.exp(-after_s / tau)
+                   * (1 - np.mean(np.exp(-rest_s / tau))) for r, tau in cell.rc_pairs)
+    rise = recovery_rise(trace, trace.vbat)
+    assert expected > 0.01  # the shipped cell visibly recovers after a hover
+    # the idle current drains the cell a little while it rests: well under a millivolt here
+    assert rise == pytest.approx(expected, abs=0.0015)
+    ends_loaded = replace(trace, current_a=np.where(np.arange(len(trace.vbat)) < 100, trace.current_a.max(),
+                                                    trace.current_a))
+    assert recovery_rise(ends_loaded, trace.vbat) is None
+    no_recovery = replace(trace, recovery=np.zeros(len(trace.vbat), dtype=bool))
+    assert recovery_rise(no_recovery, trace.vbat) is None
 
 
 @pytest.mark.parametrize("weighting", ["per_sample", "own_group"])
@@ -162,3 +203,6 @@ def test_the_fit_recovers_a_known_cell_from_its_recovery(tmp_path, weighting):
     assert metrics["n_recovery_samples"] == 100  # every sample of the motors-off test
     assert metrics["rmse_recovery_train_v"] < 0.01
     assert metrics["rmse_hover_train_v"] < 0.01
+    # the fitted cell gives back what the known cell did after the load
+    (real,), (sim,) = metrics["recovery_rise_real_v"], metrics["recovery_rise_sim_v"]
+    assert real > 0.01 and sim == pytest.approx(real, abs=0.003)

@@ -217,9 +217,15 @@ def test_bad_requests_fail_clearly_and_the_rest_of_the_run_goes_on(settings, net
 
 
 def test_destinations_beyond_battery_range_fail_and_the_rest_goes_on(settings, networks):
-    small = replace(settings, drone=replace(settings.drone, capacity_mah=11.0))
+    """A pack that holds the two cheapest direct segments but none out of N7: N7's requests fail
+    as unreachable, the others are delivered."""
+    full = build_network("cbd7", settings.drone, load_measurements(DATASET, settings.drone), settings.network)
+    reachable = max(full.energy_mah("N1", "N2", 0.06), full.energy_mah("N5", "N6", 0.06))
+    from_n7 = min(full.energy_mah("N7", v, 0.06) for v in full.neighbours("N7"))
+    assert reachable < from_n7  # what the sample dataset's energies give; the test needs it
+    capacity = round((reachable + from_n7) / 2, 1)
+    small = replace(settings, drone=replace(settings.drone, capacity_mah=capacity))
     network = build_network("cbd7", small.drone, load_measurements(DATASET, small.drone), small.network)
-    assert min(network.energy_mah("N7", v, 0.06) for v in network.neighbours("N7")) > 11.0
     requests = [ER(0, "N7", "N1", 0.0), ER(1, "N1", "N2", 0.0), ER(2, "N5", "N6", 0.0), ER(3, "N7", "N3", 0.0)]
     result = simulate(network, requests, approach_name="astar", settings=small)
     check_invariants(result, requests, network, small)
@@ -227,7 +233,7 @@ def test_destinations_beyond_battery_range_fail_and_the_rest_goes_on(settings, n
     assert by_id[1].status == by_id[2].status == DELIVERED
     for rid in (0, 3):
         assert by_id[rid].reason == "unreachable within battery range"
-        assert "within one battery charge (11 mAh" in by_id[rid].message
+        assert f"within one battery charge ({capacity:g} mAh" in by_id[rid].message
 
 
 def test_a_flight_that_runs_out_of_battery_crashes_and_frees_its_pad(settings):

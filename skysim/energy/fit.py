@@ -17,11 +17,17 @@ low-charge resistance rise (same chemistry and size) but gets its own resistance
 (:data:`CF20_OWN`); its capacity is held at its pack's (a prior). The
 CF2.1 parameters are written to ``out``, the CF2.0's to ``cf20_out`` when given.
 
-Fit: ``scipy.optimize.least_squares`` on a training subset, robust (soft-L1) voltage residuals,
-each data set weighted equally, the OCV steps pulled towards the firmware's table. Unknown
-initial charges of the training sessions are fitted too. A held-out session starts from its
-first rested reading (or, without one, from the charge that reproduces its final reading);
-CF2.0 flights from their pre-flight rest voltage.
+Fit: ``scipy.optimize.least_squares``, robust (soft-L1) voltage residuals, each data set weighted
+equally, the OCV steps pulled towards the firmware's table. Unknown initial charges of the fitted
+sessions are fitted too. Every hover session is fitted: the sessions differ from one another by
+more than any parameter explains (the apparent resistance of two sessions of one afternoon at
+the same charge differs by 40 %), so a fixed split leaves out part of what the cell does, and
+the cell's fast pair came out 4 mohm with a third of the sessions held out against 16-22 mohm
+with all of them. The held-out hover score is cross-validated instead: the sessions fall into
+``hover_holdout_every`` folds, and each fold is scored by a fit without it. A held-out session
+starts from its first rested reading (or, without one, from the charge that reproduces its final
+reading); CF2.0 flights from their pre-flight rest voltage. Of the CF2.0 flights every
+``fit_every``-th is fitted and the rest held out.
 """
 
 from __future__ import annotations
@@ -30,7 +36,7 @@ import re
 from dataclasses import dataclass, replace
 from datetime import datetime
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 from scipy.optimize import brentq, least_squares
@@ -74,9 +80,11 @@ CF20_OWN = ("r0_ohm", "r1_ohm", "r2_ohm", *CF20_OWN_EXTRA)
 """What the CF2.0's older cell fits on its own: its resistances, the slow pair's among them in
 place of the capacity, which is held at its pack's. The rest (OCV curve, time constants, the
 low-charge resistance rise) it shares with the CF2.1's. Fitting its own low-charge rise as well
-was tried: it gives the CF2.1 cell a fast pair of 17 mohm (the 0.05 V recovery its hover tests
-show, against 4 mohm here) but a 0.17 V take-off sag in the simulator against 0.22 V here, and
-0.047 V against 0.027 V RMSE on the held-out hover sessions."""
+was tried with every hover session fitted and the recovery counted per sample: the held-out
+CF2.0 flights improve (median 0.0429 V against 0.0453 V), but the CF2.1's rise is then fixed by
+its few low-charge hover sessions alone, and a session the fit has not seen is predicted far
+worse (0.123 V cross-validated against 0.073 V with the rise shared): the CF2.0 flights, which
+run down to 3.2 V, are what teaches the CF2.1 cell its low-charge behaviour."""
 
 ABSENT_AT_ZERO = ("r1_ohm", "r2_ohm", "r0_low_soc_gain")
 """Parameters whose lower bound, zero, is a physical limit: a fitted zero says the logs show no
@@ -200,6 +208,22 @@ def _recovery_mask(trace: Trace) -> np.ndarray:
     if trace.recovery is None:
         return np.zeros(len(trace.vbat), dtype=bool)
     return trace.recovery & (trace.weight > 0)
+
+
+def recovery_rise(trace: Trace, volts: np.ndarray) -> float | None:
+    """How far ``volts`` rise from the last motors-off reading before a trace's first recovering
+    test (the motor test's tail after its motors stopped) to that test's mean: the recovery after
+    the load, free of the level that the initial charge and the current model set. None without
+    such a test, or when the motor test ends under load (the rise would hold the ohmic jump)."""
+    recovering = np.flatnonzero(_recovery_mask(trace) & np.isfinite(trace.vbat))
+    if not recovering.size:
+        return None
+    resting_a = float(np.max(trace.current_a[recovering]))
+    before = np.flatnonzero(np.isfinite(trace.vbat[: recovering[0]]))
+    if not before.size or trace.current_a[before[-1]] > resting_a:
+        return None
+    run = recovering[: int(np.argmax(np.diff(recovering) > 1)) + 1] if np.any(np.diff(recovering) > 1) else recovering
+    return float(np.mean(volts[run]) - volts[before[-1]])
 
 
 def _median_rmse(errors: list[np.ndarray]) -> float | None:
@@ -515,16 +539,19 @@ class RealLogs:
     hover: list[HoverLog]
     rest_only: list[HoverLog]
     excluded: dict[str, str]
-    train: list[Trace]
-    test: list[Trace]
+    sessions: list[Trace]
+    """Every hover session with a motor test, in the order of its first motor test's name."""
+    folds: list[list[int]]
+    """Cross-validation folds: indices into ``sessions``, each session in exactly one fold."""
     cf20_fit: list[Trace]
     cf20_test: list[Trace]
 
 
 def load_real_logs(data_dir: Path, priors: dict[str, Any], power: PowerModel,
                    cf20_power: PowerModel | None = None, cf20_mass_kg: float | None = None) -> RealLogs:
-    """Read a data folder and split it as the fit does: hover sessions (of those with a motor
-    test, every ``hover_holdout_every``-th held out; an excluded test ends its session) and CF2.0 flights (every
+    """Read a data folder and split it as the fit does: hover sessions (all of those with a motor
+    test are fitted; for the held-out score they fall into ``hover_holdout_every`` folds, session i
+    in fold i mod that number; an excluded test ends its session) and CF2.0 flights (every
     ``fit_every``-th, from the first, fitted)."""
     hover = read_hover_logs(data_dir / HOVER_CSV)
     excluded = {
@@ -547,9 +574,9 @@ def load_real_logs(data_dir: Path, priors: dict[str, Any], power: PowerModel,
                          key=lambda s: next(log.name for log in s if not log.motors_off))
     every = int(priors["hover_holdout_every"])
     traces = [session_trace(s, power) for s in with_motors]
-    train = [t for i, t in enumerate(traces) if i % every != every - 1]
-    test = [t for i, t in enumerate(traces) if i % every == every - 1]
-    if not train:
+    folds = [fold for fold in ([i for i in range(len(traces)) if i % every == j] for j in range(every))
+             if fold]
+    if not traces:
         raise ConfigError(
             f"{data_dir / HOVER_CSV}: no usable motor test to fit; the file needs logs with a nonzero thrust command"
         )
@@ -565,8 +592,8 @@ def load_real_logs(data_dir: Path, priors: dict[str, Any], power: PowerModel,
         hover=hover,
         rest_only=rest_only,
         excluded=excluded,
-        train=train,
-        test=test,
+        sessions=traces,
+        folds=folds,
         cf20_fit=[t for i, t in enumerate(flights) if i % fit_every == 0],
         cf20_test=[t for i, t in enumerate(flights) if i % fit_every != 0],
     )
@@ -585,13 +612,15 @@ def _copied_priors(priors: dict[str, Any]) -> dict[str, Any]:
 
 
 def fit_battery(data_dir: Path, out: Path, cf20_out: Path | None = None, *,
-                priors: dict[str, Any] | None = None) -> dict[str, Any]:
+                priors: dict[str, Any] | None = None,
+                progress: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Fit the cells to the logs in ``data_dir``; write the CF2.1 parameter file ``out`` (and the
     CF2.0's ``cf20_out`` when given and the folder has CF2.0 flights); return the metrics.
 
     The metrics are JSON-serialisable: vbat RMSE on the fitted and held-out hover sessions and on
     the fitted and held-out CF2.0 flights (None without CF2.0 logs), counts (``n_files``: hover
-    test files plus CF2.0 flight files read) and the fitted cell parameters.
+    test files plus CF2.0 flight files read) and the fitted cell parameters. ``progress``, when
+    given, is told of each fit as it starts (the fit on every session, then one per fold).
     """
     data_dir = Path(data_dir)
     out = Path(out)
@@ -600,7 +629,7 @@ def fit_battery(data_dir: Path, out: Path, cf20_out: Path | None = None, *,
     cf20_settings = priors["cf20"]
     cf20_mass_kg, cf20_power = cf20_mass_and_power(priors, power)
     logs = load_real_logs(data_dir, priors, power, cf20_power, cf20_mass_kg)
-    train, test, cf20_fit, cf20_test = logs.train, logs.test, logs.cf20_fit, logs.cf20_test
+    train, cf20_fit, cf20_test = logs.sessions, logs.cf20_fit, logs.cf20_test
 
     all_vbat = np.concatenate([log.vbat for log in logs.hover])
     adc_step = estimate_adc_step(all_vbat, priors["adc_step_v_nominal"])
@@ -620,54 +649,66 @@ def fit_battery(data_dir: Path, out: Path, cf20_out: Path | None = None, *,
     }
     knots = np.asarray(priors["ocv_knots_soc"], dtype=float)
     prior_volts = np.interp(knots, priors["ocv_prior_soc"], priors["ocv_prior_volts"])
-    layout = _Layout(int(priors["rc_pairs"]), len(knots) - 1, bool(cf20_fit), len(train))
     idle_a = power.electronics_current_a
-    lower, upper = layout.bounds()
-
-    def start_vector(start: dict[str, float]) -> np.ndarray:
-        x0 = np.zeros(layout.size)
-        x0[layout.cell] = [start[name] for name in layout.cell_names]
-        prior_cell = _cell_from_vector(x0, layout, base, knots, prior_volts)
-        if layout.with_cf20:
-            x0[layout.cf20] = [start[name.removeprefix("cf20_")] for name in layout.cf20_names]
-        x0[layout.soc0] = [held_out_soc0(prior_cell, trace, idle_a) for trace in train]
-        return np.clip(x0, lower, upper)
-
-    recovering = [_recovery_mask(t) for t in train]
-    recovery_group = priors["recovery_weight"] == "own_group" and any(m.any() for m in recovering)
-    hover_count = sum(int(((t.weight > 0) & ~m).sum()) if recovery_group else int((t.weight > 0).sum())
-                      for t, m in zip(train, recovering))
-    recovery_count = sum(int(m.sum()) for m in recovering)
-    cf20_count = sum(int(t.weight.sum()) for t in cf20_fit)
-    prior_weight = priors["ocv_prior_weight_v"] / np.sqrt(layout.n_ocv_steps)
+    prior_weight = priors["ocv_prior_weight_v"] / np.sqrt(len(knots) - 1)
     cf20_capacity = float(cf20_settings["capacity_mah"])
     cf20_idle_a = cf20_power.electronics_current_a
+    cf20_count = sum(int(t.weight.sum()) for t in cf20_fit)
 
-    def residuals(x: np.ndarray) -> np.ndarray:
-        cell = _cell_from_vector(x, layout, base, knots, prior_volts)
-        parts = []
-        for trace, soc0, recovers in zip(train, x[layout.soc0], recovering):
-            error = voltage_trace(cell, trace.current_a, trace.period_s, soc0) - trace.vbat
-            if recovery_group:
-                parts.append(_robust(error[(trace.weight > 0) & ~recovers]) / np.sqrt(hover_count))
-                parts.append(_robust(error[recovers]) / np.sqrt(recovery_count))
-            else:
-                parts.append(_robust(error[trace.weight > 0]) / np.sqrt(hover_count))
-        if layout.with_cf20:
-            cf20 = _cf20_cell(cell, x, layout, cf20_capacity)
-            scale = _cf20_current_factor(x, layout)
-            for trace in cf20_fit:
-                soc0 = soc_from_rest(cf20, trace.rest_v, cf20_idle_a * scale)
-                error = voltage_trace(cf20, trace.current_a * scale, trace.period_s, soc0) - trace.vbat
-                parts.append(_robust(error[trace.weight > 0]) / np.sqrt(cf20_count))
-        parts.append(prior_weight * x[layout.ocv])
-        return np.concatenate(parts)
+    def solve(sessions: list[Trace]) -> tuple[np.ndarray, _Layout]:
+        """The optimiser's solution on these hover sessions and the fitted CF2.0 flights."""
+        layout = _Layout(int(priors["rc_pairs"]), len(knots) - 1, bool(cf20_fit), len(sessions))
+        lower, upper = layout.bounds()
 
-    solutions = [least_squares(residuals, start_vector(_START | change), bounds=(lower, upper), x_scale="jac")
-                 for change in ({}, *_RESTARTS)]
-    solution = min(solutions, key=lambda found: found.cost)
-    cell = _rounded(_cell_from_vector(solution.x, layout, base, knots, prior_volts))
-    train_soc0 = solution.x[layout.soc0]
+        def start_vector(start: dict[str, float]) -> np.ndarray:
+            x0 = np.zeros(layout.size)
+            x0[layout.cell] = [start[name] for name in layout.cell_names]
+            prior_cell = _cell_from_vector(x0, layout, base, knots, prior_volts)
+            if layout.with_cf20:
+                x0[layout.cf20] = [start[name.removeprefix("cf20_")] for name in layout.cf20_names]
+            x0[layout.soc0] = [held_out_soc0(prior_cell, trace, idle_a) for trace in sessions]
+            return np.clip(x0, lower, upper)
+
+        recovering = [_recovery_mask(t) for t in sessions]
+        recovery_group = priors["recovery_weight"] == "own_group" and any(m.any() for m in recovering)
+        hover_count = sum(int(((t.weight > 0) & ~m).sum()) if recovery_group else int((t.weight > 0).sum())
+                          for t, m in zip(sessions, recovering))
+        recovery_count = sum(int(m.sum()) for m in recovering)
+
+        def residuals(x: np.ndarray) -> np.ndarray:
+            cell = _cell_from_vector(x, layout, base, knots, prior_volts)
+            parts = []
+            for trace, soc0, recovers in zip(sessions, x[layout.soc0], recovering):
+                error = voltage_trace(cell, trace.current_a, trace.period_s, soc0) - trace.vbat
+                if recovery_group:
+                    parts.append(_robust(error[(trace.weight > 0) & ~recovers]) / np.sqrt(hover_count))
+                    parts.append(_robust(error[recovers]) / np.sqrt(recovery_count))
+                else:
+                    parts.append(_robust(error[trace.weight > 0]) / np.sqrt(hover_count))
+            if layout.with_cf20:
+                cf20 = _cf20_cell(cell, x, layout, cf20_capacity)
+                scale = _cf20_current_factor(x, layout)
+                for trace in cf20_fit:
+                    soc0 = soc_from_rest(cf20, trace.rest_v, cf20_idle_a * scale)
+                    error = voltage_trace(cf20, trace.current_a * scale, trace.period_s, soc0) - trace.vbat
+                    parts.append(_robust(error[trace.weight > 0]) / np.sqrt(cf20_count))
+            parts.append(prior_weight * x[layout.ocv])
+            return np.concatenate(parts)
+
+        solutions = [least_squares(residuals, start_vector(_START | change), bounds=(lower, upper), x_scale="jac")
+                     for change in ({}, *_RESTARTS)]
+        return min(solutions, key=lambda found: found.cost).x, layout
+
+    scored_folds = [fold for fold in logs.folds if len(fold) < len(train)]
+    fits = 1 + len(scored_folds)
+    if progress is not None:
+        progress(f"fit 1 of {fits}: every hover session ({len(train)}) and {len(cf20_fit)} CF2.0 flights")
+    solution_x, layout = solve(train)
+    lower, upper = layout.bounds()
+    recovering = [_recovery_mask(t) for t in train]
+    recovery_count = sum(int(m.sum()) for m in recovering)
+    cell = _rounded(_cell_from_vector(solution_x, layout, base, knots, prior_volts))
+    train_soc0 = solution_x[layout.soc0]
 
     def errors(params: CellParams, trace: Trace, soc0: float) -> np.ndarray:
         simulated = voltage_trace(params, trace.current_a, trace.period_s, soc0)
@@ -676,42 +717,56 @@ def fit_battery(data_dir: Path, out: Path, cf20_out: Path | None = None, *,
     train_errors = [errors(cell, t, s) for t, s in zip(train, train_soc0)]
     recovery_errors = [(voltage_trace(cell, t.current_a, t.period_s, s) - t.vbat)[m]
                        for t, s, m in zip(train, train_soc0, recovering) if m.any()]
-    test_errors = [errors(cell, t, held_out_soc0(cell, t, idle_a)) for t in test]
+    rises = [(recovery_rise(t, t.vbat), recovery_rise(t, voltage_trace(cell, t.current_a, t.period_s, s)))
+             for t, s in zip(train, train_soc0)]
+    rises = [(real, sim) for real, sim in rises if real is not None and sim is not None]
+    session_errors: dict[str, np.ndarray] = {}
+    for k, fold in enumerate(scored_folds, start=2):
+        if progress is not None:
+            progress(f"fit {k} of {fits}: without cross-validation fold {k - 1} ({len(fold)} sessions)")
+        fold_x, fold_layout = solve([t for i, t in enumerate(train) if i not in fold])
+        fold_cell = _rounded(_cell_from_vector(fold_x, fold_layout, base, knots, prior_volts))
+        for i in fold:
+            session_errors[train[i].name] = errors(fold_cell, train[i], held_out_soc0(fold_cell, train[i], idle_a))
+    test_errors = list(session_errors.values())
     cf20: CellParams | None = None
     cf20_fit_errors: list[np.ndarray] = []
     cf20_test_errors: list[np.ndarray] = []
     if layout.with_cf20:
-        cf20 = _rounded(_cf20_cell(cell, solution.x, layout, cf20_capacity))
-        cf20_scale = _round(_cf20_current_factor(solution.x, layout))
+        cf20 = _rounded(_cf20_cell(cell, solution_x, layout, cf20_capacity))
+        cf20_scale = _round(_cf20_current_factor(solution_x, layout))
         for group, sink in ((cf20_fit, cf20_fit_errors), (cf20_test, cf20_test_errors)):
             for trace in group:
                 scaled = replace(trace, current_a=trace.current_a * cf20_scale)
                 sink.append(errors(cf20, scaled, soc_from_rest(cf20, trace.rest_v, cf20_idle_a * cf20_scale)))
 
     near = 1e-4 * (upper - lower)
-    at_zero = sorted({name for name, value, lo, tol in zip(layout.names, solution.x, lower, near)
+    at_zero = sorted({name for name, value, lo, tol in zip(layout.names, solution_x, lower, near)
                       if name.removeprefix("cf20_") in ABSENT_AT_ZERO and value - lo < tol})
     slow_pair_absent = "r2_ohm" in at_zero and (not layout.with_cf20 or "cf20_r2_ohm" in at_zero)
     undefined = {"tau2_s"} if slow_pair_absent else set()
     at_bound = sorted(
         {
             name
-            for name, value, lo, hi, tol in zip(layout.names, solution.x, lower, upper, near)
+            for name, value, lo, hi, tol in zip(layout.names, solution_x, lower, upper, near)
             if (value - lo < tol or hi - value < tol) and name not in {*at_zero, *undefined}
         }
     )
     metrics: dict[str, Any] = {
         "rmse_hover_train_v": _rmse(train_errors),
         "rmse_hover_test_v": _rmse(test_errors),
+        "rmse_hover_test_per_session_v": {name: _rmse([e]) for name, e in session_errors.items()},
         "rmse_recovery_train_v": _rmse(recovery_errors),
         "n_recovery_samples": recovery_count,
+        "recovery_rise_real_v": [_round(real) for real, _ in rises],
+        "recovery_rise_sim_v": [_round(sim) for _, sim in rises],
         "rmse_cf20_v": _rmse(cf20_test_errors),
         "rmse_cf20_fit_v": _rmse(cf20_fit_errors),
         "median_flight_rmse_cf20_v": _median_rmse(cf20_test_errors),
         "median_flight_rmse_cf20_fit_v": _median_rmse(cf20_fit_errors),
         "n_files": len(logs.hover) + len(cf20_fit) + len(cf20_test),
         "n_hover_train": len(train),
-        "n_hover_test": len(test),
+        "n_hover_test": sum(len(fold) for fold in scored_folds),
         "n_cf20_fit": len(cf20_fit),
         "n_cf20_test": len(cf20_test),
         "rc_pairs": layout.n_rc_pairs,
@@ -736,14 +791,16 @@ def fit_battery(data_dir: Path, out: Path, cf20_out: Path | None = None, *,
     fit_record = {
         "method": (
             "least_squares, soft-L1 voltage residuals (scale %.3g V), hover sessions and CF2.0 flights weighted "
-            "equally (the recovery after a load as the priors' recovery_weight says), OCV steps pulled towards the firmware table; current = power model (data/power/cf21_power.json, "
-            "with each build's deck current) at the logged vbat" % ROBUST_SCALE_V
+            "equally (the recovery after a load as the priors' recovery_weight says), OCV steps pulled towards the "
+            "firmware table; current = power model (data/power/cf21_power.json, with each build's deck current) at "
+            "the logged vbat; every hover session fitted, rmse_hover_test_v cross-validated over hover_cv_folds "
+            "(each fold's sessions scored by a fit without them)" % ROBUST_SCALE_V
         ),
         **metrics,
         "hover_csv": HOVER_CSV.as_posix(),
         "hover_build": priors["hover_build"],
         "hover_train_sessions": [list(t.files) for t in train],
-        "hover_test_sessions": [list(t.files) for t in test],
+        "hover_cv_folds": [[list(train[i].files) for i in fold] for fold in scored_folds],
         "hover_train_soc0": [_round(float(s)) for s in train_soc0],
         "hover_excluded_files": logs.excluded,
         "hover_rest_only_files": [log.name for log in logs.rest_only],
