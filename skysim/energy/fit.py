@@ -22,7 +22,7 @@ equally, the OCV steps pulled towards the firmware's table. Unknown initial char
 sessions are fitted too. Every hover session is fitted: the sessions differ from one another by
 more than any parameter explains (the apparent resistance of two sessions of one afternoon at
 the same charge differs by 40 %), so a fixed split leaves out part of what the cell does, and
-the cell's fast pair came out 4 mohm with a third of the sessions held out against 16-22 mohm
+the cell's fast pair came out 4 mohm with a third of the sessions held out against 16-17 mohm
 with all of them. The held-out hover score is cross-validated instead: the sessions fall into
 ``hover_holdout_every`` folds, and each fold is scored by a fit without it. A held-out session
 starts from its first rested reading (or, without one, from the charge that reproduces its final
@@ -222,7 +222,8 @@ def recovery_rise(trace: Trace, volts: np.ndarray) -> float | None:
     before = np.flatnonzero(np.isfinite(trace.vbat[: recovering[0]]))
     if not before.size or trace.current_a[before[-1]] > resting_a:
         return None
-    run = recovering[: int(np.argmax(np.diff(recovering) > 1)) + 1] if np.any(np.diff(recovering) > 1) else recovering
+    gaps = np.flatnonzero(np.diff(recovering) > 1)
+    run = recovering[: gaps[0] + 1] if gaps.size else recovering
     return float(np.mean(volts[run]) - volts[before[-1]])
 
 
