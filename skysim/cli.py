@@ -313,7 +313,7 @@ def _replay_log(args) -> int:
 
 
 def _validate(args) -> int:
-    from skysim.campaign.validate import validate
+    from skysim.campaign.validate import REFUSED, validate
 
     if args.out is not None and args.out.exists() and not args.out.is_dir():
         raise ConfigError(f"--out {args.out} is a file; name a folder for the report")
@@ -331,7 +331,7 @@ def _validate(args) -> int:
               f"{summary['refused']} refused, median vbat RMSE "
               f"{'-' if summary['median_vbat_rmse_v'] is None else summary['median_vbat_rmse_v']} V")
     for log in report["logs"]:
-        if log["outcome"] == "refused":
+        if log["outcome"] == REFUSED:
             print(f"refused {log['log']}: {log['detail']}")
     if "report" in report:
         print(f"report: {report['report']}")

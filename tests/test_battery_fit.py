@@ -177,7 +177,7 @@ def test_the_recovery_rise_is_the_rc_pairs_relaxation(tmp_path):
     step_a = float(np.mean(trace.current_a[loaded])) - power.electronics_current_a
     load_s, period = np.count_nonzero(loaded) * trace.period_s, trace.period_s
     after_s = (MOTOR_TAIL - 1) * period  # from the load's end to the tail's last reading
-    rest_s = (np.arange(1, 101)) * period  # the recovering test's readings after that one
+    rest_s = np.arange(1, 101) * period  # the recovering test's readings after that one
     expected = sum(r * step_a * (1 - np.exp(-load_s / tau)) * np.exp(-after_s / tau)
                    * (1 - np.mean(np.exp(-rest_s / tau))) for r, tau in cell.rc_pairs)
     rise = recovery_rise(trace, trace.vbat)
