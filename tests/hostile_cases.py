@@ -368,9 +368,40 @@ def _accepted_cases() -> list[Case]:
     ]
 
 
+# -- single-file outputs: never an input, never a user's file, never a device or a link --------
+
+def _single_file_cases() -> list[Case]:
+    return []
+
+
+def _single_file_fixtures(root: Path) -> None:
+    pass
+
+
+# -- logs that lie: duplicated columns, time that runs back, no finite reading ---------------
+
+def _lying_log_cases() -> list[Case]:
+    return []
+
+
+def _lying_log_fixtures(root: Path) -> None:
+    pass
+
+
+# -- nesting, sizes and models: deep files, far times, weights that are not numbers ----------
+
+def _nesting_and_model_cases() -> list[Case]:
+    return []
+
+
+def _nesting_and_model_fixtures(root: Path) -> None:
+    pass
+
+
 def all_cases() -> list[Case]:
     return (_option_cases() + _config_cases() + _semantic_cases() + _log_cases() + _dataset_cases()
-            + _model_cases() + _output_cases() + _size_cases() + _skyway_cases() + _accepted_cases())
+            + _model_cases() + _output_cases() + _size_cases() + _skyway_cases() + _accepted_cases()
+            + _single_file_cases() + _lying_log_cases() + _nesting_and_model_cases())
 
 
 def _slug(what: str) -> str:
@@ -402,6 +433,9 @@ def materialise(root: Path) -> None:
     _datasets(root)
     _models(root)
     _skyways(root)
+    _single_file_fixtures(root)
+    _lying_log_fixtures(root)
+    _nesting_and_model_fixtures(root)
 
 
 def _scenarios(root: Path) -> None:
