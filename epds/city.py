@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from epds.core.atomic import atomic_path, check_writable
-from epds.core.config import Field, check_section, check_sections, read_toml
+from epds.core.config import Field, check_section, check_sections, parse_json, read_text_file, read_toml
 from epds.core.errors import ConfigError
 from epds.core.limits import MAX_EDGES, MAX_NODES, MAX_PADS, MAX_SEED, MAX_SKYWAY_EXTENT_M, MAX_SKYWAY_FILE_BYTES
 from epds.core.paths import resolve
@@ -164,28 +164,10 @@ def read_skyway(path: str | Path, city: CitySettings,
     suffix = path.suffix.lower()
     if suffix not in SKYWAY_FILE_SUFFIXES:
         raise ConfigError(f"{path}: a skyway file must end in {', '.join(SKYWAY_FILE_SUFFIXES)}")
-    text = _read_text(path)
+    text = read_text_file(path, "skyway file", "skyway (.geojson, .json or .csv)", MAX_SKYWAY_FILE_BYTES)
     where = str(path)
     sites, links = _parse_csv(text, where) if suffix == ".csv" else _parse_geojson(text, where)
     return sites, _corridors(sites, links, where, city, settings)
-
-
-def _read_text(path: Path) -> str:
-    try:
-        size = path.stat().st_size
-        if path.is_dir():
-            raise ConfigError(f"{path} is a folder; name a skyway file (.geojson, .json or .csv)")
-        if size > MAX_SKYWAY_FILE_BYTES:
-            raise ConfigError(f"{path}: {size} bytes is more than a skyway file of {MAX_NODES} nodes needs "
-                              f"(limit {MAX_SKYWAY_FILE_BYTES}); name the right file")
-        return path.read_bytes().decode("utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"skyway file {path} does not exist; check the path (see epds.city for the formats)") \
-            from None
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read it ({exc.strerror}); name a readable skyway file") from None
-    except UnicodeDecodeError:
-        raise ConfigError(f"{path}: not UTF-8 text; save the skyway file as UTF-8 GeoJSON or CSV") from None
 
 
 def _site(where: str, label: str, node_id, x, y, z, pads) -> Site:
@@ -326,17 +308,8 @@ def _csv_whole(text: str, where: str, label: str) -> int | str:
         return text
 
 
-def _no_constant(name: str):
-    raise ValueError(f"{name} is not a number")
-
-
 def _parse_geojson(text: str, where: str) -> tuple[list[Site], list[tuple[str, str, str]]]:
-    try:
-        data = json.loads(text, parse_constant=_no_constant)
-    except json.JSONDecodeError as exc:
-        raise ConfigError(f"{where}: not valid JSON at line {exc.lineno} ({exc.msg}); fix the syntax") from None
-    except (ValueError, RecursionError) as exc:
-        raise ConfigError(f"{where}: not valid GeoJSON ({exc}); coordinates must be finite numbers") from None
+    data = parse_json(text, where)
     if not isinstance(data, dict) or data.get("type") != "FeatureCollection" \
             or not isinstance(data.get("features"), list):
         raise ConfigError(f"{where}: must hold a GeoJSON FeatureCollection: "

@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 from epds.core.atomic import check_writable, json_text
+from epds.core.commands import add_force
 from epds.network import SKYWAY_FILE_SUFFIXES
 
 
@@ -31,15 +32,17 @@ def register(subparsers) -> argparse.ArgumentParser:
                    help="simulation configuration whose [network] section names the city file and the "
                         "clearance (default: configs/simulation.toml)")
     p.add_argument("--json", action="store_true", help="print what was written as one JSON object")
+    add_force(p)
     p.set_defaults(handler=run)
     return p
 
 
 def run(args: argparse.Namespace) -> int:
     from epds.city import skyway_geometry, write_skyway
-    from epds.network import load_network_settings
+    from epds.network import load_network_settings, network_file
 
-    out = check_writable(args.out, SKYWAY_FILE_SUFFIXES, "skyway file")
+    source = network_file(args.network)
+    out = check_writable(args.out, SKYWAY_FILE_SUFFIXES, "skyway file", inputs=[] if source is None else [source])
     settings = load_network_settings(args.config)
     started = time.perf_counter()
     name, sites, corridors = skyway_geometry(args.network, settings)

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from epds.core.atomic import json_text
 from epds import __version__
-from epds.core.commands import Parser, add_version, number, run_command, whole
+from epds.core.commands import Parser, add_force, add_version, number, run_command, whole
 from epds.core.figures import add_format_option
 from epds.core.limits import MAX_SEED, MAX_SEGMENT_S
 from epds.core.outputs import OutputFolder
@@ -77,11 +77,18 @@ def _load_sources(args, config, min_samples: int | None = None):
     if args.dataset is not None:
         return load_dataset(args.dataset, config, dt=args.dt, min_samples=min_samples), str(args.dataset)
     if args.csv is not None:
-        return load_logs(args.csv, config, dt=args.dt), f"{len(args.csv)} file(s)"
+        dataset = load_logs(args.csv, config, dt=args.dt)
+        return dataset, f"{len(args.csv)} file(s)" + _repeated_note(dataset)
     files, left_out = _real_logs(args.real)
     dataset = load_logs(files, config, dt=args.dt)
     note = f" ({left_out} file(s) without a vbat column left out)" if left_out else ""
-    return dataset, f"{len(files)} real log(s) in {args.real}{note}"
+    return dataset, f"{len(files)} real log(s) in {args.real}{note}" + _repeated_note(dataset)
+
+
+def _repeated_note(dataset) -> str:
+    """What a line about the sources says of flights given more than once (counted once)."""
+    repeated = dataset.report.get("flights_repeated", 0)
+    return f" ({repeated} flight(s) given again in another file counted once)" if repeated else ""
 
 
 def _real_logs(folder: Path) -> tuple[list[Path], int]:
@@ -219,13 +226,16 @@ def _add_fluctuation(sub) -> None:
     _add_sources(p, "real flights to measure")
     p.add_argument("--out", type=Path, required=True, help="JSON file to write (e.g. data/ecp/vbat_fluctuation.json)")
     p.add_argument("--json", action="store_true", help="print the measurement as one JSON object")
+    add_force(p)
     _add_config(p)
     p.set_defaults(handler=_fluctuation)
 
 
 def _fluctuation(args) -> int:
+    from epds.core.atomic import check_writable
     from epds.ecp.augment import measure, save_fluctuation
 
+    check_writable(args.out, inputs=[path for path in (args.dataset, args.real, *(args.csv or ())) if path])
     config = _config(args)
     dataset, which = _load_sources(args, config)
     result = measure(dataset.segments, config.data["period_s"], config.augment["smooth_s"], which)

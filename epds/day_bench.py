@@ -32,11 +32,11 @@ from pathlib import Path
 import numpy as np
 
 from epds.core.atomic import json_text
-from epds.core.commands import Parser, add_quiet, number, run_command, whole
+from epds.core.commands import Parser, add_force, add_quiet, number, run_command, whole
 from epds.core.errors import ConfigError, SkywayError
-from epds.core.limits import MAX_DRONES, MAX_REQUESTS, MAX_SEED
+from epds.core.limits import MAX_DRONES, MAX_REQUESTS, MAX_RUN_S, MAX_SEED
 
-DAY_S = 86_400.0
+DAY_S = MAX_RUN_S
 TARGET_WALL_S = 60.0
 TARGET_PEAK_GB = 4.0
 NODE_SWEEP = (50, 100, 200, 500)
@@ -154,7 +154,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--drones", type=whole(1, MAX_DRONES), default=2000, help="drones in the fleet")
     parser.add_argument("--requests", type=whole(1, MAX_REQUESTS), default=20000,
                         help="requests released over the day, served by the drones in turn")
-    parser.add_argument("--day-s", type=number(1.0, 30 * DAY_S, unit="s"), default=DAY_S,
+    parser.add_argument("--day-s", type=number(1.0, MAX_RUN_S, unit="s"), default=DAY_S,
                         help="the span the requests are released over, s")
     parser.add_argument("--approaches", default="astar,epds",
                         help="comma-separated approaches to run (see epds simulate --approach)")
@@ -163,6 +163,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="also measure how the wall time grows with nodes and with drones (about 5 minutes)")
     parser.add_argument("--out", type=Path, default=None, help="folder for day_scaling.png (with --scaling)")
     parser.add_argument("--json", action="store_true", help="print every figure as one JSON object")
+    add_force(parser)
     add_quiet(parser)
 
 

@@ -29,8 +29,9 @@ from epds.composition.approaches import APPROACHES, approach, describe_approache
 from epds.core.atomic import json_text
 from epds.core.commands import Parser, number, run_command, whole
 from epds.core.errors import ConfigError
-from epds.core.limits import MAX_DRONES, MAX_REQUESTS, MAX_SEED
+from epds.core.limits import MAX_DRONES, MAX_REQUESTS, MAX_RUN_S, MAX_SEED
 from epds.network import NETWORK_KINDS
+from epds.simulation.results import TIMING_KEYS, prediction_warning
 
 EXIT_SOME_FAILED = 1
 NO_MODEL = "none"
@@ -48,7 +49,7 @@ def register(subparsers) -> argparse.ArgumentParser:
                    help=f"requests served by the --drones in turn, each from where its drone's previous delivery "
                         f"ended (a day of operation; at most {MAX_REQUESTS}; default: the config's [simulation] "
                         "requests, else one request per drone)")
-    p.add_argument("--release-interval-s", type=number(0.0, 86_400.0, unit="s"), default=None,
+    p.add_argument("--release-interval-s", type=number(0.0, MAX_RUN_S, unit="s"), default=None,
                    help="mean gap between request releases, s (exponential gaps; 0 releases all at once; "
                         "default: the config's [simulation] release_interval_s)")
     p.add_argument("--approach", choices=list(APPROACHES), default="epds", metavar="APPROACH",
@@ -74,10 +75,6 @@ def register(subparsers) -> argparse.ArgumentParser:
     return p
 
 
-TIMING_KEYS = ("planning_s", "scheduling_s", "prediction_s", "wall_s")
-"""Summary values measured on the wall clock, which differ between identical runs."""
-
-
 def add_pace_options(p: argparse.ArgumentParser) -> None:
     """The cruise speed and the pads' pace, which :func:`run_settings` reads."""
     p.add_argument("--speed", type=number(0.0, exclusive_minimum=True, unit="m/s"), default=None,
@@ -86,7 +83,7 @@ def add_pace_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--charge-time-scale", type=number(0.0, 1000.0, exclusive_minimum=True), default=None,
                    help="speed the pads' chargers up by this factor (1.0: real time, assets/charging.toml); "
                         "instead of --stop-recharge-s (default: none, the pace comes from the recharge per stop)")
-    p.add_argument("--stop-recharge-s", type=number(1.0, 100000.0, unit="s"), default=None,
+    p.add_argument("--stop-recharge-s", type=number(1.0, MAX_RUN_S, unit="s"), default=None,
                    help="set the pads' pace so that a stop recharges this long on average over the "
                         "network's segments, in proportion to the energy it puts back (the paper's "
                         "recharging time: 50-150 s; default from the config, 150 s)")
@@ -119,6 +116,9 @@ def run(args: argparse.Namespace) -> int:
     else:
         for line in format_summary(header, summary):
             print(line)
+    warning = prediction_warning(summary)
+    if warning:
+        print(f"epds simulate: warning: {warning}", file=sys.stderr)
     return 0 if summary["failed"] == 0 else EXIT_SOME_FAILED
 
 
@@ -189,7 +189,8 @@ def format_summary(header: dict, summary: dict) -> list[str]:
     if summary["predictions"] or summary["missed_predictions"]:
         lines.append(f"predictions            {summary['predictions']} made ({summary['late_predictions']} late, "
                      f"{summary['failed_predictions']} failed), {summary['missed_predictions']} missed "
-                     "(the segment landed before its input window was full)")
+                     "(the segment landed before its input window was full)"
+                     + ("; every prediction failed" if summary.get("all_predictions_failed") else ""))
     for reason, count in summary["failures"].items():
         lines.append(f"failed: {reason:<24} {count}")
     return lines

@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 from epds.core.atomic import check_writable, json_text
-from epds.core.commands import Parser, add_quiet, add_version, number, run_command, whole
+from epds.core.commands import Parser, add_force, add_quiet, add_version, number, run_command, whole
 from epds.core.errors import ConfigError
 from epds.core.engines import BACKENDS
 from epds.core.events import Outcome
@@ -62,6 +62,7 @@ def _parser() -> Parser:
     fly.add_argument("--telemetry", type=Path, default=None,
                      help="write the telemetry to this .parquet or .csv file (default: none written)")
     add_recording_options(fly, "the flight")
+    add_force(fly)
     fly.add_argument("--json", action="store_true", help="print one JSON object")
 
     dataset = sub.add_parser("dataset", help="run a multi-drone dataset campaign")
@@ -73,6 +74,7 @@ def _parser() -> Parser:
     dataset.add_argument("--plot-current", type=Path, default=None,
                          help="figure of the first flight's current draw profile (.png, .pdf or .svg; "
                               "default: none)")
+    add_force(dataset)
     dataset.add_argument("--workers", type=whole(1, 64), default=None,
                          help="parallel processes, or Ray tasks in flight (default: one per core)")
     dataset.add_argument("--backend", choices=BACKENDS, default="process",
@@ -88,6 +90,7 @@ def _parser() -> Parser:
     demo.add_argument("--seed", type=SEED, default=0, help="seed of the gusts and the sensor noise")
     add_quiet(demo)
     add_recording_options(demo, "the demo flights", default_save="demo.rrd in the output folder")
+    add_force(demo)
 
     run = sub.add_parser("run", help="fly a delivery scenario in physics with the scheduler and prediction")
     run.add_argument("scenario", type=Path,
@@ -100,6 +103,10 @@ def _parser() -> Parser:
                           "NAME_<approach>.rrd, all one application in the viewer")
     run.add_argument("--out", type=Path, default=None, help="output folder (default runs/<scenario name>)")
     run.add_argument("--json", action="store_true", help="print the summary JSON instead of the table")
+    run.add_argument("--timings", action="store_true",
+                     help="include wall-clock timings (planning, wall s, real-time factor) in summary.json, report.md "
+                          "and the table; without it the same seed writes the same bytes")
+    add_force(run)
     add_quiet(run)
     add_format_option(run)
 
@@ -110,6 +117,7 @@ def _parser() -> Parser:
     fit.add_argument("--cf20-out", type=Path, default=None,
                      help="also write the Crazyflie 2.0 cell fitted to cf20-battery-flights/ (.json; "
                           "default: not fitted)")
+    add_force(fit)
 
     replay = sub.add_parser("replay-log", help="fly a logged real trajectory, compare vbat")
     replay.add_argument("log", type=Path, nargs="?", default=None, help="CSV with x, y, z (and vbat)")
@@ -125,6 +133,7 @@ def _parser() -> Parser:
     replay.add_argument("--seed", type=SEED, default=0, help="seed of the sensor noise")
     replay.add_argument("--out", type=Path, default=None,
                         help="CSV of simulated beside logged vbat (default: none written)")
+    add_force(replay)
     replay.add_argument("--json", action="store_true", help="print the comparison as one JSON object")
 
     check = sub.add_parser("validate", help="replay every real battery log of a folder, compare vbat with the logs")
@@ -146,6 +155,7 @@ def _parser() -> Parser:
                       help="drone id in the telemetry (default: the first drone in the file)")
     plot.add_argument("--flight", type=whole(0), default=None,
                       help="flight id of that drone (default: the drone's first flight)")
+    add_force(plot)
 
     energy = sub.add_parser("segment-energy",
                             help="energy of one segment under the paper's wind conditions")
@@ -284,11 +294,11 @@ def _fit_battery(args) -> int:
         raise ConfigError(f"--data {args.data} is not a folder of Crazyflie logs")
     if args.out.suffix.lower() != ".json":
         raise ConfigError(f"--out {args.out}: the cell parameters are written as a .json file")
-    check_writable(args.out)
+    check_writable(args.out, inputs=[args.data])
     if args.cf20_out is not None:
         if args.cf20_out.suffix.lower() != ".json":
             raise ConfigError(f"--cf20-out {args.cf20_out}: the cell parameters are written as a .json file")
-        check_writable(args.cf20_out)
+        check_writable(args.cf20_out, inputs=[args.data, args.out])
     result = fit_battery(args.data, args.out, args.cf20_out,
                          progress=lambda line: print(line, file=sys.stderr, flush=True))
     print(json_text(result))
@@ -301,7 +311,7 @@ def _replay_log(args) -> int:
     if (args.log is None) == (args.log_option is None):
         raise ConfigError("replay-log needs one log: give it as FILE or as --log FILE")
     if args.out is not None:
-        check_writable(args.out)
+        check_writable(args.out, inputs=[args.log or args.log_option])
     result = replay_log(args.log or args.log_option, airframe=args.airframe, payload_g=args.payload_g,
                         dt=args.dt, seed=args.seed, out=args.out)
     if args.json:
@@ -343,7 +353,7 @@ def _plot_current(args) -> int:
     from epds.core.telemetry import read_table
     from skysim.output.plots import plot_current_profile
 
-    check_figure_path(args.out)
+    check_figure_path(args.out, inputs=[args.telemetry])
     path = plot_current_profile(read_table(args.telemetry), args.out, drone_id=args.drone,
                                 flight_id=args.flight)
     print(f"current profile: {path}")
@@ -462,7 +472,7 @@ def _demo(args) -> int:
 
 def _run(args) -> int:
     from skysim.operation.report import comparison_rows, format_table
-    from skysim.operation.run import run_scenario
+    from skysim.operation.run import prediction_warning, run_scenario
     from skysim.operation.scenario import approaches_to_fly, load_scenario
 
     start = time.perf_counter()
@@ -486,10 +496,14 @@ def _run(args) -> int:
 
     try:
         run = run_scenario(scenario, approaches, out_dir=out, record=target, on_approach=announce,
-                           figure_format=args.figure_format)
+                           figure_format=args.figure_format, timings=args.timings)
     finally:
         if bars:
             bars[-1].close()
+    for name, entry in run["approaches"].items():
+        warning = prediction_warning(entry["summary"])
+        if warning:
+            print(f"skysim run: warning: {name}: {warning}", file=sys.stderr)
     if args.json:
         print(json_text({"scenario": run["scenario"], "outputs": run["outputs"],
                          "summaries": {k: v["summary"] for k, v in run["approaches"].items()}}, indent=1,

@@ -20,6 +20,7 @@ import math
 import os
 import queue
 import shutil
+import stat
 import subprocess
 import sys
 import tempfile
@@ -370,32 +371,282 @@ def _accepted_cases() -> list[Case]:
 
 # -- single-file outputs: never an input, never a user's file, never a device or a link --------
 
+SINGLE = "single_file"
+"""The folder of this section's fixtures, apart from the others (it holds a named pipe)."""
+
+
+def _single(rel: str) -> str:
+    return _r(f"{SINGLE}/{rel}")
+
+
 def _single_file_cases() -> list[Case]:
-    return []
+    log, replay = _r("log_ok.csv"), ("skysim", "replay-log", "--log", _r("log_ok.csv"), "--out")
+    refused = {
+        "replay-log --out its own --log": ("skysim", "replay-log", "--log", _single("log.csv"), "--out",
+                                           _single("log.csv")),
+        "replay-log --out its own --log, --force": ("skysim", "replay-log", "--log", _single("log.csv"), "--out",
+                                                    _single("log.csv"), "--force"),
+        "replay-log --out a user's file": (*replay, _single("user.csv")),
+        "replay-log --out a device": (*replay, _single("device")),
+        "replay-log --out a named pipe": (*replay, _single("pipe.csv")),
+        "replay-log --out a symlink to a file": (*replay, _single("link.csv")),
+        "replay-log --out a dangling symlink": (*replay, _single("dangling.csv")),
+        "replay-log --out its own output, edited": (*replay, _single("edited.csv")),
+        "replay-log --out epds city's output": (*replay, _single("city_own.csv")),
+        "city --out a user's file": ("epds", "city", "--network", "city:20", "--out", _single("user.csv")),
+        "city --out below a dangling symlink": ("epds", "city", "--network", "city:20", "--out",
+                                               _single("dangling_dir/city.csv")),
+        "city --out its own --network file, --force": ("epds", "city", "--network", f"file:{_single('city_own.csv')}",
+                                                       "--out", _single("city_own.csv"), "--force"),
+        "fly --telemetry a user's file": ("skysim", "fly", "--route", "N1,N2", "--telemetry", _single("user.csv")),
+        "fly --record a user's recording": ("skysim", "fly", "--route", "N1,N2", "--record", _single("user.rrd")),
+        "fit-battery --out a user's file": ("skysim", "fit-battery", "--data", _r("adir"), "--out",
+                                            _single("user.json")),
+        "fluctuation --out a user's file": ("epds", "fluctuation", "--csv", log, "--out", _single("user.json")),
+        "plot-current --out a device": ("skysim", "plot-current", "--telemetry", _r("ds_ok/telemetry.parquet"),
+                                        "--out", _single("device.png")),
+    }
+    cases = [Case(f"single file: {program} {what}", program, tuple(argv)) for what, (program, *argv) in refused.items()]
+    accepted = {
+        "replay-log again over its own output": ((*replay, _single("own/comparison.csv")), "own"),
+        "city again over its own output": (("epds", "city", "--network", "city:20", "--out",
+                                            _single("own/city.csv")), "own"),
+        "replay-log --force over a user's file": ((*replay, _single("forced/user.csv"), "--force"), "forced"),
+        "city --force over a user's file": (("epds", "city", "--network", "city:20", "--out",
+                                             _single("forced/city.csv"), "--force"), "forced"),
+    }
+    cases += [Case(f"single file: {program} {what}", program, tuple(argv), accept=True,
+                   outputs=(f"{SINGLE}/{folder}",)) for what, ((program, *argv), folder) in accepted.items()]
+    return cases
 
 
 def _single_file_fixtures(root: Path) -> None:
-    pass
+    """A user's files, a device (a node like /dev/full where this runs as root, else a link to
+    it, refused as a link), a pipe, links, and this project's own outputs with their ledger."""
+    from epds.city import skyway_geometry, write_skyway
+    from epds.core.atomic import write_with
+    from epds.core.single_file import writing_as
+    from epds.network import load_network_settings
+
+    folder = root / SINGLE
+    for sub in ("own", "forced"):
+        (folder / sub).mkdir(parents=True)
+    (folder / "log.csv").write_text((root / "log_ok.csv").read_text())
+    for name in ("user.csv", "user.rrd", "user.json", "link_target.csv", "forced/user.csv", "forced/city.csv"):
+        (folder / name).write_text("a user's file\n")
+    for name in ("device", "device.png"):
+        try:
+            os.mknod(folder / name, 0o600 | stat.S_IFCHR, os.makedev(1, 7))
+        except PermissionError:
+            (folder / name).symlink_to("/dev/full")
+    os.mkfifo(folder / "pipe.csv")
+    (folder / "link.csv").symlink_to(folder / "link_target.csv")
+    (folder / "dangling.csv").symlink_to(folder / "nowhere.csv")
+    (folder / "dangling_dir").symlink_to(folder / "no_folder")
+    with writing_as("skysim replay-log"):
+        for name in ("edited.csv", "own/comparison.csv"):
+            write_with(folder / name, lambda tmp: tmp.write_text("time_s,log_vbat,sim_vbat\n"))
+    (folder / "edited.csv").write_text("edited by hand\n")
+    _, sites, corridors = skyway_geometry("city:8", load_network_settings(None))
+    with writing_as("epds city"):
+        for name in ("city_own.csv", "own/city.csv"):
+            write_skyway(folder / name, sites, corridors)
 
 
 # -- logs that lie: duplicated columns, time that runs back, no finite reading ---------------
 
+LYING = "lying_logs"
+"""The folder of this section's fixtures, apart from the others (it holds a named pipe)."""
+LYING_LOGS = {
+    "header vbat,vbat": "vbat_twice.csv", "vbat and pm.vbat": "vbat_aliased.csv",
+    "t and timestamp": "two_clocks.csv", "two rows swapped in time": "time_swapped.csv",
+    "a time repeated": "time_repeated.csv", "the clock jumps back": "time_jumps_back.csv",
+    "vbat all NaN": "vbat_all_nan.csv", "vbat inf in one row": "vbat_inf.csv", "z 1e6 m": "z_far.csv",
+}
+"""Logs that claim what they do not hold; each would be flown, scored and predicted from as a good
+mission if it were not refused."""
+LYING_FOLDERS = {"a named pipe": "pipe.csv", "/dev/zero": "/dev/zero", "a folder": "folder.csv"}
+"""Paths given as a log that are no regular file: each named for what it is, none opened."""
+
+
+def _lying(rel: str) -> str:
+    return rel if rel.startswith("/") else _r(f"{LYING}/{rel}")
+
+
 def _lying_log_cases() -> list[Case]:
-    return []
+    commands = [
+        ("skysim", ("replay-log", "--log", IN, "--json")),
+        ("epds", ("evaluate", "--model", _r("model_ok"), "--csv", IN)),
+        ("epds", ("predict", "--model", _r("model_ok"), "--telemetry", IN, "--segment-s", "40")),
+    ]
+    lying = {what: _lying(name) for what, name in LYING_LOGS.items()}
+    cases = [Case(f"{program} {argv[0]}: {what} log", program, tuple(a.replace(IN, path) for a in argv))
+             for program, argv in commands for what, path in lying.items()]
+    cases += [Case(f"skysim validate: a folder whose one log has {what}", "skysim",
+                   ("validate", "--data", _lying(f"validate_{_slug(what)}"), "--jobs", "1", "--quiet"))
+              for what in LYING_LOGS]
+    cases.append(Case("skysim replay-log: a log with one vbat reading", "skysim",
+                      ("replay-log", "--log", _lying("vbat_one_reading.csv"), "--json")))
+    cases.append(Case("skysim replay-log: a log of two flights", "skysim",
+                      ("replay-log", "--log", _lying("two_flights.csv"), "--json")))
+    not_files = {what: _lying(name) for what, name in LYING_FOLDERS.items()}
+    cases += [Case(f"{program} {argv[0]}: {what} as the log", program, tuple(a.replace(IN, path) for a in argv))
+              for program, argv in [*commands, ("skysim", ("validate", "--data", IN, "--quiet")),
+                                    ("skysim", ("plot-current", "--telemetry", IN, "--out", _r("fresh/c.png")))]
+              for what, path in not_files.items()]
+    good = _lying("mission.csv")
+    cases += [
+        Case("skysim replay-log of a good mission", "skysim", ("replay-log", "--log", good, "--json"), accept=True),
+        Case("epds evaluate of one mission given twice", "epds",
+             ("evaluate", "--model", _r("model_ok"), "--csv", good, good, "--json"), accept=True),
+        Case("epds predict from a good mission", "epds",
+             ("predict", "--model", _r("model_ok"), "--telemetry", good, "--segment-s", "40", "--json"), accept=True),
+        Case("skysim validate of a folder with a good mission", "skysim",
+             ("validate", "--data", _lying("validate_good"), "--jobs", "1", "--quiet", "--json"), accept=True),
+    ]
+    return cases
+
+
+def _lying_mission() -> list[list]:
+    """A mission every command takes: t (s), x, y, z, vbat every 100 ms; 2 s on the floor, 20 s at
+    0.5 m sagging from 3.9 to 3.8 V, 3 s landed."""
+    rows = [[round(0.1 * i, 2), 0.0, 0.0, 0.0, 3.95] for i in range(20)]
+    rows += [[round(0.1 * (20 + i), 2), 0.01 * i, 0.0, 0.5, round(3.9 - 0.1 * i / 199, 5)] for i in range(200)]
+    rows += [[round(0.1 * (220 + i), 2), 2.0, 0.0, 0.02, 3.85] for i in range(30)]
+    return rows
 
 
 def _lying_log_fixtures(root: Path) -> None:
-    pass
+    folder = root / LYING
+    folder.mkdir()
+    good = _lying_mission()
+    header = "t,x,y,z,vbat"
+
+    def changed(change) -> list[list]:
+        rows = [list(row) for row in good]
+        change(rows)
+        return rows
+
+    texts = {
+        "vbat_twice.csv": _log_text([row + [row[4] - 0.5] for row in good], header + ",vbat"),
+        "vbat_aliased.csv": _log_text([row + [row[4] - 0.5] for row in good], header + ",pm.vbat"),
+        "two_clocks.csv": _log_text([row + [int(row[0] * 1000) + 9000] for row in good], header + ",timestamp"),
+        "time_swapped.csv": _log_text(changed(lambda r: r.__setitem__(slice(100, 102), [r[101], r[100]])), header),
+        "time_repeated.csv": _log_text(changed(lambda r: r[101].__setitem__(0, r[100][0])), header),
+        "time_jumps_back.csv": _log_text(changed(lambda r: [row.__setitem__(0, round(row[0] - 5.0, 2))
+                                                            for row in r[120:]]), header),
+        "vbat_all_nan.csv": _log_text([row[:4] + ["nan"] for row in good], header),
+        "vbat_inf.csv": _log_text(changed(lambda r: r[100].__setitem__(4, "inf")), header),
+        "z_far.csv": _log_text([row[:3] + [1e6 + row[3], row[4]] for row in good], header),
+    }
+    for name, text in texts.items():
+        (folder / name).write_text(text)
+    for what, name in LYING_LOGS.items():
+        (folder / f"validate_{_slug(what)}").mkdir()
+        (folder / f"validate_{_slug(what)}" / "mission.csv").write_text(texts[name])
+    (folder / "mission.csv").write_text(_log_text(good, header))
+    (folder / "validate_good").mkdir()
+    (folder / "validate_good" / "mission.csv").write_text(_log_text(good, header))
+    (folder / "vbat_one_reading.csv").write_text(_log_text([row[:4] + [row[4] if i == 5 else ""]
+                                                            for i, row in enumerate(good)], header))
+    (folder / "two_flights.csv").write_text(_log_text([[f, *row] for f in (0, 1) for row in good],
+                                                      "flight_id," + header))
+    os.mkfifo(folder / "pipe.csv")
+    (folder / "folder.csv").mkdir()
 
 
 # -- nesting, sizes and models: deep files, far times, weights that are not numbers ----------
 
+DEEP_LEVELS = 100_000
+"""Far deeper than any parser's recursion: each reader must refuse it before parsing."""
+
+
 def _nesting_and_model_cases() -> list[Case]:
-    return []
+    predict = ("predict", "--telemetry", _r("ds_ok/telemetry.parquet"), "--segment-s", "20", "--at-s", "5",
+               "--model")
+    rows = [
+        ("epds simulate --config nested 100,000 deep", "epds", ("simulate", "--config", _r("deep.toml"))),
+        ("skysim dataset --config nested 100,000 deep", "skysim",
+         ("dataset", "--config", _r("deep.toml"), "--out", _r("fresh/dataset"))),
+        ("epds experiments --config nested 100,000 deep", "epds",
+         ("experiments", "--config", _r("deep.toml"), "--out", _r("fresh/experiments"))),
+        ("skysim run: a scenario nested 100,000 deep", "skysim", ("run", _r("deep.toml"), "--out", _r("fresh/run"))),
+        ("skysim run: inline tables nested 100,000 deep", "skysim",
+         ("run", _r("deep_inline.toml"), "--out", _r("fresh/run"))),
+        ("epds predict: model.json nested 100,000 deep", "epds", (*predict, _r("model_deep_meta"))),
+        ("epds simulate: a skyway GeoJSON nested 100,000 deep", "epds",
+         ("simulate", "--network", f"file:{_r('sky_deep.geojson')}", "--drones", "2")),
+        ("skysim run: a release at 1e12 s", "skysim", ("run", _r("scenario_release_1e12.toml"), "--out",
+                                                       _r("fresh/run"))),
+        ("skysim run: releases spread over weeks", "skysim", ("run", _r("scenario_release_spread.toml"), "--out",
+                                                              _r("fresh/run"))),
+        ("epds simulate --config release_interval_s 1e12", "epds", ("simulate", "--config", _r("sim_release.toml"))),
+        ("epds simulate --config stop_recharge_s 1e12", "epds", ("simulate", "--config", _r("sim_recharge.toml"))),
+        ("epds simulate: a flight plan hovering 1e12 s", "epds", ("simulate", "--config", _r("sim_plan_hover.toml"))),
+        ("epds predict: all-NaN weights, checksum updated", "epds", (*predict, _r("model_nan_weights"))),
+        ("epds simulate: all-NaN weights, checksum updated", "epds",
+         ("simulate", "--network", "cbd7", "--drones", "5", "--model", _r("model_nan_weights"))),
+        ("epds evaluate: all-NaN weights, checksum updated", "epds",
+         ("evaluate", "--model", _r("model_nan_weights"), "--dataset", _r("ds_ok"))),
+        ("epds predict: features the weights were not fitted on", "epds", (*predict, _r("model_features"))),
+        ("epds predict: an interval shorter than len_pred", "epds", (*predict, _r("model_short_interval"))),
+        ("epds simulate: an interval shorter than len_pred", "epds",
+         ("simulate", "--network", "cbd7", "--drones", "5", "--model", _r("model_short_interval"))),
+        ("skysim run: a model folder without model.json, astar only", "skysim",
+         ("run", _r("scenario_model_no_meta.toml"), "--approach", "astar", "--out", _r("fresh/run"))),
+    ]
+    return [Case(name, program, argv) for name, program, argv in rows]
 
 
 def _nesting_and_model_fixtures(root: Path) -> None:
-    pass
+    (root / "deep.toml").write_text("a = " + "[" * DEEP_LEVELS + "]" * DEEP_LEVELS + "\n")
+    (root / "deep_inline.toml").write_text("a = " + "{b = " * DEEP_LEVELS + "1" + "}" * DEEP_LEVELS + "\n")
+    (root / "sky_deep.geojson").write_text('{"type": "FeatureCollection", "features": '
+                                           + "[" * DEEP_LEVELS + "]" * DEEP_LEVELS + "}")
+    deep_meta = root / "model_deep_meta"
+    shutil.copytree(root / "model_ok", deep_meta)
+    (deep_meta / "model.json").write_text('{"format": ' + "[" * DEEP_LEVELS + "]" * DEEP_LEVELS + "}")
+    demo = (PROJECT / "configs" / "scenarios" / "demo.toml").read_text()
+    one = demo.replace("count = 10", "count = 1")
+    (root / "scenario_release_1e12.toml").write_text(
+        one + '\n[[requests.list]]\nsource = "N1"\ndestination = "N2"\nrelease_s = 1e12\n')
+    (root / "scenario_release_spread.toml").write_text(
+        demo.replace("release_interval_s = 0.0", "release_interval_s = 80000.0"))
+    simulation = (PROJECT / "configs" / "simulation.toml").read_text()
+    (root / "sim_release.toml").write_text(simulation.replace("release_interval_s = 0.0", "release_interval_s = 1e12"))
+    (root / "sim_recharge.toml").write_text(simulation.replace("stop_recharge_s = 150.0", "stop_recharge_s = 1e12"))
+    plan = (PROJECT / "assets" / "flight" / "plan.toml").read_text()
+    hover = next(line for line in plan.splitlines() if line.startswith("hover_s"))
+    (root / "plan_hover.toml").write_text(plan.replace(hover, "hover_s = 1e12"))
+    (root / "sim_plan_hover.toml").write_text(
+        simulation.replace('plan = "assets/flight/plan.toml"', f'plan = "{root / "plan_hover.toml"}"'))
+    models = {"model_nan_weights": None, "model_features": lambda m: m.update(features=["vbat", "current_a"]),
+              "model_short_interval": lambda m: m["interval"].update(half_width_v=m["interval"]["half_width_v"][:10])}
+    for name, change in models.items():
+        folder = root / name
+        shutil.copytree(root / "model_ok", folder)
+        if change is None:
+            _nan_weights_model(folder)
+        else:
+            meta = json.loads((folder / "model.json").read_text())
+            change(meta)
+            (folder / "model.json").write_text(json.dumps(meta, indent=1))
+    shutil.copytree(root / "model_ok", root / "model_no_meta")
+    (root / "model_no_meta" / "model.json").unlink()
+    (root / "scenario_model_no_meta.toml").write_text(
+        demo.replace('model = "data/models/default"', f'model = "{root / "model_no_meta"}"'))
+
+
+def _nan_weights_model(folder: Path) -> None:
+    """Every weight NaN, with the checksum updated to match (as :func:`_resigned_model` does): a
+    model that passes the checksum and predicts nothing."""
+    import torch
+
+    state = torch.load(folder / "weights.pt", map_location="cpu", weights_only=True)
+    torch.save({key: torch.full_like(value, math.nan) for key, value in state.items()}, folder / "weights.pt")
+    meta = json.loads((folder / "model.json").read_text())
+    meta["weights"]["sha256"] = hashlib.sha256((folder / "weights.pt").read_bytes()).hexdigest()
+    (folder / "model.json").write_text(json.dumps(meta, indent=1))
 
 
 def all_cases() -> list[Case]:

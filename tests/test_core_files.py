@@ -11,8 +11,10 @@ import stat
 import pytest
 
 from epds.core.atomic import check_writable, json_text, write_json
+from epds.core.config import read_json_object, read_toml
 from epds.core.dataset_files import FLIGHTS, TELEMETRY, verified, verified_dataset
 from epds.core.errors import ConfigError
+from epds.core.limits import MAX_NESTING_DEPTH, MAX_TEXT_FILE_BYTES
 from epds.core.outputs import OutputFolder, check_name
 from epds.core.paths import project_root
 
@@ -84,3 +86,49 @@ def test_an_output_folder_is_refused_when_it_holds_what_the_command_did_not_writ
         with OutputFolder(made, "skysim run"):
             raise RuntimeError("failed before writing")
     assert not (tmp_path / "made").exists(), "a folder the failed command made is removed again"
+
+
+def _deep(opening: str, closing: str, levels: int) -> str:
+    return opening * levels + closing * levels
+
+
+@pytest.mark.parametrize("name, text", [
+    ("array.toml", "a = " + _deep("[", "]", 100_000) + "\n"),
+    ("inline.toml", "a = " + "{b = " * 100_000 + "1" + "}" * 100_000 + "\n"),
+    ("array.json", _deep("[", "]", 100_000)),
+    ("object.json", '{"a": ' * 100_000 + "1" + "}" * 100_000),
+])
+def test_a_file_nested_too_deep_is_refused_naming_it_and_the_limit(tmp_path, name, text):
+    path = tmp_path / name
+    path.write_text(text)
+    read = read_toml if name.endswith(".toml") else (lambda p: read_json_object(p, "a test file"))
+    with pytest.raises(ConfigError, match=rf"{name}: nests brackets and braces deeper than {MAX_NESTING_DEPTH}"):
+        read(path)
+
+
+def test_nesting_up_to_the_limit_and_brackets_in_strings_or_comments_are_read(tmp_path):
+    many = MAX_NESTING_DEPTH * 10
+    path = tmp_path / "quoted.toml"
+    path.write_text(f'a = "{"[" * many}"\n# {"{" * many}\nb = \'\'\'{"[" * many}\'\'\'\n'
+                    f'c = {_deep("[", "]", MAX_NESTING_DEPTH - 1)}\n')
+    assert read_toml(path)["a"] == "[" * many
+    deep = tmp_path / "deep.json"
+    deep.write_text(json.dumps({"s": "{" * many, "v": json.loads(_deep("[", "]", MAX_NESTING_DEPTH - 1))}))
+    assert read_json_object(deep, "a test file")["s"] == "{" * many
+
+
+def test_a_json_number_too_large_for_a_float_is_refused(tmp_path):
+    path = tmp_path / "big.json"
+    path.write_text('{"x": 1e999}')
+    with pytest.raises(ConfigError, match="1e999 is not a finite number"):
+        read_json_object(path, "a test file")
+
+
+def test_a_device_or_an_oversized_file_is_refused_before_it_is_read(tmp_path):
+    with pytest.raises(ConfigError, match="/dev/zero is not a regular file"):
+        read_toml("/dev/zero")
+    big = tmp_path / "big.toml"
+    with open(big, "wb") as handle:
+        handle.truncate(MAX_TEXT_FILE_BYTES + 1)
+    with pytest.raises(ConfigError, match=f"more than {MAX_TEXT_FILE_BYTES} bytes"):
+        read_toml(big)

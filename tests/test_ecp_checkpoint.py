@@ -6,10 +6,13 @@ import json
 
 import numpy as np
 import pytest
+import torch
 
 from epds.ecp.checkpoint import load_checkpoint, save_checkpoint, train_checkpoint
 from epds.ecp.data import data_checksum, load_logs, split_flights
+from epds.ecp.model_folder import read_model_folder
 from epds.ecp.predict import load_predictor
+from epds.core.atomic import sha256_file
 from epds.core.errors import ConfigError
 from test_ecp_support import sample_dataset, tiny_config
 
@@ -65,3 +68,38 @@ def test_checkpoint_files_that_do_not_match_are_refused(trained, tmp_path):
         load_checkpoint(path)
     with pytest.raises(ConfigError, match="not a model folder"):
         load_checkpoint(tmp_path / "nothing")
+
+
+def _edited(path, change) -> None:
+    meta = json.loads((path / "model.json").read_text())
+    change(meta)
+    (path / "model.json").write_text(json.dumps(meta))
+
+
+def test_non_finite_weights_are_refused_on_load(trained, tmp_path):
+    _, _, ckpt = trained
+    path = save_checkpoint(ckpt, tmp_path / "model")
+    state = torch.load(path / "weights.pt", map_location="cpu", weights_only=True)
+    torch.save({key: torch.full_like(value, float("nan")) for key, value in state.items()}, path / "weights.pt")
+    _edited(path, lambda m: m["weights"].update(sha256=sha256_file(path / "weights.pt")))
+    with pytest.raises(ConfigError, match="weights that are not finite numbers"):
+        load_checkpoint(path)
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda m: m.update(features=[*m["features"], "current_a"]), "disagree with the"),
+    (lambda m: m["pipeline"].update(features=[*m["pipeline"]["features"], "speed"]), "distinct names from"),
+    (lambda m: m["pipeline"].update(mean=m["pipeline"]["mean"][:1]), "1 means"),
+    (lambda m: m.update(selection="vbat"), "selection 'pca' is not the model's 'vbat'"),
+    (lambda m: m["pipeline"].update(components=None), "PCA components"),
+    (lambda m: m["interval"].update(half_width_v=m["interval"]["half_width_v"][:5]), "gives 5 half-widths"),
+    (lambda m: m.update(period_s="fast"), "field 'period_s'"),
+])
+def test_metadata_that_disagrees_with_itself_or_the_weights_is_refused(trained, tmp_path, change, message):
+    _, _, ckpt = trained
+    path = save_checkpoint(ckpt, tmp_path / "model")
+    _edited(path, change)
+    with pytest.raises(ConfigError, match=message):
+        read_model_folder(path)
+    with pytest.raises(ConfigError, match=message):
+        load_checkpoint(path)

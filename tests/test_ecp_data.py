@@ -97,15 +97,18 @@ def test_wrapped_angles_are_interpolated_the_short_way():
 
 def test_bare_telemetry_file_and_folder_of_files_load(tmp_path):
     table = read_table(SAMPLE / "telemetry.parquet")
-    first = table["flight_id"] <= 1
-    part = {k: v[first] for k, v in table.items()}
-    write_table(part, tmp_path / "a.parquet")
-    write_table(part, tmp_path / "b.csv")
+    first, second = table["flight_id"] <= 1, (table["flight_id"] >= 2) & (table["flight_id"] <= 3)
+    write_table({k: v[first] for k, v in table.items()}, tmp_path / "a.parquet")
+    write_table({k: v[second] for k, v in table.items()}, tmp_path / "b.csv")
     one = load_dataset(tmp_path / "a.parquet", tiny_config())
+    other = load_dataset(tmp_path / "b.csv", tiny_config())
     both = load_dataset(tmp_path, tiny_config())
-    assert len(both.segments) == 2 * len(one.segments)
-    assert len(both.flight_ids()) == 2 * len(one.flight_ids())
+    assert len(both.segments) == len(one.segments) + len(other.segments)
+    assert len(both.flight_ids()) == len(one.flight_ids()) + len(other.flight_ids())
     assert all(s.wind.startswith(("from ", "calm")) for s in one.segments)
+    write_table({k: v[first] for k, v in table.items()}, tmp_path / "c.csv")  # a copy of a.parquet's flights
+    again = load_dataset(tmp_path, tiny_config())
+    assert again.flight_ids() == both.flight_ids() and again.report["flights_repeated"] == len(one.flight_ids())
 
 
 def test_log_without_time_needs_dt_and_recognises_crazyflie_names(tmp_path):

@@ -106,7 +106,9 @@ def test_ctrl_c_ends_a_campaign_with_exit_130_and_one_line(tmp_path):
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
-    assert err.strip().splitlines() == ["skysim dataset: interrupted"]
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("skysim dataset: interrupted by SIGINT; "), err
+    assert lines[0].endswith(f" of 9 flights kept in {out}, rerun the same command to resume"), err
 
 
 def test_a_closed_output_pipe_ends_quietly(tmp_path):
@@ -154,11 +156,11 @@ def test_a_stale_temporary_file_is_cleaned_when_the_folder_is_claimed_again(tmp_
 
 
 def test_killing_a_campaign_leaves_none_of_its_processes_behind(tmp_path):
-    from kill_probe import COMMANDS, kill_part_way
+    from kill_probe import COMMANDS, stop_part_way
 
     campaign = next(c for c in COMMANDS if c.name == "skysim dataset")
     out = tmp_path / "dataset"
-    code, before, left = kill_part_way(campaign.command(out), 1.0, ready=lambda: (out / ".campaign").exists())
-    assert code == -signal.SIGKILL
-    assert len(before) > 1, "the campaign's session processes were running when it was killed"
-    assert left == [], f"processes {left} outlived the killed campaign"
+    stopped = stop_part_way(campaign.command(out), 1.0, ready=lambda: (out / ".campaign").exists())
+    assert stopped.code == -signal.SIGKILL
+    assert len(stopped.before) > 1, "the campaign's session processes were running when it was killed"
+    assert stopped.left == [], f"processes {stopped.left} outlived the killed campaign"

@@ -12,6 +12,7 @@ import pytest
 
 from epds.core.errors import ConfigError
 from epds.core.events import EventKind, Outcome
+from epds.core.limits import MAX_RUN_S
 from epds.core.telemetry import read_table
 from epds.simulation import load_network, simulate
 from skysim.cli import main
@@ -75,7 +76,7 @@ def test_a_small_scenario_runs_end_to_end_with_every_output(tmp_path, capsys):
     for name, entry in run["approaches"].items():
         summary = entry["summary"]
         assert summary["requests"] == 4 and summary["delivered"] + summary["failed"] == 4
-        assert summary["backend"] == "physics" and summary["real_time_factor"] > 1
+        assert summary["backend"] == "physics" and not {"real_time_factor", "physics_wall_s", "wall_s"} & set(summary)
         for delivery in entry["deliveries"]:
             if delivery["status"] == "delivered":
                 parts = sum(delivery[k] for k in ("ground_wait_s", "hover_s", "flight_s", "charging_s"))
@@ -230,3 +231,21 @@ def test_drones_sharing_one_lane_queue_behind_each_other(tmp_path):
 def test_an_approach_with_a_regime_names_its_files_safely():
     assert recording_path(Path("out/run.rrd"), "astar/pad-free", 2) == Path("out/run_astar_pad-free.rrd")
     assert recording_path(Path("out/run.rrd"), "astar/pad-free", 1) == Path("out/run.rrd")
+
+
+def test_scenario_times_are_bounded_like_every_other_size(tmp_path):
+    listed = scenario_file(tmp_path, count=1, requests=[("N1", "N2")])
+    listed.write_text(listed.read_text() + f"release_s = {10 * MAX_RUN_S}\n")
+    with pytest.raises(ConfigError, match=rf"'release_s' is {10 * MAX_RUN_S} s; it must be <= {MAX_RUN_S} s"):
+        load_scenario(listed)
+    spread = scenario_file(tmp_path, count=4)
+    spread.write_text(spread.read_text().replace("release_interval_s = 0.0", f"release_interval_s = {MAX_RUN_S / 2}"))
+    with pytest.raises(ConfigError, match="4 releases .* span about"):
+        load_scenario(spread)
+
+
+def test_a_named_model_that_cannot_be_loaded_is_refused_whatever_the_approaches(tmp_path):
+    (tmp_path / "empty_model").mkdir()
+    path = scenario_file(tmp_path, model=str(tmp_path / "empty_model"), approaches=("astar",))
+    with pytest.raises(ConfigError, match=r"\[scenario\] model: .*model.json is missing"):
+        load_scenario(path)

@@ -116,13 +116,21 @@ def test_hover_test_csv_gives_one_flight_per_source_file_in_order_of_appearance(
         assert seg.vbat.max() <= 3.9 + 1e-9
 
 
-def test_hover_tests_keep_their_ids_whatever_the_row_order_of_their_clocks(tmp_path, config):
+def test_hover_tests_keep_their_ids_when_a_later_test_restarts_the_clock(tmp_path, config):
     rows = _hover_test(TEST_A, 100.0, 10, 105, 20)
-    rows = rows[60:] + rows[:60]  # the rows of one test out of time order: sorted within the test
-    rows += _hover_test(TEST_B, 0.0, 5, 80, 10)  # B's clock restarts
+    rows += _hover_test(TEST_B, 0.0, 5, 80, 10)  # B's clock restarts: each test's own clock rises
     ds = load_logs([_write(tmp_path / "tests.csv", HOVER_HEADER, rows)], config)
     first = {s.flight_id: (s.time_s[0], s.time_s[-1]) for s in ds.segments}
     assert first[0] == pytest.approx((101.0, 111.4)) and first[1] == pytest.approx((0.5, 8.4))
+
+
+def test_rows_of_one_test_out_of_time_order_are_refused_at_the_first_row_back(tmp_path, config):
+    rows = _hover_test(TEST_A, 100.0, 10, 105, 20)
+    rows = rows[60:] + rows[:60]  # the file's row 76 (line 77) goes back to the test's start
+    rows += _hover_test(TEST_B, 0.0, 5, 80, 10)
+    with pytest.raises(ConfigError, match=r"the time runs back to 100 s at row 76 \(line 77 of a CSV\) after "
+                                          r"113\.4 s at row 75 \(line 76 of a CSV\)"):
+        load_logs([_write(tmp_path / "tests.csv", HOVER_HEADER, rows)], config)
 
 
 def test_motors_off_threshold_is_a_setting(tmp_path, config):

@@ -22,6 +22,7 @@ from epds.core.errors import ConfigError
 from epds.model import ER
 from epds.network import build_network, load_measurements
 from epds.simulate_cli import main as simulate_main
+from epds.simulation.results import prediction_warning
 from epds.simulation import (
     DELIVERED,
     FAILED,
@@ -149,6 +150,18 @@ def test_a_failed_prediction_falls_back_to_the_no_prediction_schedule(settings, 
     assert predicted.summary["failed_predictions"] == predicted.summary["predictions"] > 0
     assert [o.delivery_s for o in predicted.outcomes] == [o.delivery_s for o in plain.outcomes]
     assert [o.legs for o in predicted.outcomes] == [o.legs for o in plain.outcomes]
+
+
+def test_a_run_whose_every_prediction_failed_says_so(settings, networks):
+    network = networks["cbd7"]
+    requests = dispatch_requests(network, 6, seed=5)
+    backend = ReplayBackend(network, speed_mps=settings.speed_mps, seed=settings.seed)
+    failing = simulate(network, requests, approach_name="epds", settings=settings, backend=backend,
+                       predictor=RecordedEnergyPredictor(backend, failure_rate=1.0))
+    working = simulate(network, requests, approach_name="epds", settings=settings)
+    assert failing.summary["all_predictions_failed"] and not working.summary["all_predictions_failed"]
+    assert f"all {failing.summary['predictions']} energy predictions failed" in prediction_warning(failing.summary)
+    assert prediction_warning(working.summary) is None
 
 
 def test_prediction_shortens_waiting_only_where_a_recharge_is_shorter_than_a_flight(settings, networks):

@@ -6,12 +6,13 @@ it is complete (``os.replace`` is atomic on one file system).
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
 import math
 import os
 import tempfile
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -28,8 +29,24 @@ def _new_file_mode() -> int:
 def atomic_path(path: str | Path) -> Iterator[Path]:
     """Yield a temporary path to write; on success it becomes ``path``, else it is removed.
 
-    The temporary file is flushed to disk before the rename, and the result keeps the mode
-    of the file it replaces (a new file gets the usual one under the umask).
+    The target must pass the rule for single-file outputs (:mod:`epds.core.single_file`: never
+    a device, a link or a file of the user's), and the write is noted in its folder's ledger.
+    """
+    from epds.core import single_file  # the rule's ledger is written with replace_atomically below
+
+    path = single_file.check_target(path)
+    with replace_atomically(path) as tmp:
+        yield tmp
+    single_file.record(path)
+
+
+@contextmanager
+def replace_atomically(path: Path | str) -> Iterator[Path]:
+    """The write itself: the block writes the yielded temporary file beside ``path``, which is
+    flushed to disk and renamed over ``path``; it is removed on any failure.
+
+    The result keeps the mode of the file it replaces (a new file gets the usual one under the
+    umask). A refusal of the operating system midway (a full disk) is one line naming the file.
     """
     path = Path(path)
     if path.is_dir():
@@ -48,19 +65,38 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
             os.fsync(handle.fileno())
         os.chmod(tmp, mode)
         os.replace(tmp, path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        if isinstance(exc, BrokenPipeError):
+            raise
+        raise _write_failure(path, exc) from None
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
 
 
-def check_writable(path: str | Path, suffixes: tuple[str, ...] = (), what: str = "file") -> Path:
-    """``path`` if a file can be written there, with one of ``suffixes`` when they are given:
-    checked before the work that makes the file."""
+def _write_failure(path: Path, exc: OSError) -> ConfigError:
+    """The line for a write the operating system refused midway (a full disk, a lost mount)."""
+    text = exc.strerror or str(exc)
+    unchanged = "what was there is unchanged"
+    if exc.errno == errno.ENOSPC or os.strerror(errno.ENOSPC) in text:
+        return ConfigError(f"cannot write {path}: no space is left on its disk ({unchanged}); free some space "
+                           "or choose another place")
+    return ConfigError(f"cannot write {path}: {text} ({unchanged}); check that the place can be written, or "
+                       "choose another")
+
+
+def check_writable(path: str | Path, suffixes: tuple[str, ...] = (), what: str = "file",
+                   inputs: Iterable[str | Path] = ()) -> Path:
+    """``path`` if a file can be written there, with one of ``suffixes`` when they are given,
+    and the rule for single-file outputs lets this command write it (none of ``inputs``, the
+    files and folders the command reads): checked before the work that makes the file."""
+    from epds.core.single_file import check_target
+
     path = Path(path)
     if suffixes and path.suffix.lower() not in suffixes:
         raise ConfigError(f"{what} {path} must end in {' or '.join(suffixes)}")
-    if path.is_dir():
-        raise ConfigError(f"{path} is a folder; name a file to write")
+    check_target(path, inputs)
     folder = next((p for p in path.absolute().parents if p.exists()), None)
     if folder is None or not folder.is_dir() or not _can_create_in(folder):
         raise ConfigError(f"cannot write {path}: {folder} is not a folder this process may write; "

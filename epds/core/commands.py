@@ -6,7 +6,8 @@
   (:class:`HelpFormatter`) states each option's default and shows no reST markup.
 - :func:`run_guarded` turns bad input (:class:`~epds.core.errors.SkywayError`, and the
   operating system's refusals to read or write a path) into one line on stderr and exit 2,
-  Ctrl-C into one line and exit 130, and a closed output pipe (``| head``) into a quiet end.
+  SIGINT and SIGTERM into one line and exit 130 or 143 (:mod:`epds.core.interrupts`), and a closed
+  output pipe (``| head``) into a quiet end.
   Anything else is a bug and keeps its traceback.
 """
 
@@ -16,13 +17,16 @@ import argparse
 import math
 import os
 import re
+import signal
 import sys
 from collections.abc import Callable
 
 from epds.core.errors import SkywayError
+from epds.core.interrupts import SIGNAL_EXIT_BASE, interruptible, interruption
+from epds.core.single_file import writing_as
 
 EXIT_INPUT_ERROR = 2
-EXIT_INTERRUPTED = 130
+EXIT_INTERRUPTED = SIGNAL_EXIT_BASE + signal.SIGINT
 
 
 _ROLE = re.compile(r":[\w:]+:`(~?)([^`]+)`")
@@ -157,6 +161,14 @@ def add_quiet(parser: argparse.ArgumentParser) -> None:
                         help="no progress bar on stderr (one is drawn only when stderr is a terminal)")
 
 
+def add_force(parser: argparse.ArgumentParser) -> None:
+    """``--force`` of a command that writes files the user names: replace an existing file that is
+    not this command's own unedited earlier output (:mod:`epds.core.single_file`)."""
+    parser.add_argument("--force", action="store_true",
+                        help="replace an output file that exists and is not this command's own earlier, "
+                             "unedited output (never an input, a link, a device or a folder)")
+
+
 def run_command(parser: argparse.ArgumentParser, argv: list[str] | None,
                 run: Callable[[argparse.Namespace], int]) -> int:
     """Parse ``argv`` and run the chosen subcommand guarded; return the exit status.
@@ -168,14 +180,16 @@ def run_command(parser: argparse.ArgumentParser, argv: list[str] | None,
         args = parser.parse_args(argv)
     except SystemExit as exc:
         return exc.code if isinstance(exc.code, int) else EXIT_INPUT_ERROR
-    return run_guarded(parser.prog, args.command, lambda: run(args))
+    return run_guarded(parser.prog, args.command, lambda: run(args), force=getattr(args, "force", False))
 
 
-def run_guarded(prog: str, command: str, run: Callable[[], int]) -> int:
-    """Run one command; see the module docstring for how it ends."""
+def run_guarded(prog: str, command: str, run: Callable[[], int], force: bool = False) -> int:
+    """Run one command, writing files as it (with ``--force`` or not: :mod:`epds.core.single_file`);
+    see the module docstring for how it ends."""
     name = f"{prog} {command}".strip()
     try:
-        return run()
+        with interruptible(), writing_as(name, force):
+            return run()
     except SkywayError as exc:
         _say(f"{name}: error: {exc}")
         return EXIT_INPUT_ERROR
@@ -185,9 +199,10 @@ def run_guarded(prog: str, command: str, run: Callable[[], int]) -> int:
         where = f" {exc.filename}" if exc.filename else ""
         _say(f"{name}: error: cannot use{where}: {exc.strerror or exc}; check the path and its permissions")
         return EXIT_INPUT_ERROR
-    except KeyboardInterrupt:
-        _say(f"{name}: interrupted")
-        return EXIT_INTERRUPTED
+    except KeyboardInterrupt as exc:
+        stopped = interruption(exc)
+        _say(stopped.line(name))
+        return stopped.exit_status
 
 
 def _say(line: str) -> None:

@@ -8,12 +8,15 @@ from __future__ import annotations
 
 import json
 import math
+import re
+import stat
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from epds.core.errors import ConfigError
+from epds.core.limits import MAX_NESTING_DEPTH, MAX_TEXT_FILE_BYTES
 
 
 @dataclass(frozen=True)
@@ -32,18 +35,66 @@ class Field:
 
 
 def read_toml(path: str | Path) -> dict:
-    """Read a TOML file; any problem reading it (missing, a folder, unreadable, not UTF-8 text,
-    not TOML) is a ConfigError naming the file."""
+    """Read a TOML file; any problem reading it (missing, a folder or device, unreadable, too big,
+    nested too deep, not UTF-8 text, not TOML) is a ConfigError naming the file."""
     path = Path(path)
+    text = read_text_file(path, "configuration file", "TOML")
+    check_nesting(text, str(path), comments=True)
     try:
-        with open(path, "rb") as fh:
-            return tomllib.load(fh)
-    except FileNotFoundError as exc:
-        raise ConfigError(f"configuration file {path} does not exist") from exc
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read it ({exc.strerror}); name a readable TOML file") from exc
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML ({_one_line(exc)}); fix the syntax") from exc
+
+
+def read_text_file(path: Path, what: str, syntax: str, limit: int = MAX_TEXT_FILE_BYTES) -> str:
+    """The UTF-8 text of a regular file of at most ``limit`` bytes, read in one bounded read so
+    that a device or a huge file never fills memory and a pipe is never waited on; ``what`` names
+    the file when it is missing, ``syntax`` the kind of file to name instead."""
+    try:
+        info = path.stat()
+        if stat.S_ISDIR(info.st_mode):
+            raise ConfigError(f"{path} is a folder; name a {syntax} file")
+        if not stat.S_ISREG(info.st_mode):
+            raise ConfigError(f"{path} is not a regular file (a device, pipe or socket); name a {syntax} file")
+        with open(path, "rb") as handle:
+            data = handle.read(limit + 1)
+    except FileNotFoundError as exc:
+        raise ConfigError(f"{what} {path} does not exist; check the path") from exc
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read it ({exc.strerror}); name a readable {syntax} file") from exc
+    if len(data) > limit:
+        raise ConfigError(f"{path}: more than {limit} bytes, the most a {syntax} file read here may hold; "
+                          "name the right file")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not UTF-8 text ({_one_line(exc)}); save the {syntax} file as UTF-8") from exc
+
+
+_JSON_TOKENS = re.compile(r'"(?:[^"\\\n]|\\.)*"|[\[\]{}]')
+_TOML_TOKENS = re.compile(r'"""(?:[^\\]|\\.)*?"""|\'\'\'.*?\'\'\'|"(?:[^"\\\n]|\\.)*"|\'[^\'\n]*\'|#[^\n]*|[\[\]{}]',
+                          re.DOTALL)
+_OPENING = frozenset("[{")
+_CLOSING = frozenset("]}")
+
+
+def check_nesting(text: str, where: str, comments: bool = False) -> None:
+    """Refuse text whose brackets and braces nest deeper than ``MAX_NESTING_DEPTH``, before any
+    parser recurses into it: one pass over its tokens, brackets inside strings (and, for TOML,
+    comments) skipped."""
+    if sum(text.count(c) for c in _OPENING) <= MAX_NESTING_DEPTH:
+        return
+    depth = 0
+    for token in (_TOML_TOKENS if comments else _JSON_TOKENS).finditer(text):
+        mark = token.group()
+        if mark in _OPENING:
+            depth += 1
+            if depth > MAX_NESTING_DEPTH:
+                line = text.count("\n", 0, token.start()) + 1
+                raise ConfigError(f"{where}: nests brackets and braces deeper than {MAX_NESTING_DEPTH} levels "
+                                  f"(line {line}); no file read here needs that, so name the right file")
+        elif mark in _CLOSING:
+            depth = max(depth - 1, 0)
 
 
 def _one_line(exc: Exception) -> str:
@@ -107,22 +158,34 @@ def _no_constant(name: str):
     raise ValueError(f"{name} is not a number JSON may hold")
 
 
+def _finite_float(text: str) -> float:
+    """A JSON number as a float; one too large for a float (``1e999``) would become infinity."""
+    value = float(text)
+    if not math.isfinite(value):
+        raise ValueError(f"{text} is not a finite number")
+    return value
+
+
 def _kind_name(kinds: tuple[type, ...]) -> str:
     return " or ".join(k.__name__ for k in kinds)
 
 
 def read_json_object(path: str | Path, what: str) -> dict:
-    """Read a JSON file that must hold one object; ``what`` names it in error messages."""
+    """Read a JSON file that must hold one object; ``what`` names it in error messages. The file
+    is bounded in size and nesting as :func:`read_toml`'s are."""
     path = Path(path)
-    try:
-        values = json.loads(path.read_text(encoding="utf-8"), parse_constant=_no_constant)
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read {what} ({exc.strerror}); check the path") from exc
-    except json.JSONDecodeError as exc:
-        raise ConfigError(f"{path}: not valid JSON at line {exc.lineno} ({exc.msg}); "
-                          "fix the syntax") from exc
-    except (UnicodeDecodeError, ValueError) as exc:
-        raise ConfigError(f"{path}: not valid JSON ({_one_line(exc)}); fix the file") from exc
+    values = parse_json(read_text_file(path, what, "JSON"), str(path))
     if not isinstance(values, dict):
         raise ConfigError(f"{path}: must hold a JSON object of {what}; wrap the fields in {{...}}")
     return values
+
+
+def parse_json(text: str, where: str) -> Any:
+    """JSON text checked for nesting and parsed with NaN and infinities refused."""
+    check_nesting(text, where)
+    try:
+        return json.loads(text, parse_constant=_no_constant, parse_float=_finite_float)
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"{where}: not valid JSON at line {exc.lineno} ({exc.msg}); fix the syntax") from exc
+    except ValueError as exc:
+        raise ConfigError(f"{where}: not valid JSON ({_one_line(exc)}); write finite numbers") from exc

@@ -17,12 +17,15 @@ optional extra (``pip install .[ray]``) and is imported only when asked for.
 from __future__ import annotations
 
 import importlib.util
+import os
 import socket
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from multiprocessing import get_context
 from typing import Callable
 
 from epds.core.errors import ConfigError, SkywayError
+from epds.core.interrupts import held_from_workers, leave_signals_to_parent
+from epds.core.processes import die_with_parent
 
 BACKENDS = ("process", "ray")
 NO_RAY = ("--backend ray needs Ray: install the extra with `pip install .[ray]` (or `pip install 'ray==2.61.*'`), "
@@ -35,16 +38,39 @@ trying for many minutes)."""
 START_A_CLUSTER = "start one with `ray start --head` or leave out --address for a local instance"
 
 
-class ProcessEngine:
+def _start_worker(parent_pid: int, initializer: Callable | None, initargs: tuple) -> None:
+    """A pool worker: it dies with its parent and leaves SIGINT and SIGTERM to it (the parent
+    stops its workers, :meth:`ProcessEngine.close`); then the caller's own initializer."""
+    die_with_parent(parent_pid)
+    leave_signals_to_parent()
+    if initializer is not None:
+        initializer(*initargs)
+
+
+class _Closing:
+    """``with engine:`` closes it; an exception on the way out (an interruption, a failed job)
+    stops the jobs still running instead of waiting for them."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, traceback) -> None:
+        self.close(stop=exc_type is not None)
+
+
+class ProcessEngine(_Closing):
     """``workers`` local processes (spawned, so no state leaks in from this one)."""
 
     def __init__(self, workers: int, job: Callable, initializer: Callable | None = None, initargs: tuple = ()):
         self.job = job
-        self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"), initializer=initializer,
-                                        initargs=initargs)
+        self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"), initializer=_start_worker,
+                                        initargs=(os.getpid(), initializer, initargs))
 
     def submit(self, *args) -> Future:
-        return self.pool.submit(self.job, *args)
+        """The job on the pool; a worker it starts is born with SIGINT and SIGTERM held back
+        (:func:`~epds.core.interrupts.held_from_workers`) until it ignores them."""
+        with held_from_workers():
+            return self.pool.submit(self.job, *args)
 
     def first_done(self, running, timeout_s: float | None = None) -> list:
         finished, _ = wait(running, timeout=timeout_s, return_when=FIRST_COMPLETED)
@@ -53,11 +79,16 @@ class ProcessEngine:
     def result(self, handle: Future):
         return handle.result()
 
-    def close(self) -> None:
+    def close(self, stop: bool = False) -> None:
+        """Wait for the running jobs and end the workers; with ``stop``, kill the workers at once
+        (the jobs they were running are lost; each caller saves only finished jobs)."""
+        if stop:
+            for worker in list((self.pool._processes or {}).values()):
+                worker.kill()
         self.pool.shutdown(wait=True, cancel_futures=True)
 
 
-class RayEngine:
+class RayEngine(_Closing):
     """Ray tasks of ``job``, on a local instance started for the run or on the cluster at ``address``."""
 
     def __init__(self, workers: int, address: str | None, job: Callable):
@@ -94,7 +125,8 @@ class RayEngine:
                 raise cause from None
             raise SkywayError(f"a Ray task failed: {cause}") from exc
 
-    def close(self) -> None:
+    def close(self, stop: bool = False) -> None:
+        """End the local instance started for the run (its tasks with it); a joined cluster is left as it is."""
         if self.started_here:
             self.ray.shutdown()
 

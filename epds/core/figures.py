@@ -8,6 +8,7 @@ PDF and SVG are vector files for a paper.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from pathlib import Path
 
 from epds.core.atomic import atomic_path, check_writable
@@ -42,10 +43,11 @@ def add_format_option(parser) -> None:
                         help=FORMAT_HELP)
 
 
-def check_figure_path(path: str | Path) -> Path:
-    """``path`` if a figure can be written there (a known suffix), else ConfigError: checked
-    before the work that draws it."""
-    return check_writable(path, FORMATS, "plot file")
+def check_figure_path(path: str | Path, inputs: Iterable[str | Path] = ()) -> Path:
+    """``path`` if a figure can be written there (a known suffix, none of the command's
+    ``inputs``: :func:`epds.core.atomic.check_writable`), else ConfigError: checked before the
+    work that draws it."""
+    return check_writable(path, FORMATS, "plot file", inputs)
 
 
 def save_figure(figure, path: str | Path, *, tight: bool = False) -> Path:

@@ -14,21 +14,22 @@ from pathlib import Path
 
 from epds.core.config import Field, check_section, read_toml
 from epds.core.errors import ConfigError
+from epds.core.limits import MAX_SEGMENT_S
 from epds.core.paths import shipped
 
 _PLAN_SPEC = {
     "climb_speed_mps": Field(float, minimum=0.0, exclusive_minimum=True),
     "descend_speed_mps": Field(float, minimum=0.0, exclusive_minimum=True),
-    "hover_s": Field(float, minimum=0.0),
+    "hover_s": Field(float, minimum=0.0, maximum=MAX_SEGMENT_S, unit="s"),
     "return_lane_offset_m": Field(float, minimum=0.0),
     "cruise_speed_mps": Field(float, minimum=0.0, exclusive_minimum=True),
     "min_cruise_speed_mps": Field(float, minimum=0.0, exclusive_minimum=True),
     "max_cruise_speed_mps": Field(float, minimum=0.0, exclusive_minimum=True),
     "touchdown_height_m": Field(float, minimum=0.0, exclusive_minimum=True),
     "touchdown_speed_mps": Field(float, minimum=0.0, exclusive_minimum=True),
-    "landing_timeout_s": Field(float, minimum=0.0, exclusive_minimum=True),
+    "landing_timeout_s": Field(float, minimum=0.0, exclusive_minimum=True, maximum=MAX_SEGMENT_S, unit="s"),
     "node_zone_radius_m": Field(float, minimum=0.0),
-    "node_zone_margin_s": Field(float, minimum=0.0),
+    "node_zone_margin_s": Field(float, minimum=0.0, maximum=MAX_SEGMENT_S, unit="s"),
     "hold_spacing_m": Field(float, minimum=0.0, exclusive_minimum=True),
     "launch_bay_offset_m": Field(float, minimum=0.0, exclusive_minimum=True),
     "separation_m": Field(float, minimum=0.0, exclusive_minimum=True),

@@ -46,8 +46,24 @@ VBAT_RANGE_V = (2.5, 4.5)
 """A 1S LiPo reads within this range from empty under load to above full; a logged vbat outside
 it is not a battery voltage."""
 MAX_LOG_EXTENT_M = 1_000.0
-"""How far a logged position may lie from the log's first (a Crazyflie's radio range is about
-1 km); beyond it the position column is not metres."""
+"""How far a logged position may lie from the log's first, or from the origin of the positioning
+system that gave it (a Crazyflie's radio range is about 1 km); beyond it the position column is
+not metres."""
 MAX_WIND_KMH = 100.0
 """A wind spec's speed (``N20``, ``const:vx,vy,vz``): storm force; a Crazyflie gives up near
 20 km/h, and a faster wind is a typing slip, not a condition to fly in."""
+MAX_TEXT_FILE_BYTES = 20_000_000
+"""A TOML or JSON file read through ``epds.core.config`` (configurations, parameter files, model
+metadata, manifests, run states): the largest the project ships or writes is under 0.5 MB (a
+trained policy's ``training.json``), and 20 MB, as for skyway files, parses in well under a second."""
+MAX_NESTING_DEPTH = 64
+"""Brackets and braces one inside another in a TOML or JSON file: the deepest file the project
+ships nests 6 (a model's ``model.json``); Python's TOML parser recurses three frames a level of
+inline tables, so 330 levels meet the interpreter's limit of 1,000 frames and end in a
+RecursionError instead of a message (measured with Python 3.11's ``tomllib``)."""
+MAX_RUN_S = 86_400.0
+"""A time within one delivery run (``skysim run``, ``epds simulate``, the experiments, the take-off
+environment): a request's release, the mean gap between generated releases, a stop's recharge.
+A day of operation, as ``epds bench-day`` spreads its requests over; ``skysim run`` idles through
+a wait at about 0.3 ms per simulated second (a release at 7,200 s instead of 600 s added 2 s), so
+a day's wait takes about half a minute, where a release at 1e12 s never ended."""

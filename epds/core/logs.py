@@ -9,7 +9,12 @@ without a UTF-8 byte-order mark; commas, semicolons with decimal commas, or tabs
 (matched without regard to case, a unit in parentheses or brackets read and converted) and a
 ``time_s`` column, so everything downstream sees one format. A battery voltage outside what a
 1S cell can read, a time span or a position range no flight log has, a thrust command outside
-the Crazyflie's 0-65535, or text in a numeric column, is refused, not computed with.
+the Crazyflie's 0-65535, or text in a numeric column, is refused, not computed with. So is a log
+that claims what it does not hold: a column given twice (the same header, or two headers that
+name one column, ``vbat`` and ``pm.vbat``, ``time_s`` and ``timestamp``), a clock that stands
+still or runs back within a flight (:func:`check_time_order`), an infinite reading, and a vbat
+column without a reading (:func:`check_vbat`). Every reader of a log comes through here, so each
+of these rules is stated once.
 """
 
 from __future__ import annotations
@@ -17,6 +22,7 @@ from __future__ import annotations
 import csv
 import math
 import re
+import stat
 from pathlib import Path
 
 import numpy as np
@@ -42,7 +48,7 @@ each row's test in ``source_file``; the simulator's telemetry numbers its flight
 _TIME_COLUMNS = {"time_ms": 1e-3, "time_s": 1.0, "timestamp_ms": 1e-3, "timestamp_s": 1.0,
                  "timestamp": 1e-3, "time": 1.0, "t": 1.0}
 """Time columns recognised (lower-case, before any unit in parentheses), with the factor that makes
-them seconds when the header gives no unit, in order of preference. A bare ``timestamp`` is the
+them seconds when the header gives no unit; a log gives one of them. A bare ``timestamp`` is the
 Crazyflie Python client's: milliseconds since the drone started (its log callback's first
 argument); ``timestamp (s)`` says otherwise."""
 _UNIT_IN_NAME = {"time_ms": "ms", "time_s": "s", "timestamp_ms": "ms", "timestamp_s": "s"}
@@ -107,11 +113,38 @@ def read_csv_text(path: Path, header_only: bool = False) -> tuple[list[str], lis
     return [h.strip() for h in header], rows
 
 
+def check_log_file(path: Path, what: str = "telemetry file") -> None:
+    """A log (``what``) must be a regular file: a folder, a pipe or a device is named for what it is, before
+    anything opens it (opening a FIFO would wait for a writer that may never come)."""
+    try:
+        mode = path.stat().st_mode
+    except FileNotFoundError:
+        raise ConfigError(f"{what} {path} does not exist; give the path of a .csv or .parquet log") from None
+    except OSError as exc:
+        raise ConfigError(f"{what} {path} cannot be read ({exc.strerror}); give a .csv or .parquet log") from None
+    if stat.S_ISDIR(mode):
+        raise ConfigError(f"{what} {path} is a folder, not a file; give one .csv or .parquet log in it")
+    if not stat.S_ISREG(mode):
+        kind = ("a named pipe (FIFO)" if stat.S_ISFIFO(mode) else "a device" if stat.S_ISCHR(mode) or
+                stat.S_ISBLK(mode) else "a socket" if stat.S_ISSOCK(mode) else "not a regular file")
+        raise ConfigError(f"{what} {path} is {kind}, not a regular file; save the log to a .csv or .parquet "
+                          "file and give that")
+
+
+def check_unique_headers(headers: list[str], where: str) -> None:
+    """A header given twice leaves it to chance which column is read: refused, naming it."""
+    seen: set[str] = set()
+    for name in headers:
+        if name in seen:
+            raise ConfigError(f"{where}: column '{name}' appears {headers.count(name)} times in the header; "
+                              "a column must be given once: drop or rename the others")
+        seen.add(name)
+
+
 def read_columns(path: str | Path) -> dict[str, np.ndarray]:
     """Every column of a Parquet or CSV file, numeric where the values parse as numbers."""
     path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"telemetry file {path} does not exist")
+    check_log_file(path)
     suffix = path.suffix.lower()
     if suffix == ".parquet":
         import pyarrow.parquet as pq
@@ -120,12 +153,14 @@ def read_columns(path: str | Path) -> dict[str, np.ndarray]:
             arrow = pq.read_table(path)
         except (OSError, ValueError) as exc:
             raise ConfigError(f"{path} is not a readable Parquet file ({' '.join(str(exc).split())[:160]})") from exc
+        check_unique_headers(list(arrow.column_names), str(path))
         return {n: arrow.column(n).to_numpy(zero_copy_only=False) for n in arrow.column_names}
     if suffix != ".csv":
         raise ConfigError(f"telemetry file {path} must end in .parquet or .csv")
     header, rows = read_csv_text(path)
     if not header:
         raise ConfigError(f"telemetry file {path} is empty")
+    check_unique_headers(header, str(path))
     if not rows:
         raise ConfigError(f"telemetry file {path} has a header and no rows")
     bad = [i + 2 for i, r in enumerate(rows) if len(r) != len(header)]
@@ -226,21 +261,25 @@ def standardise_columns(table: dict[str, np.ndarray], where: str, dt: float | No
     out: dict[str, np.ndarray] = {}
     headers: dict[str, str] = {}
     factors: dict[str, float] = {}
-    times: list[tuple[tuple[int, int], str, np.ndarray, float]] = []
+    times: list[tuple[str, np.ndarray, float]] = []
     for header, values in table.items():
         name, factor = column_name(str(header), where)
         if name in _TIME_COLUMNS:
-            explicit = name in _UNIT_IN_NAME or name != " ".join(str(header).strip().lower().split())
-            times.append(((0 if explicit else 1, list(_TIME_COLUMNS).index(name)), str(header), values, factor))
-        if name in out:
-            continue
+            times.append((str(header), values, factor))
+            if len(times) > 1:
+                raise ConfigError(f"{where}: columns '{times[0][0]}' and '{header}' both give the time; a log must "
+                                  "have one clock: drop one of them")
+        if name in out and name not in _TIME_COLUMNS:
+            raise ConfigError(f"{where}: columns '{headers[name]}' and '{header}' both give {name}; a log must "
+                              f"give each column once: drop one of them")
         out[name], headers[name], factors[name] = values, str(header), factor
     n = len(next(iter(table.values()))) if table else 0
     if times:
-        _, header, values, factor = min(times, key=lambda item: item[0])
+        header, values, factor = times[0]
         raw = _as_float(values, header, where)
         _check_clock(raw, header, where)
         out["time_s"] = raw * factor
+        check_time_order(out, header, where)
         _check_span(out, where)
     elif dt is not None:
         if not (dt > 0 and math.isfinite(dt)):
@@ -258,6 +297,7 @@ def standardise_columns(table: dict[str, np.ndarray], where: str, dt: float | No
     for name in NUMERIC_COLUMNS:
         if name in out:
             out[name] = _as_float(out[name], headers[name], where) * factors[name]
+            _refuse_infinite(out[name], headers[name], where)
     for name in CHECKED_COLUMNS:
         if name in out:
             values = _as_float(out[name], headers[name], where)
@@ -281,6 +321,46 @@ def _check_clock(raw: np.ndarray, header: str, where: str) -> None:
         raise ConfigError(f"{where}: column '{header}' steps by {float(np.median(steps)):.3g} between rows; read "
                           "as the Crazyflie client's milliseconds that is faster than any Crazyflie log. If it "
                           "is seconds, name the column 'timestamp (s)'")
+
+
+def _row_in_file(index: int) -> str:
+    """A row as the user finds it: its number among the data rows, and its line in a CSV (the header
+    is line 1)."""
+    return f"row {index + 1} (line {index + 2} of a CSV)"
+
+
+def check_time_order(table: dict[str, np.ndarray], header: str, where: str) -> None:
+    """Every time is a finite number, and within each flight of each drone (:func:`flight_groups` with
+    ``drone_id``: a fleet's telemetry logs its drones side by side) every row is later than the one
+    before it in the file: a clock that stands still or runs back is refused at the first such row,
+    never sorted or merged, since which of two readings came first is then unknown."""
+    times = np.asarray(table["time_s"], dtype=float)
+    bad = np.flatnonzero(~np.isfinite(times))
+    if bad.size:
+        raise ConfigError(f"{where}: column '{header}' has no finite time at {_row_in_file(int(bad[0]))}, one of "
+                          f"{bad.size}; every row needs its time: fill it in or drop the row")
+    labels = flight_groups(table, (*GROUP_COLUMNS, "drone_id"))
+    order = np.lexsort((np.arange(len(times)), labels))
+    same_flight = labels[order][1:] == labels[order][:-1]
+    back = np.flatnonzero(same_flight & (np.diff(times[order]) <= 0))
+    if not back.size:
+        return
+    rows = sorted((int(order[k + 1]), int(order[k])) for k in back)
+    row, before = rows[0]
+    said = "repeats" if times[row] == times[before] else "runs back to"
+    raise ConfigError(f"{where}: the time {said} {times[row]:.6g} s at {_row_in_file(row)} after {times[before]:.6g} s "
+                      f"at {_row_in_file(before)} ({len(rows)} such row(s)); the time of a flight must rise from "
+                      "row to row: sort the file by time and drop repeated rows, or split it into its flights")
+
+
+def _refuse_infinite(values: np.ndarray, header: str, where: str) -> None:
+    """A logger writes an empty cell or NaN where it has no reading; an infinity is no reading and no
+    missing one, so it is refused rather than dropped or averaged."""
+    bad = np.flatnonzero(np.isinf(values))
+    if bad.size:
+        raise ConfigError(f"{where}: column '{header}' holds {values[bad[0]]:g} at {_row_in_file(int(bad[0]))}, one "
+                          f"of {bad.size}; a reading is a finite number: fix the row, or leave the cell empty if "
+                          "there was no reading")
 
 
 def _check_span(table: dict[str, np.ndarray], where: str) -> None:
@@ -352,16 +432,16 @@ def _motors_stopped(vbat: np.ndarray, times: np.ndarray, last_up: int, next_up: 
     return bool(np.nanmedian(stay) - np.nanmedian(before) >= rise_v)
 
 
-def flight_groups(table: dict[str, np.ndarray]) -> np.ndarray:
+def flight_groups(table: dict[str, np.ndarray], columns: tuple[str, ...] = GROUP_COLUMNS) -> np.ndarray:
     """Each row's flight, numbered 0, 1, ... in order of first appearance in the file.
 
-    Rows belong to one flight when they agree in every one of :data:`GROUP_COLUMNS` the table
-    has (all rows are one flight when it has none), whatever their times: tests gathered in one
-    file may restart or overlap their clocks.
+    Rows belong to one flight when they agree in every one of ``columns`` (by default
+    :data:`GROUP_COLUMNS`) the table has (all rows are one flight when it has none), whatever
+    their times: tests gathered in one file may restart or overlap their clocks.
     """
     n = len(next(iter(table.values()))) if table else 0
     codes = np.zeros(n, dtype=np.int64)
-    for name in GROUP_COLUMNS:
+    for name in columns:
         if name not in table:
             continue
         column = np.asarray(table[name])
@@ -375,7 +455,8 @@ def flight_groups(table: dict[str, np.ndarray]) -> np.ndarray:
 
 
 def _check_extent(table: dict[str, np.ndarray], where: str) -> None:
-    """Positions stay within ``MAX_LOG_EXTENT_M`` of the first: else they are not metres."""
+    """Positions stay within ``MAX_LOG_EXTENT_M`` of the first and of the positioning system's origin:
+    else they are not metres of a flight (a z of 10^6 m is no height a drone flies at, and no landing)."""
     for name in ("x", "y", "z"):
         values = table.get(name)
         finite = values[np.isfinite(values)] if values is not None else ()
@@ -383,12 +464,24 @@ def _check_extent(table: dict[str, np.ndarray], where: str) -> None:
             reach = float(np.abs(finite - finite[0]).max())
             raise ConfigError(f"{where}: column '{name}' moves {reach:.3g} m from its first value, more than the "
                               f"{MAX_LOG_EXTENT_M:.0f} m a flight log may span; check the column and its unit")
+        if len(finite) and float(np.abs(finite).max()) > MAX_LOG_EXTENT_M:
+            far = float(finite[np.argmax(np.abs(finite))])
+            raise ConfigError(f"{where}: column '{name}' reads {far:.3g} m, more than the {MAX_LOG_EXTENT_M:.0f} m a "
+                              "logged position may lie from its positioning system's origin; check the column and "
+                              "its unit")
 
 
-def check_vbat(vbat: np.ndarray, where: str) -> None:
-    """Every finite reading lies where a 1S cell can read (``VBAT_RANGE_V``), else ConfigError."""
+def check_vbat(vbat: np.ndarray, where: str, needed: int = 1, purpose: str = "") -> None:
+    """Every finite reading lies where a 1S cell can read (``VBAT_RANGE_V``), and there are at least
+    ``needed`` of them (what ``purpose`` needs; one for a vbat column to be a column of readings),
+    else ConfigError saying how many there are."""
     low, high = VBAT_RANGE_V
     values = np.asarray(vbat, dtype=float)
+    finite = int(np.isfinite(values).sum())
+    if finite < max(needed, 1):
+        wanted = f"{purpose} needs at least {needed}" if purpose else "a vbat column must hold readings"
+        raise ConfigError(f"{where}: vbat has {finite} finite reading(s) in {len(values)} rows; {wanted}. Fill in the "
+                          "readings, or drop the vbat column if the log has none")
     bad = np.flatnonzero(np.isfinite(values) & ((values < low) | (values > high)))
     if bad.size:
         raise ConfigError(f"{where}: vbat {values[bad[0]]:g} V (row {bad[0] + 1}, one of {bad.size}) is not a "

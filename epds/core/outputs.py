@@ -14,17 +14,19 @@ Temporary files that an interrupted write left behind (``.NAME.XXXX.tmp``,
 from __future__ import annotations
 
 import fcntl
-import json
 import os
 import re
 from pathlib import Path
 
 from epds.core.atomic import write_json
+from epds.core.config import read_json_object
 from epds.core.errors import ConfigError
 
 MARKER = ".skyway-output.json"
 LOCK = ".skyway-output.lock"
-_OWN = (MARKER, LOCK)
+LEDGER = ".skyway-files.json"
+"""The ledger of single-file outputs written in a folder (:mod:`epds.core.single_file`)."""
+_OWN = (MARKER, LOCK, LEDGER)
 _STALE_TEMPORARY = re.compile(r"^\..+\.[A-Za-z0-9_]{6,}\.tmp$")
 SAFE_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
 
@@ -118,9 +120,18 @@ class OutputFolder:
                               f"choose a new or empty output folder for {self.command}")
 
 
+def folder_owner(path: str | Path) -> str | None:
+    """The command of the nearest output folder above ``path`` (its marker's), or None when no
+    output folder holds it; an unreadable marker's owner is the empty name."""
+    for folder in Path(path).absolute().parents:
+        marker = folder / MARKER
+        if marker.is_file():
+            return (_read_marker(marker) or {}).get("command") or ""
+    return None
+
+
 def _read_marker(path: Path) -> dict | None:
     try:
-        found = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+        return read_json_object(path, "an output folder's marker")
+    except ConfigError:
         return None
-    return found if isinstance(found, dict) else None

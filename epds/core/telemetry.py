@@ -22,6 +22,7 @@ import numpy as np
 
 from epds.core.atomic import atomic_path
 from epds.core.errors import ConfigError
+from epds.core.logs import check_log_file
 
 TELEMETRY_PERIOD_S = 0.1
 """Sampling interval of telemetry (the paper's 100 ms)."""
@@ -160,8 +161,7 @@ def read_table(path: str | Path) -> dict[str, np.ndarray]:
     """Read a telemetry table written by :func:`write_table`; a file that is not one (missing,
     truncated, binary, malformed rows) is a ConfigError naming it."""
     path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"telemetry file {path} does not exist")
+    check_log_file(path)
     suffix = path.suffix.lower()
     if suffix not in (".parquet", ".csv"):
         raise ConfigError(f"telemetry file {path} must end in .parquet or .csv")

@@ -23,18 +23,13 @@ import torch
 
 from epds import __version__
 from epds.core.atomic import sha256_file, write_json, write_with
-from epds.core.config import Field, check_value, read_json_object
 from epds.ecp.augment import augmentation_from_config
 from epds.ecp.baselines import NominalCurrent, fit_nominal_current
-from epds.ecp.data import (MODEL_KINDS, Dataset, EcpConfig, FeaturePipeline, Segment, Split, data_checksum,
+from epds.ecp.data import (Dataset, EcpConfig, FeaturePipeline, Segment, Split, data_checksum,
                            flight_fingerprints, require_windows, training_arrays, window_positions)
+from epds.ecp.model_folder import FORMAT, META_FILE, WEIGHTS_FILE, read_model_folder
 from epds.ecp.models import SequenceModel, TrainResult, build_model, train_model
 from epds.core.errors import ConfigError
-
-FORMAT = "epds-ecp-model/1"
-WEIGHTS_FILE = "weights.pt"
-META_FILE = "model.json"
-
 
 @dataclass
 class Checkpoint:
@@ -120,55 +115,31 @@ def save_checkpoint(checkpoint: Checkpoint, path: str | Path) -> Path:
     return path
 
 
-_META_SPEC = {
-    "kind": Field(str, choices=MODEL_KINDS),
-    "len_in": Field(int, minimum=1, maximum=10_000),
-    "len_pred": Field(int, minimum=1, maximum=10_000),
-    "hidden": Field(int, minimum=1, maximum=4096),
-    "layers": Field(int, minimum=1, maximum=16),
-}
-
-
 def load_checkpoint(path: str | Path) -> Checkpoint:
     """Read a model folder written by :func:`save_checkpoint`, checking that its files match.
 
-    The metadata is checked field by field, the weights must sit in the folder under the name
-    the metadata gives and match its checksum, and the normalisation must be finite with
-    positive spreads; anything else is a ConfigError naming the folder.
+    The folder's metadata is checked by :func:`epds.ecp.model_folder.read_model_folder`; the
+    weights must then fit the shapes it describes and be finite; anything else is a ConfigError
+    naming the folder.
     """
-    path = Path(path)
-    meta_path = path / META_FILE
-    if not meta_path.is_file():
-        raise ConfigError(f"{path} is not a model folder: {META_FILE} is missing (train one with `epds train`)")
-    meta = read_json_object(meta_path, "model metadata")
-    if meta.get("format") != FORMAT:
-        raise ConfigError(f"{meta_path} is not an {FORMAT} model file")
-    described = meta.get("weights")
-    name = described.get("file", WEIGHTS_FILE) if isinstance(described, dict) else None
-    if not isinstance(name, str) or Path(name).name != name or name in ("", ".", ".."):
-        raise ConfigError(f"{meta_path}: the weights must be a file in the model folder, got {name!r}")
-    weights = path / name
-    if not weights.is_file():
-        raise ConfigError(f"{path}: weights file {name} is missing")
-    if sha256_file(weights) != described.get("sha256"):
-        raise ConfigError(f"{path}: {name} does not match {META_FILE} (checksum differs); "
-                          "the folder mixes two saves, retrain or restore it")
-    shape = {key: check_value(meta.get(key), spec, f"{meta_path}: field '{key}'") for key, spec in _META_SPEC.items()}
-    pipeline = FeaturePipeline.from_dict(meta.get("pipeline") if isinstance(meta.get("pipeline"), dict) else {})
-    if not (np.all(np.isfinite(pipeline.mean)) and np.all(np.isfinite(pipeline.std)) and np.all(pipeline.std > 0)):
-        raise ConfigError(f"{meta_path}: the feature normalisation must be finite with positive spreads; "
-                          "the model file is damaged, retrain it")
+    folder = read_model_folder(path)
+    shape, pipeline, name = folder.shape, folder.pipeline, folder.weights.name
     try:
         model = SequenceModel(shape["kind"], pipeline.n_inputs, shape["len_in"], shape["len_pred"], shape["hidden"],
                               shape["layers"])
-        state = torch.load(weights, map_location="cpu", weights_only=True)
+        state = torch.load(folder.weights, map_location="cpu", weights_only=True)
         model.load_state_dict(state)
     except (KeyError, RuntimeError, ValueError, TypeError, AttributeError, EOFError, OSError,
             pickle.UnpicklingError, zipfile.BadZipFile) as exc:
-        raise ConfigError(f"{path}: the weights do not fit the model the metadata describes "
+        raise ConfigError(f"{folder.path}: the weights do not fit the model the metadata describes "
                           f"({' '.join(str(exc).split())[:160]})") from exc
+    broken = [key for key, value in model.state_dict().items() if not bool(torch.isfinite(value).all())]
+    if broken:
+        raise ConfigError(f"{folder.path}: {name} holds weights that are not finite numbers (NaN or infinity in "
+                          f"{', '.join(broken[:3])}{' ...' if len(broken) > 3 else ''}); the model is damaged, "
+                          "retrain it or restore its weights")
     model.eval()
-    return Checkpoint(model, pipeline, meta)
+    return Checkpoint(model, pipeline, folder.meta)
 
 
 def train_checkpoint(dataset: Dataset, split: Split, config: EcpConfig, *, kind: str, selection: str,

@@ -15,6 +15,7 @@ from pathlib import Path
 from epds.core.atomic import digest_of
 from epds.core.config import Field, check_section, check_value, read_toml
 from epds.core.errors import ConfigError
+from epds.core.limits import MAX_RUN_S
 from epds.network import parse_network_name
 from epds.core.paths import resolve, shipped
 
@@ -108,12 +109,12 @@ _LISTS: dict[tuple[str, str], Field] = {
     ("drones", "networks"): Field(str),
     ("drones", "drones"): _DRONES,
     ("speed_recharge", "speed_mps"): Field(float, minimum=0.0, exclusive_minimum=True, maximum=1.0),
-    ("speed_recharge", "stop_recharge_s"): Field(float, minimum=0.0, exclusive_minimum=True),
+    ("speed_recharge", "stop_recharge_s"): Field(float, minimum=0.0, exclusive_minimum=True, maximum=MAX_RUN_S),
     ("network_size", "nodes"): Field(int, minimum=7, maximum=36),
     ("regimes", "networks"): Field(str),
     ("regimes", "drones"): _DRONES,
     ("regimes", "speed_mps"): Field(float, minimum=0.0, exclusive_minimum=True, maximum=1.0),
-    ("regimes", "stop_recharge_s"): Field(float, minimum=0.0, exclusive_minimum=True),
+    ("regimes", "stop_recharge_s"): Field(float, minimum=0.0, exclusive_minimum=True, maximum=MAX_RUN_S),
     ("rmse_table", "models"): Field(str, choices=MODEL_NAMES),
     ("gap", "networks"): Field(str),
     ("gap", "drones"): Field(int, minimum=1, maximum=200),

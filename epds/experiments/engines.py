@@ -14,8 +14,6 @@ interrupted resumes from the store like a local one.
 
 from __future__ import annotations
 
-import os
-
 from epds.core.engines import BACKENDS, ProcessEngine, RayEngine, check_backend
 from epds.experiments.worker import execute, start_worker
 
@@ -33,4 +31,4 @@ def engine(backend: str, workers: int, address: str | None = None):
     check_backend(backend, address)
     if backend == "ray":
         return RayEngine(workers, address, _ray_execute)
-    return ProcessEngine(workers, execute, start_worker, (os.getpid(),))
+    return ProcessEngine(workers, execute, start_worker)

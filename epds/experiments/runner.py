@@ -29,7 +29,8 @@ from epds.core.dataset_files import verified_dataset
 from epds.core.errors import ConfigError, SkywayError
 from epds.core.figures import figure_suffix
 from epds.core.outputs import OutputFolder
-from epds.core.processes import die_with_parent
+from epds.core.interrupts import keeping
+from epds.core.processes import die_with_parent, finish_child
 from epds.experiments import delivery, gap, plots, prediction, report
 from epds.experiments.cache import clear_cache
 from epds.experiments.config import ExperimentsConfig, digest, load_config
@@ -93,8 +94,10 @@ def _run_locked(store: Store, config: ExperimentsConfig, experiments: tuple[str,
     missing = [u for u in units if store.load(u.key) is None or (u.key == SCHEDULER_KEY and not _model_saved(out))]
     log(f"{len(units)} units for {', '.join(experiments)}: {len(units) - len(missing)} saved, "
         f"{len(missing)} to compute on {workers} worker(s) ({backend})")
-    computed = compute(missing, context, workers, store, progress=progress, done=len(units) - len(missing),
-                       total=len(units), stop_after=stop_after, backend=backend, address=address)
+    with keeping(lambda: f"{sum(store.load(u.key) is not None for u in units)} of {len(units)} units kept in {out}, "
+                 "rerun the same command to resume"):
+        computed = compute(missing, context, workers, store, progress=progress, done=len(units) - len(missing),
+                           total=len(units), stop_after=stop_after, backend=backend, address=address)
     wall = time.perf_counter() - started
     run = {"started_unix_s": round(time.time() - wall, 1), "wall_s": round(wall, 1), "units_total": len(units),
            "units_computed": computed, "workers": workers, "cpu_count": os.cpu_count(),
@@ -129,11 +132,14 @@ def prepare_dataset(out: Path, config: ExperimentsConfig, dataset: str | Path | 
                "--workers", str(workers), "--backend", backend] + ([] if address is None else ["--address", address]) \
         + ([] if shown else ["--quiet"])
     parent = os.getpid()
-    done = subprocess.run(command, stdout=subprocess.PIPE, stderr=None if shown else subprocess.PIPE, text=True,
-                          check=False, preexec_fn=lambda: die_with_parent(parent))
-    if done.returncode != 0:
-        tail = (done.stderr or done.stdout or "").strip().splitlines()[-1:] or ["see the lines above"]
-        raise SkywayError(f"generating the dataset into {folder} failed (exit {done.returncode}): {tail[0]}; "
+    campaign_run = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=None if shown else subprocess.PIPE,
+                                    text=True, preexec_fn=lambda: die_with_parent(parent))
+    with keeping(lambda: f"the dataset campaign into {folder} was stopped with its finished sessions kept, "
+                         "rerun the same command to resume"):
+        stdout, stderr = finish_child(campaign_run)
+    if campaign_run.returncode != 0:
+        tail = (stderr or stdout or "").strip().splitlines()[-1:] or ["see the lines above"]
+        raise SkywayError(f"generating the dataset into {folder} failed (exit {campaign_run.returncode}): {tail[0]}; "
                           "run the command `skysim dataset` alone to see why, or pass --dataset")
     return folder.resolve(), {"campaign": hashlib.sha256(campaign.read_bytes()).hexdigest(),
                               "checksums": _checksums(folder)}
@@ -172,28 +178,23 @@ def compute(units: list[Unit], context: dict, workers: int, store: Store, *, pro
         computed = _compute_here(queue, waiting, context, store, bar, limit)
         bar.close()
         return computed
-    runner = engine(backend, workers, address)
     running: dict = {}
     submitted = 0
     try:
-        while queue or running or waiting:
-            while queue and len(running) < workers + 1 and submitted < limit:
-                unit = queue.popleft()
-                running[runner.submit(unit.to_dict(), context)] = unit
-                submitted += 1
-            if not running:
-                break
-            for handle in runner.first_done(running):
-                unit = running.pop(handle)
-                _result(runner, handle, unit)
-                store.confirm(unit.key)
-                computed += 1
-                bar.advance()
-                if unit.key == SCHEDULER_KEY:
-                    queue.extend(waiting)
-                    waiting = []
+        with engine(backend, workers, address) as runner:
+            while queue or running or waiting:
+                while queue and len(running) < workers + 1 and submitted < limit:
+                    unit = queue.popleft()
+                    running[runner.submit(unit.to_dict(), context)] = unit
+                    submitted += 1
+                if not running:
+                    break
+                for handle in runner.first_done(running):
+                    unit = running.pop(handle)
+                    _result(runner, handle, unit)
+                    waiting = _confirm(unit, store, bar, queue, waiting)
+                    computed += 1
     finally:
-        runner.close()
         bar.close()
     return computed
 
@@ -210,15 +211,22 @@ def _compute_here(queue: deque, waiting: list[Unit], context: dict, store: Store
         while queue and computed < limit:
             unit = queue.popleft()
             _call(unit, context)
-            store.confirm(unit.key)
+            waiting = _confirm(unit, store, bar, queue, waiting)
             computed += 1
-            bar.advance()
-            if unit.key == SCHEDULER_KEY:
-                queue.extend(waiting)
-                waiting = []
     finally:
         torch.set_num_threads(threads)
     return computed
+
+
+def _confirm(unit: Unit, store: Store, bar, queue: deque, waiting: list[Unit]) -> list[Unit]:
+    """Mark ``unit`` finished; once the scheduler unit is, queue the units that wait for its model.
+    Returns the units still waiting."""
+    store.confirm(unit.key)
+    bar.advance()
+    if unit.key == SCHEDULER_KEY:
+        queue.extend(waiting)
+        return []
+    return waiting
 
 
 def _call(unit: Unit, context: dict) -> dict:

@@ -9,7 +9,6 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
-from epds.core.processes import die_with_parent
 from epds.experiments import delivery, gap, prediction
 from epds.experiments.store import Store
 from epds.experiments.units import Unit
@@ -41,11 +40,9 @@ def execute(unit: dict, context: dict) -> dict:
     return {**record, "key": key}
 
 
-def start_worker(parent_pid: int | None = None) -> None:
-    """Process-pool initialiser: one torch thread per worker, as the workers share the cores;
-    a worker of ``parent_pid`` ends when that process does."""
+def start_worker() -> None:
+    """Process-pool initialiser: one torch thread per worker, as the workers share the cores
+    (the pool itself ties each worker to its parent, :class:`epds.core.engines.ProcessEngine`)."""
     import torch
 
-    if parent_pid is not None:
-        die_with_parent(parent_pid)
     torch.set_num_threads(1)

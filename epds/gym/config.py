@@ -10,7 +10,7 @@ from typing import Any
 from epds.composition.approaches import PLANNERS, Regime
 from epds.core.config import Field, check_section, check_sections, check_value, read_toml
 from epds.core.errors import ConfigError
-from epds.core.limits import MAX_DRONES, MAX_NODES, MAX_PADS, MAX_SEED
+from epds.core.limits import MAX_DRONES, MAX_NODES, MAX_PADS, MAX_RUN_S, MAX_SEED
 from epds.core.paths import resolve, shipped
 
 MAX_WAIT_S = 3_600.0
@@ -46,7 +46,7 @@ _SCENARIO = {
     "planner": Field(str, choices=PLANNERS),
     "regime": Field(str, choices=tuple(str(r) for r in Regime)),
     "model": Field(str, required=False, default=""),
-    "stop_recharge_s": Field(float, minimum=1.0, maximum=100000.0, required=False, default=None, unit="s"),
+    "stop_recharge_s": Field(float, minimum=1.0, maximum=MAX_RUN_S, required=False, default=None, unit="s"),
     "speed_mps": Field(float, minimum=0.0, exclusive_minimum=True, required=False, default=None, unit="m/s"),
     "dataset": Field(str, required=False, default=None),
     "simulation_config": Field(str, required=False, default=None),

@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from epds.core.atomic import write_json
-from epds.core.commands import Parser, number, run_command, whole
+from epds.core.commands import Parser, add_force, number, run_command, whole
 from epds.core.figures import check_figure_path, save_figure
 from epds.core.limits import MAX_SEED
 from epds.simulation.results import DELIVERED
@@ -65,6 +65,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--threads", type=whole(1, 64), default=1, help="torch threads")
     p.add_argument("--figure", type=Path, default=None,
                    help="the training curve's figure, .png, .pdf or .svg (default: training.png in --out)")
+    add_force(p)
     p.set_defaults(command="")
     return p
 

@@ -65,6 +65,7 @@ from __future__ import annotations
 
 import heapq
 import math
+import threading
 import time
 from dataclasses import dataclass, field
 from fractions import Fraction
@@ -73,6 +74,7 @@ from ortools.sat.python import cp_model
 
 from epds.composition import Failure
 from epds.core.errors import SkywayError
+from epds.core.interrupts import keeping
 from epds.model import ER
 from epds.optimum.config import OptimumConfig
 from epds.optimum.options import Instance
@@ -186,7 +188,7 @@ def solve_optimum(instance: Instance, config: OptimumConfig, *, order: str = FRE
     if config.work_limit > 0.0:
         solver.parameters.max_deterministic_time = config.work_limit
     started = time.perf_counter()
-    status = solver.solve(model)
+    status = _solve_interruptibly(solver, model)
     solve_s = time.perf_counter() - started
     if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
         raise _no_schedule(status, model, config)
@@ -375,6 +377,46 @@ def _first_come_first_served(model: cp_model.CpModel, by_node: dict[str, list[_S
                 model.add(land_a <= land_b).only_enforce_if([a_first, *both])
                 model.add(land_b <= land_a).only_enforce_if([~a_first, *both])
                 model.add_hint(a_first, hint_a <= hint_b)
+
+
+SOLVE_POLL_S = 0.2
+"""How often the main thread wakes while the solver searches, so that a signal is acted on at once."""
+
+
+def _solve_interruptibly(solver: cp_model.CpSolver, model: cp_model.CpModel):
+    """``solver.solve(model)`` in a thread of its own, the main thread waiting: Python runs signal
+    handlers in the main thread only, between its own instructions, and would not see SIGINT or
+    SIGTERM (:mod:`epds.core.interrupts`) until the search ended. CP-SAT is kept from catching
+    SIGINT itself (it would end the search quietly and its best schedule would look finished).
+    Interrupted, the search is stopped and the interruption goes on, with no result."""
+    solver.parameters.catch_sigint_signal = False
+    finished = threading.Event()
+    answer: dict = {}
+
+    def search() -> None:
+        try:
+            answer["status"] = solver.solve(model)
+        except BaseException as exc:  # handed to the main thread, which raises it
+            answer["error"] = exc
+        finally:
+            finished.set()
+
+    started = time.perf_counter()
+    worker = threading.Thread(target=search, name="cp-sat", daemon=True)
+    worker.start()
+    try:
+        with keeping(lambda: f"the search was stopped after {time.perf_counter() - started:.1f} s, no schedule "
+                             "printed and nothing written"):
+            while not finished.wait(SOLVE_POLL_S):
+                pass
+    except KeyboardInterrupt:
+        solver.stop_search()
+        finished.wait()
+        raise
+    worker.join()
+    if "error" in answer:
+        raise answer["error"]
+    return answer["status"]
 
 
 def _no_schedule(status, model: cp_model.CpModel, config: OptimumConfig) -> OptimumError:

@@ -127,6 +127,20 @@ def outcome(request: ER, path: tuple[str, ...], legs: tuple[LegRecord, ...], sta
                    sum(1 for leg in legs if leg.hover_s > 1e-9))
 
 
+def prediction_warning(summary: dict) -> str | None:
+    """The line a run prints when every prediction it made failed: the approach then planned by
+    the no-prediction rule throughout, which its delivery figures alone do not show."""
+    if not summary.get("all_predictions_failed"):
+        return None
+    return (f"all {summary['predictions']} energy predictions failed (the predictor gave no usable energy), so "
+            "every segment fell back on the no-prediction rule; check the model")
+
+
+TIMING_KEYS = ("planning_s", "scheduling_s", "prediction_s", "wall_s")
+"""Summary values measured on the wall clock, which differ between identical runs: a run's
+files and JSON hold them only when asked for (``--timings``)."""
+
+
 def summarise(outcomes: Sequence[Outcome], *, planning_s: float, scheduling_s: float, prediction_s: float,
               predictions: int, failed_predictions: int, wall_s: float, events: int, late_predictions: int = 0,
               missed_predictions: int = 0) -> dict:
@@ -171,6 +185,7 @@ def summarise(outcomes: Sequence[Outcome], *, planning_s: float, scheduling_s: f
         "failed_predictions": failed_predictions,
         "late_predictions": late_predictions,
         "missed_predictions": missed_predictions,
+        "all_predictions_failed": predictions > 0 and failed_predictions == predictions,
         "planning_s": planning_s,
         "scheduling_s": scheduling_s,
         "prediction_s": prediction_s,

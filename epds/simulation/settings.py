@@ -22,7 +22,7 @@ from epds.core.config import Field, check_section, check_sections, check_value, 
 from epds.core.drone import load_build
 from epds.core.errors import ConfigError
 from epds.core.flight_plan import load_plan_settings
-from epds.core.limits import MAX_DRONES, MAX_REQUESTS, MAX_SEED
+from epds.core.limits import MAX_DRONES, MAX_REQUESTS, MAX_RUN_S, MAX_SEED
 from epds.core.paths import shipped
 from epds.core.power_file import electronics_current_a
 from epds.model import DroneSpec
@@ -53,10 +53,10 @@ def simulation_spec() -> dict[str, Field]:
         "speed_mps": plan.speed_field(required=False),
         "charge_time_scale": Field(float, minimum=0.0, exclusive_minimum=True, maximum=1000.0, required=False,
                                    default=load_charging().charge_time_scale),
-        "stop_recharge_s": Field(float, minimum=1.0, maximum=100000.0, required=False, default=None),
+        "stop_recharge_s": Field(float, minimum=1.0, maximum=MAX_RUN_S, required=False, default=None, unit="s"),
         "prediction_share": Field(float, minimum=0.0, exclusive_minimum=True, maximum=0.95),
         "seed": Field(int, minimum=0, maximum=MAX_SEED),
-        "release_interval_s": Field(float, minimum=0.0),
+        "release_interval_s": Field(float, minimum=0.0, maximum=MAX_RUN_S, unit="s"),
         "payload_min_g": Field(float, minimum=0.0),
         "payload_max_g": Field(float, minimum=0.0),
         "recharge_at_destination": Field(bool),

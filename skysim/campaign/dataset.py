@@ -33,10 +33,10 @@ from epds.core.dataset_files import FLIGHTS, MANIFEST, TELEMETRY, read_manifest,
 from epds.core.engines import ProcessEngine, RayEngine, check_backend
 from epds.core.config import Field, check_section, check_value, read_json_object, read_toml
 from epds.core.errors import ConfigError
+from epds.core.interrupts import keeping
 from epds.core.layout import CityLayout, load_layout
 from epds.core.outputs import OutputFolder
 from epds.core.paths import shipped
-from epds.core.processes import die_with_parent
 from epds.core.telemetry import concat_tables, read_table, write_table
 from skysim.vehicle.airframe import load_airframe
 from skysim.campaign.routes import RouteOrder, RouteResult, fly_routes
@@ -271,6 +271,8 @@ class CampaignStore:
         self.out = Path(out)
         self.config = config
         self.state_dir = self.out / STATE_DIR
+        self.saved: set[int] = set()
+        """The sessions saved in the folder, finished before this run or by it."""
 
     def open(self) -> set[int] | None:
         """Prepare the folder (claimed and locked by the caller); return the finished sessions,
@@ -284,7 +286,8 @@ class CampaignStore:
             if state.get("config_digest") != self.config.digest():
                 raise ConfigError(f"{out} holds a campaign made with another configuration; "
                                   "rerun with that configuration or choose a new --out")
-            return {k for k in range(len(self.config.winds)) if self._part_ok(k)}
+            self.saved = {k for k in range(len(self.config.winds)) if self._part_ok(k)}
+            return set(self.saved)
         self.state_dir.mkdir(parents=True, exist_ok=True)
         write_json(self.state_dir / "state.json",
                    {"format": FORMAT, "config_digest": self.config.digest()})
@@ -315,6 +318,7 @@ class CampaignStore:
         write_table(result["telemetry"], table)
         write_json(meta, {"flights": result["flights"], "end_s": result["end_s"],
                            "telemetry_sha256": sha256_file(table)})
+        self.saved.add(index)
 
     def load_session(self, index: int) -> dict:
         table, meta = self._part_paths(index)
@@ -374,10 +378,9 @@ def energy_by_wind(flights: list[dict]) -> dict:
 _progress_queue = None
 
 
-def _start_session_worker(queue, parent_pid: int) -> None:
-    """Pool initializer: end with the parent, report finished flights on ``queue``."""
+def _start_session_worker(queue) -> None:
+    """Pool initializer: report finished flights on ``queue``."""
     global _progress_queue
-    die_with_parent(parent_pid)
     _progress_queue = queue
 
 
@@ -410,6 +413,19 @@ def _run_claimed(config: CampaignConfig, out: Path, csv: bool, workers: int | No
     layout = config.load_layout()
     sessions = plan_sessions(config, layout)
     store = CampaignStore(out, config)
+
+    def kept() -> str:
+        flown = sum(len(s.orders) for s in sessions if s.index in store.saved)
+        total = sum(len(s.orders) for s in sessions)
+        return f"{flown} of {total} flights kept in {out}, rerun the same command to resume"
+
+    with keeping(kept):
+        return _run_sessions(config, out, csv, workers, show_progress, stop_after, backend, address, sessions, store)
+
+
+def _run_sessions(config: CampaignConfig, out: Path, csv: bool, workers: int | None, show_progress: bool,
+                  stop_after: int | None, backend: str, address: str | None, sessions: list[Session],
+                  store: CampaignStore) -> dict:
     done = store.open()
     if done is None:
         return read_manifest(out)
@@ -453,7 +469,7 @@ def _run_on_engine(config: CampaignConfig, todo: list[Session], store: CampaignS
         engine = RayEngine(workers, address, _session_job)
     else:
         queue = multiprocessing.get_context("spawn").Queue()
-        engine = ProcessEngine(workers, _session_job, _start_session_worker, (queue, os.getpid()))
+        engine = ProcessEngine(workers, _session_job, _start_session_worker, (queue,))
     flights = {s.index: len(s.orders) for s in todo}
     waiting = list(reversed(todo))
     running: list = []
@@ -463,7 +479,7 @@ def _run_on_engine(config: CampaignConfig, todo: list[Session], store: CampaignS
         while queue is not None and not queue.empty():
             bar.advance(queue.get())
 
-    try:
+    with engine:
         while waiting or running:
             while waiting and len(running) < workers + 1:
                 running.append(engine.submit(config, waiting.pop()))
@@ -479,8 +495,6 @@ def _run_on_engine(config: CampaignConfig, todo: list[Session], store: CampaignS
                 if stop_after is not None and saved >= stop_after:
                     return saved
         take_reports()
-    finally:
-        engine.close()
     return saved
 
 

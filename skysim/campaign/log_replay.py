@@ -13,8 +13,10 @@ on the floor, and often ends there: the floor under the whole flight is the repl
 touching it near the floor is a take-off or a landing, and a log that ends on the floor ends
 with a touchdown where the logged motors stop, then rests to the end of the log. A log that
 ends in the air is flown to its end and hovers past it. Either is a flight flown as logged
-(outcome ``ok``); only touching the floor away from a take-off or landing, or coming down off a
-pad, is a crash. The comparison of the simulated and the logged vbat
+(outcome ``ok``) where the simulated drone ends as the logged one does; touching the floor away
+from a take-off or landing, coming down off a pad, or ending elsewhere than the log is a crash
+(:func:`replay_outcome`, the one judgement of outcome and detail). The comparison of the
+simulated and the logged vbat
 (RMSE, loaded sag, slope under load, motor-off jump; windows in ``data/battery/validation.json``)
 is defined here once, for ``skysim replay-log`` and ``skysim validate`` alike.
 """
@@ -22,7 +24,8 @@ is defined here once, for ``skysim replay-log`` and ``skysim validate`` alike.
 from __future__ import annotations
 
 import csv
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -35,7 +38,7 @@ from epds.core.drone import Build, load_build
 from epds.core.errors import ConfigError
 from epds.core.events import EventKind
 from epds.core.layout import CityLayout, parse_layout
-from epds.core.logs import read_columns, standardise_columns
+from epds.core.logs import GROUP_COLUMNS, check_vbat, flight_groups, read_columns, standardise_columns
 from epds.core.paths import shipped
 from epds.core.telemetry import TELEMETRY_PERIOD_S
 from skysim.energy.fit import load_priors, motor_start_index, soc_from_rest
@@ -119,6 +122,8 @@ class LoggedFlight:
     positions: np.ndarray
     vbat: np.ndarray | None
     source: str
+    missing_rows: dict[str, int] = field(default_factory=dict)
+    """Rows of the log without a reading, per column (position, vbat): interpolated over, and told."""
 
 
 @dataclass(frozen=True)
@@ -144,31 +149,44 @@ class Replay:
     sim_current_a: np.ndarray
     sim_positions: np.ndarray
     outcome: str
-    """``ok`` (flown as logged: landed on the floor, or still flying at the log's end) or ``crash``."""
+    """``ok`` (flown as logged) or ``crash``, with its ``detail``: one judgement, :func:`replay_outcome`."""
     detail: str
 
 
+COMPARED_VBAT_READINGS = 2
+"""A logged vbat trace needs two readings at least to be compared with the simulated one: a
+difference and a slope need two points."""
+
+
 def read_log(path: str | Path, dt: float | None = None) -> LoggedFlight:
-    """Read a trajectory log (CSV or Parquet, any column naming :mod:`epds.core.logs` knows);
-    resample it to the telemetry period."""
+    """Read a trajectory log of one flight (CSV or Parquet, any column naming :mod:`epds.core.logs`
+    knows, checked there: one column each, a time that rises row by row, finite readings);
+    resample it to the telemetry period. Rows without a position are interpolated over and
+    counted in ``missing_rows``."""
     path = Path(path)
     where = f"log {path}"
     table = standardise_columns(read_columns(path), where, dt=dt, required=("x", "y", "z"))
+    apart = (*GROUP_COLUMNS, "drone_id")
+    flights = int(flight_groups(table, apart).max(initial=0)) + 1
+    if flights > 1:
+        raise ConfigError(f"{where} holds {flights} flights ({', '.join(c for c in apart if c in table)}); "
+                          "a replay flies one: give a file of one flight")
     times = table["time_s"]
+    if "vbat" in table:
+        check_vbat(table["vbat"], where, COMPARED_VBAT_READINGS, "comparing it with the simulated vbat")
     vbat_column = table.get("vbat", np.full(len(times), np.nan))
     data = np.column_stack([table["x"], table["y"], table["z"], vbat_column])
-    keep = np.isfinite(data[:, :3]).all(axis=1) & np.isfinite(times)
+    keep = np.isfinite(data[:, :3]).all(axis=1)
     times, data = times[keep], data[keep]
-    order = np.argsort(times, kind="stable")
-    times, data = times[order], data[order]
-    times, first = np.unique(times, return_index=True)
-    data = data[first]
     if len(times) < 2 or times[-1] - times[0] < 1.0:
         raise ConfigError(f"log {path} covers less than one second of flight")
     grid = np.arange(times[0], times[-1] + 1e-9, TELEMETRY_PERIOD_S)
     columns = [_resampled(times, data[:, k], grid) for k in range(4)]
-    vbat = columns[3] if np.isfinite(columns[3]).any() else None
-    return LoggedFlight(grid - grid[0], np.column_stack(columns[:3]), vbat, str(path))
+    vbat = columns[3] if "vbat" in table else None
+    missing = {"position": int(np.count_nonzero(~keep))}
+    if "vbat" in table:
+        missing["vbat"] = int(np.count_nonzero(~np.isfinite(vbat_column)))
+    return LoggedFlight(grid - grid[0], np.column_stack(columns[:3]), vbat, str(path), missing)
 
 
 def _resampled(times: np.ndarray, values: np.ndarray, grid: np.ndarray) -> np.ndarray:
@@ -337,10 +355,6 @@ def replay_flight(flight: LoggedFlight, build: Build, *, payload_g: float = 0.0,
         if events and events[-1].kind == EventKind.LANDED:
             events += fleet.run(until_s=end_s + TELEMETRY_PERIOD_S, stop_on=frozenset({EventKind.CRASHED}))
         table = fleet.telemetry()
-    crashed = [e for e in events if e.kind == EventKind.CRASHED]
-    landed = any(e.kind == EventKind.LANDED for e in events)
-    outcome = "crash" if crashed else "ok"
-    detail = crashed[0].detail if crashed else "landed on the floor" if landed else "in the air at the log's end"
     times = table["time_ms"] / 1000.0
 
     def on_grid(values: np.ndarray) -> np.ndarray:
@@ -348,8 +362,36 @@ def replay_flight(flight: LoggedFlight, build: Build, *, payload_g: float = 0.0,
         return np.where(flight.times <= times[-1] + 1e-9, series, np.nan)
 
     positions = np.column_stack([on_grid(table[k]) for k in ("x", "y", "z")])
+    outcome, detail = replay_outcome(flight, phases, events, positions[:, 2])
     return Replay(flight, phases, build.name, on_grid(table["vbat"]), on_grid(table["v_terminal"]),
                   on_grid(table["current_a"]), positions, outcome, detail)
+
+
+def replay_outcome(flight: LoggedFlight, phases: FlightPhases, events: list, sim_z: np.ndarray) -> tuple[str, str]:
+    """The replay's outcome and its detail from one judgement, so that they cannot disagree with each
+    other or with ``phases.ends_on_floor``: how the log ends against how the simulated flight did.
+
+    A log that lands (``ends_on_floor``: back at its first height, its motors stopped) is flown
+    as logged where the simulated drone landed on the floor. A log that ends with its motors
+    running is flown as logged where the simulated drone ends as high above the floor as the
+    logged one, within ``FLOOR_PAD_RADIUS_M`` (the lag of the simulated drone behind its setpoint);
+    the end of its plan there is no landing. Anything else, and any crash, is ``crash``."""
+    crashed = [e for e in events if e.kind == EventKind.CRASHED]
+    if crashed:
+        return "crash", crashed[0].detail
+    if phases.ends_on_floor:
+        if any(e.kind == EventKind.LANDED for e in events):
+            return "ok", "landed on the floor, where the log lands"
+        return "crash", "did not come down by the log's end, where the logged drone lands"
+    logged = _smooth(flight.positions)[:, 2]
+    logged_end = max(float(logged[-1] - logged[0]), 0.0)
+    flown = np.flatnonzero(np.isfinite(sim_z))
+    sim_end = float(sim_z[flown[-1]] - sim_z[flown[0]]) if flown.size else math.nan
+    if not abs(sim_end - logged_end) <= FLOOR_PAD_RADIUS_M:
+        return "crash", (f"ends {sim_end:.2f} m above the floor, where the logged drone ends {logged_end:.2f} m "
+                         "above it with its motors running")
+    where = "in the air" if logged_end > 2.0 * GROUND_CLEARANCE_M else "on the floor with its motors running"
+    return "ok", f"{where} at the log's end, as the logged drone is"
 
 
 def _median(values: np.ndarray) -> float | None:
@@ -405,7 +447,7 @@ def compare_vbat(real: np.ndarray, sim: np.ndarray, motor_on: int, motor_off: in
     rmse = float(np.sqrt(np.mean((sim[both] - real[both]) ** 2))) if both.any() else None
     real_features = vbat_features(real, motor_on, motor_off, settings, loaded_until)
     sim_features = vbat_features(sim, motor_on, motor_off, settings, loaded_until)
-    result: dict[str, Any] = {"vbat_rmse_v": rmse, "samples": int(both.sum())}
+    result: dict[str, Any] = {"vbat_rmse_v": rmse, "compared_samples": int(both.sum())}
     for name, value in real_features.items():
         simulated = sim_features[name]
         result[f"real_{name}"] = value
@@ -429,7 +471,7 @@ def replay_log(path: str | Path, *, airframe: str | None = None, payload_g: floa
         "duration_s": round(float(flight.times[-1]), 2),
         "motor_on_s": round(float(flight.times[phases.motor_on]), 2), "motor_on_from": phases.motor_on_from,
         "motor_off_s": None if phases.motor_off is None else round(float(flight.times[phases.motor_off]), 2),
-        "ends_on_floor": phases.ends_on_floor, "outcome": replay.outcome,
+        "ends_on_floor": phases.ends_on_floor, "outcome": replay.outcome, "missing_rows": flight.missing_rows,
         "sim_start_v": round(float(replay.sim_vbat[0]), 4), "sim_end_v": round(float(replay.sim_vbat[last]), 4),
         "sim_mean_current_a": round(float(np.nanmean(replay.sim_current_a[phases.motor_on:])), 4),
     }

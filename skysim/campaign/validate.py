@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -32,7 +31,9 @@ import numpy as np
 from epds.core.atomic import atomic_path, write_json
 from epds.core.cell import load_cell_params, voltage_trace
 from epds.core.drone import load_build
-from epds.core.logs import airborne_hops, read_csv_text
+from epds.core.engines import ProcessEngine
+from epds.core.interrupts import keeping
+from epds.core.logs import airborne_hops, check_log_file, read_csv_text
 from epds.core.errors import ConfigError
 from epds.core.outputs import OutputFolder
 from epds.core.telemetry import TELEMETRY_PERIOD_S
@@ -97,10 +98,11 @@ def find_logs(data: Path) -> tuple[list[FoundLog], list[str]]:
     """The logs under ``data`` (a folder, searched recursively, or one CSV), in path order, and
     the CSVs skipped as not battery logs."""
     data = Path(data)
-    if data.is_file():
-        paths = [data]
-    elif data.is_dir():
+    if data.is_dir():
         paths = sorted(p for p in data.rglob("*") if p.is_file() and p.suffix.lower() == ".csv")
+    elif data.exists():
+        check_log_file(data, "--data")
+        paths = [data]
     else:
         raise ConfigError(f"--data {data} does not exist; give a folder of real logs")
     found, skipped = [], []
@@ -193,7 +195,8 @@ def hops(flight: LoggedFlight) -> list[LoggedFlight]:
         return [flight]
     cuts = [0] + [(a_end + b_start) // 2 for (_, a_end), (b_start, _) in zip(found, found[1:])] + [len(flight.times)]
     return [LoggedFlight(flight.times[a:b] - flight.times[a], flight.positions[a:b],
-                         None if flight.vbat is None else flight.vbat[a:b], f"{flight.source} [hop {k + 1}]")
+                         None if flight.vbat is None else flight.vbat[a:b], f"{flight.source} [hop {k + 1}]",
+                         flight.missing_rows)
             for k, (a, b) in enumerate(zip(cuts, cuts[1:]))]
 
 
@@ -205,7 +208,8 @@ def _hop_result(found: FoundLog, flight: LoggedFlight, build, settings: dict[str
                               "outcome": replay.outcome, "detail": replay.detail,
                               "motor_on_s": round(float(flight.times[phases.motor_on]), 2),
                               "motor_off_s": None if phases.motor_off is None
-                              else round(float(flight.times[phases.motor_off]), 2)}
+                              else round(float(flight.times[phases.motor_off]), 2),
+                              "log_rows_missing": flight.missing_rows}
     if flight.vbat is None:
         result["detail"] += "; the log has no vbat"
         return result
@@ -366,15 +370,21 @@ def _validate(data: str | Path, found: list[FoundLog], skipped: list[str], setti
     tell = progress or (lambda _done, _total: None)
     batches: list = []
     tell(0, len(tasks))
-    if workers == 1:
-        for task in tasks:
-            batches.append(_one(task))
-            tell(len(batches), len(tasks))
-    else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            for batch in pool.map(_one, tasks):
-                batches.append(batch)
+
+    def kept() -> str:
+        plots = "" if out is None else f", their plots kept in {plot_dir} and no report written"
+        return f"{len(batches)} of {len(tasks)} logs replayed{plots}, rerun the same command to replay them all"
+
+    with keeping(kept):
+        if workers == 1:
+            for task in tasks:
+                batches.append(_one(task))
                 tell(len(batches), len(tasks))
+        else:
+            with ProcessEngine(workers, _one) as pool:
+                for handle in [pool.submit(task) for task in tasks]:
+                    batches.append(pool.result(handle))
+                    tell(len(batches), len(tasks))
     results = [r for batch in batches for r in batch]
     if all(r["outcome"] == REFUSED for r in results):
         raise ConfigError(results[0]["detail"] if len(results) == 1 else

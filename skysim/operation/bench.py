@@ -54,7 +54,7 @@ def measure(scenario_path: Path, seeds: int, progress: Callable[[int, str], None
             flown = fly_approach(scenario, name, network=network, settings=settings,
                                  predictor=predictor if name == "epds" else None,
                                  watch=None if progress is None else watch)
-            entry = approach_entry(flown)["summary"]
+            entry = approach_entry(flown, timings=True)["summary"]
             replay = simulate(network, requests, approach_name=name, settings=settings).summary
             flown_runs += 1
             if progress is not None:

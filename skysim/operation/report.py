@@ -82,6 +82,14 @@ COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("gain_pct", "gain %", ".1f"),
 )
 """Table columns: row key, header, number format. The gain header names the reference."""
+TIMING_COLUMNS = ("planning_ms", "wall_s", "real_time_factor")
+"""Columns measured on the wall clock, shown only for a run that holds them (``skysim run --timings``)."""
+
+
+def _columns(rows: list[dict]) -> tuple[tuple[str, str, str], ...]:
+    """The table's columns: the wall-clock ones only where some row has a value for them."""
+    timed = {key for key in TIMING_COLUMNS if any(row.get(key) is not None for row in rows)}
+    return tuple(column for column in COLUMNS if column[0] not in TIMING_COLUMNS or column[0] in timed)
 
 MISSING = "-"
 
@@ -181,13 +189,13 @@ def _cell(value, number_format: str) -> str:
 
 def _headers(rows: list[dict]) -> list[str]:
     reference = rows[0]["reference"] if rows else ""
-    return [f"{reference} gain %" if key == "gain_pct" else header for key, header, _ in COLUMNS]
+    return [f"{reference} gain %" if key == "gain_pct" else header for key, header, _ in _columns(rows)]
 
 
 def format_table(rows: list[dict]) -> list[str]:
     """The comparison as fixed-width lines for a terminal: header, rule, one line per approach."""
     headers = _headers(rows)
-    cells = [[_cell(row.get(key), fmt) for key, _, fmt in COLUMNS] for row in rows]
+    cells = [[_cell(row.get(key), fmt) for key, _, fmt in _columns(rows)] for row in rows]
     widths = [max([len(header), *(len(line[i]) for line in cells)]) for i, header in enumerate(headers)]
 
     def line(values: list[str]) -> str:
@@ -200,10 +208,10 @@ def format_table(rows: list[dict]) -> list[str]:
 
 def _markdown_table(rows: list[dict]) -> list[str]:
     headers = _headers(rows)
-    alignment = [":---" if key in ("approach",) else "---:" for key, _, _ in COLUMNS]
+    alignment = [":---" if key in ("approach",) else "---:" for key, _, _ in _columns(rows)]
     lines = ["| " + " | ".join(headers) + " |", "| " + " | ".join(alignment) + " |"]
     for row in rows:
-        values = [_cell(row.get(key), fmt).replace("|", "\\|") for key, _, fmt in COLUMNS]
+        values = [_cell(row.get(key), fmt).replace("|", "\\|") for key, _, fmt in _columns(rows)]
         lines.append("| " + " | ".join(values) + " |")
     return lines
 

@@ -23,8 +23,9 @@ from pathlib import Path
 
 import numpy as np
 
-from epds.core.atomic import digest_of, write_json
+from epds.core.atomic import check_writable, digest_of, write_json
 from epds.core.figures import figure_suffix
+from epds.core.interrupts import keeping
 from epds.core.paths import file_safe
 from epds.composition import SegmentPredictor, approach, load_ecp_predictor
 from epds.core.layout import CityLayout, load_layout
@@ -41,11 +42,12 @@ from epds.simulation import (
     load_settings,
     simulate,
 )
+from epds.simulation.results import TIMING_KEYS, prediction_warning
 from epds.core.telemetry import write_table
 from skysim.flight.fleet import Fleet
 from skysim.flight.backend import PhysicsBackend
 from skysim.output.recording import Event, PadStatusChange, write_recording
-from skysim.output.viewer import RecordingTarget, as_target
+from skysim.output.viewer import RECORDING_SUFFIXES, RecordingTarget, as_target
 from skysim.operation.scenario import Scenario
 from skysim.world.wind import wind_from_spec
 from epds.core.events import EventKind
@@ -146,49 +148,62 @@ def operation_span_s(result: SimulationResult) -> float:
 
 def run_scenario(scenario: Scenario, approaches: Sequence[str], *, out_dir: Path | None = None,
                  record: Path | RecordingTarget | None = None,
-                 on_approach: Callable[[str], Watch | None] | None = None, figure_format: str | None = None) -> dict:
+                 on_approach: Callable[[str], Watch | None] | None = None, figure_format: str | None = None,
+                 timings: bool = False) -> dict:
     """Fly the scenario with each approach; with ``out_dir``, write everything there (a folder
     claimed for ``skysim run``: see :class:`epds.core.outputs.OutputFolder`), the figures as
     ``figure_format`` (png, pdf or svg). ``on_approach`` hears of each approach as it starts,
-    and may return a :data:`Watch` for its progress."""
+    and may return a :data:`Watch` for its progress. The wall-clock figures are in the run only
+    with ``timings`` (:func:`approach_entry`), so that the same seed writes the same bytes."""
     figure_suffix(figure_format)
+    saved = as_target(record).save if record else None
+    if saved is not None:
+        for name in approaches:
+            check_writable(recording_path(saved, name, len(approaches)), RECORDING_SUFFIXES, "recording")
     if out_dir is None:
-        return _run_scenario(scenario, approaches, None, record, on_approach, figure_format)
+        return _run_scenario(scenario, approaches, None, record, on_approach, figure_format, timings)
     with OutputFolder(out_dir, "skysim run", digest_of(scenario.describe())):
-        return _run_scenario(scenario, approaches, Path(out_dir), record, on_approach, figure_format)
+        return _run_scenario(scenario, approaches, Path(out_dir), record, on_approach, figure_format, timings)
 
 
 def _run_scenario(scenario: Scenario, approaches: Sequence[str], out_dir: Path | None,
                   record: Path | RecordingTarget | None, on_approach: Callable[[str], Watch | None] | None,
-                  figure_format: str | None = None) -> dict:
-    layout = load_layout()
-    settings = scenario_settings(scenario)
-    network = load_network(scenario.city, settings, scenario.dataset)
-    predictor = None
-    if scenario.model and any(approach(a).regime.predictive for a in approaches):
-        predictor = load_ecp_predictor(resolve(scenario.model))
+                  figure_format: str | None = None, timings: bool = False) -> dict:
     run = {"scenario": {**scenario.describe(), "approaches": list(approaches)}, "approaches": {}}
     written: dict[str, Path] = {}
-    for name in approaches:
-        watch = on_approach(name) if on_approach is not None else None
-        flown = fly_approach(scenario, name, layout=layout, network=network, settings=settings,
-                             predictor=predictor if approach(name).regime.predictive else None, watch=watch)
-        run["approaches"][name] = approach_entry(flown)
-        if out_dir is not None:
-            written[f"telemetry_{name}"] = write_table(flown.telemetry,
-                                                       Path(out_dir) / f"telemetry_{file_safe(name)}.parquet")
-        if record:
-            target = as_target(record)
-            if target.save is not None:
-                target = target.saving_to(recording_path(target.save, name, len(approaches)))
-            recorded = record_approach(target, layout, flown, scenario.name)
-            if recorded is not None:
-                written[f"recording_{name}"] = recorded
-    if out_dir is not None:
-        from skysim.operation.report import write_report
 
-        written.update(write_report(run, Path(out_dir), figure_format))
-        written["summary"] = write_json(Path(out_dir) / "summary.json", run)
+    def kept() -> str:
+        where = "" if out_dir is None else f" in {out_dir}"
+        return (f"{len(run['approaches'])} of {len(approaches)} approaches flown, no summary or report written{where}, "
+                "rerun the same command to fly the scenario whole")
+
+    with keeping(kept):
+        layout = load_layout()
+        settings = scenario_settings(scenario)
+        network = load_network(scenario.city, settings, scenario.dataset)
+        predictor = None
+        if scenario.model and any(approach(a).regime.predictive for a in approaches):
+            predictor = load_ecp_predictor(resolve(scenario.model))
+        for name in approaches:
+            watch = on_approach(name) if on_approach is not None else None
+            flown = fly_approach(scenario, name, layout=layout, network=network, settings=settings,
+                                 predictor=predictor if approach(name).regime.predictive else None, watch=watch)
+            run["approaches"][name] = approach_entry(flown, timings=timings)
+            if out_dir is not None:
+                written[f"telemetry_{name}"] = write_table(flown.telemetry,
+                                                           Path(out_dir) / f"telemetry_{file_safe(name)}.parquet")
+            if record:
+                target = as_target(record)
+                if target.save is not None:
+                    target = target.saving_to(recording_path(target.save, name, len(approaches)))
+                recorded = record_approach(target, layout, flown, scenario.name)
+                if recorded is not None:
+                    written[f"recording_{name}"] = recorded
+        if out_dir is not None:
+            from skysim.operation.report import write_report
+
+            written.update(write_report(run, Path(out_dir), figure_format))
+            written["summary"] = write_json(Path(out_dir) / "summary.json", run)
     run["outputs"] = {key: str(path) for key, path in sorted(written.items())}
     return run
 
@@ -203,8 +218,13 @@ def recording_path(record: Path, approach_name: str, count: int) -> Path:
 
 # -- the run as plain data ---------------------------------------------------------------------
 
-def approach_entry(flown: ApproachRun) -> dict:
-    """Summary, deliveries, legs, pad intervals and schedule events of one approach."""
+PHYSICS_TIMING_KEYS = ("physics_wall_s", "real_time_factor")
+"""The physics run's own wall-clock figures, beside the scheduler's (:data:`TIMING_KEYS`)."""
+
+
+def approach_entry(flown: ApproachRun, *, timings: bool = False) -> dict:
+    """Summary, deliveries, legs, pad intervals and schedule events of one approach; the summary's
+    wall-clock figures (:data:`TIMING_KEYS`, :data:`PHYSICS_TIMING_KEYS`) only with ``timings``."""
     result = flown.result
     deliveries, legs, intervals = [], [], []
     for outcome in result.outcomes:
@@ -232,14 +252,12 @@ def approach_entry(flown: ApproachRun) -> dict:
         intervals.append({"node": booking.node, "pad": booking.pad, "drone": booking.drone,
                           "start_s": booking.start_s, "end_s": booking.end_s, "status": "pred_recharging",
                           "made_s": booking.made_s})
-    summary = dict(result.summary)
-    summary.update({
-        "backend": result.backend, "predictor": result.predictor, "sim_s": flown.sim_s,
-        "physics_wall_s": flown.wall_s,
-        "real_time_factor": flown.sim_s / flown.wall_s if flown.wall_s > 0 else None,
-        "prediction_error": prediction_error(legs),
-        "ground_delay_s": float(sum(flown.ground_delays)),
-    })
+    summary = {key: value for key, value in result.summary.items() if timings or key not in TIMING_KEYS}
+    summary.update({"backend": result.backend, "predictor": result.predictor, "sim_s": flown.sim_s})
+    if timings:
+        summary.update({"physics_wall_s": flown.wall_s,
+                        "real_time_factor": flown.sim_s / flown.wall_s if flown.wall_s > 0 else None})
+    summary.update({"prediction_error": prediction_error(legs), "ground_delay_s": float(sum(flown.ground_delays))})
     events = [{"time_s": e.time_s, "drone": e.drone, "kind": e.kind, "text": e.text} for e in result.log]
     return {"summary": summary, "deliveries": deliveries, "legs": legs, "pad_intervals": intervals,
             "events": events}

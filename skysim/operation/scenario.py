@@ -22,8 +22,10 @@ from epds.core.config import Field, check_section, check_sections, read_toml
 from epds.core.errors import ConfigError, RouteError
 from epds.core.flight_plan import load_plan_settings
 from epds.core.layout import CityLayout, load_layout
+from epds.core.limits import MAX_RUN_S
 from epds.core.outputs import check_name
 from epds.core.paths import DEFAULT_MODEL, resolve, shipped
+from epds.ecp.model_folder import read_model_folder
 from epds.model import ER
 from skysim.vehicle.airframe import load_airframe
 from skysim.world.wind import wind_from_spec
@@ -55,13 +57,13 @@ def _drones_spec() -> dict[str, Field]:
 _GENERATOR_SPEC = {
     "payload_min_g": Field(float, minimum=0.0),
     "payload_max_g": Field(float, minimum=0.0),
-    "release_interval_s": Field(float, minimum=0.0),
+    "release_interval_s": Field(float, minimum=0.0, maximum=MAX_RUN_S, unit="s"),
 }
 _REQUEST_SPEC = {
     "source": Field(str),
     "destination": Field(str),
     "payload_g": Field(float, minimum=0.0, required=False, default=0.0),
-    "release_s": Field(float, minimum=0.0, required=False, default=0.0),
+    "release_s": Field(float, minimum=0.0, maximum=MAX_RUN_S, required=False, default=0.0, unit="s"),
 }
 _SECTIONS = ("scenario", "drones", "requests")
 
@@ -143,14 +145,29 @@ def load_scenario(path: str | Path) -> Scenario:
     if generator["payload_min_g"] > generator["payload_max_g"]:
         raise ConfigError(f"{where} [requests]: payload_min_g {generator['payload_min_g']:g} is above "
                           f"payload_max_g {generator['payload_max_g']:g}; swap them")
+    _check_release_span(drones["count"], generator["release_interval_s"], f"{where} [requests]")
     approaches = _approaches(scenario.pop("approaches"), where)
     requests = _listed_requests(listed, drones["count"], where, layout)
     for key in ("dataset", "model", "simulation_config"):
         if scenario[key] and not resolve(scenario[key]).exists():
             raise ConfigError(f"{where} [scenario] {key}: {scenario[key]} does not exist; give a path relative "
                               "to the project root or an absolute one")
+    if scenario["model"]:
+        try:
+            read_model_folder(resolve(scenario["model"]))
+        except ConfigError as exc:
+            raise ConfigError(f"{where} [scenario] model: {exc}") from exc
     return Scenario(approaches=approaches, drones=drones["count"], speed_mps=drones["speed_mps"],
                     cell_seed=drones["cell_seed"], requests=requests, source=where, **scenario, **generator)
+
+
+def _check_release_span(count: int, interval_s: float, where: str) -> None:
+    """The generator's releases span about ``count`` gaps; physics idles through that wait, so it
+    is held to the run's bound as a listed release is."""
+    if count * interval_s > MAX_RUN_S:
+        raise ConfigError(f"{where}: {count} releases {interval_s:g} s apart span about {count * interval_s:g} s, "
+                          f"more than the {MAX_RUN_S:g} s a run may last; lower release_interval_s to at most "
+                          f"{MAX_RUN_S / count:g}")
 
 
 def _approaches(value: list, where: str) -> tuple[str, ...]:

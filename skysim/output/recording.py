@@ -29,7 +29,6 @@ Entity paths (``N`` is a drone id)::
 
 from __future__ import annotations
 
-import os
 import sys
 import uuid
 from dataclasses import dataclass
@@ -40,7 +39,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from epds.core.atomic import check_writable
+from epds.core.atomic import atomic_path, check_writable
 from epds.core.errors import ConfigError
 from epds.core.events import EventKind
 from epds.core.telemetry import validate_table
@@ -210,20 +209,15 @@ def write_recording(
 
 
 def _save(path: Path, app_id: str, recording_id: str, blueprint: rrb.Blueprint, send) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    # Rerun creates the temporary file itself, so it gets the usual permissions; the rename
-    # in the same folder makes the finished recording appear in one step.
-    temporary = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
-    stream = rr.RecordingStream(app_id, recording_id=recording_id)
-    try:
-        stream.save(temporary, default_blueprint=blueprint)
-        send(stream)
-        stream.disconnect()
-        os.replace(temporary, path)
-    except BaseException:
-        stream.disconnect()
-        temporary.unlink(missing_ok=True)
-        raise
+    """Rerun's file writer fills the temporary file of :func:`epds.core.atomic.atomic_path`, so a
+    recording follows the same rule as every other single file and appears in one step."""
+    with atomic_path(path) as temporary:
+        stream = rr.RecordingStream(app_id, recording_id=recording_id)
+        try:
+            stream.save(temporary, default_blueprint=blueprint)
+            send(stream)
+        finally:
+            stream.disconnect()
 
 
 def _stream_live(url: str, app_id: str, recording_id: str, blueprint: rrb.Blueprint, send,

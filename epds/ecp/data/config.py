@@ -23,8 +23,11 @@ STATE_SOURCES = ("auto", "vbat")
 _SAMPLE_COUNT = Field(int, minimum=1, maximum=10_000)
 """A window or prediction length, in samples."""
 
+PERIOD_FIELD = Field(float, minimum=0.0, exclusive_minimum=True, maximum=10.0, unit="s")
+"""The resampling period of the data, and of the data a model was trained on."""
+
 _DATA_SPEC = {
-    "period_s": Field(float, minimum=0.0, exclusive_minimum=True, maximum=10.0),
+    "period_s": PERIOD_FIELD,
     "in_flight_phases": Field(list),
     "max_gap_s": Field(float, minimum=0.0),
     "airborne_height_m": Field(float, minimum=0.0),

@@ -17,7 +17,7 @@ import numpy as np
 
 from epds.core.dataset_files import FLIGHTS, TELEMETRY, check_not_orphaned, is_dataset, verified_dataset
 from epds.core.errors import ConfigError
-from epds.core.logs import airborne_hops, flight_groups, read_columns, standardise_columns
+from epds.core.logs import airborne_hops, check_log_file, flight_groups, read_columns, standardise_columns
 from epds.ecp.data.cleaning import Segment, clean_segment, in_flight_mask, segment_rows
 from epds.ecp.data.config import EcpConfig, load_config
 
@@ -107,10 +107,9 @@ def load_dataset(path: str | Path, config: EcpConfig | None = None, *,
             if not files:
                 raise ConfigError(f"{path} holds no telemetry.parquet and no .parquet/.csv telemetry files")
             tables = [(f, None) for f in files]
-    elif path.is_file():
-        tables = [(path, None)]
     else:
-        raise ConfigError(f"dataset {path} does not exist")
+        check_log_file(path, "dataset")
+        tables = [(path, None)]
     segments, report = _read_files(tables, config, dt, shortest)
     if not segments:
         raise ConfigError(f"{path}: no usable in-flight segment (after leaving out {report['skipped_outcome']} "
@@ -139,14 +138,22 @@ def _read_files(files: Sequence[tuple[Path, Path | None]], config: EcpConfig, dt
     """Cleaned segments of (telemetry, flights table) pairs, the report counting what was left out.
 
     Flight ids of each file after the first are shifted past those before it, so that flights
-    of different files stay apart.
+    of different files stay apart. A flight of a later file that another file already gave (the
+    same cleaned data, by :func:`flight_fingerprints`: the file given twice, or a copy of it) is
+    counted once, and the repeats in ``flights_repeated``.
     """
     segments: list[Segment] = []
     report = {"files": len(files), "skipped_outcome": 0, "skipped_short": 0, "skipped_ground": 0,
-              "rows_duplicated": 0}
+              "rows_duplicated": 0, "flights_repeated": 0}
     offset = 0
+    known: set[str] = set()
     for telemetry, flights in files:
         found = _segments_of_file(telemetry, flights, config, dt, report, shortest)
+        prints = flight_fingerprints(found)
+        repeated = {f for f, digest in prints.items() if digest in known}
+        report["flights_repeated"] += len(repeated)
+        known |= set(prints.values())
+        found = [s for s in found if s.flight_id not in repeated]
         for s in found:
             s.flight_id += offset
         offset = max([offset] + [s.flight_id + 1 for s in found])
