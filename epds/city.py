@@ -63,6 +63,9 @@ _CITY_SPEC = {
 }
 CSV_COLUMNS = ("id", "x", "y", "z", "pads", "edges")
 _CSV_REQUIRED = CSV_COLUMNS[:5]
+_NAMED_COLUMNS = 12
+"""Header names a message about a skyway CSV's header quotes (twice the columns it may have); the
+rest are counted, so that a runaway header of 10^6 columns is one short line."""
 _POINT_PROPERTIES = ("id", "pads", "z", "height", "edges")
 _LINE_PROPERTIES = ("from", "to")
 _NODE_ID = re.compile(r"[A-Za-z0-9_.\-]{1,64}")
@@ -269,9 +272,13 @@ def _parse_csv(text: str, where: str) -> tuple[list[Site], list[tuple[str, str, 
     unknown = [h for h in header if h not in CSV_COLUMNS]
     missing = [h for h in _CSV_REQUIRED if h not in header]
     if unknown or missing or len(set(header)) != len(header):
-        raise ConfigError(f"{where}: header {','.join(header)} must name the columns {','.join(_CSV_REQUIRED)} "
-                          f"and optionally edges, each once (unknown: {unknown or 'none'}, missing: "
-                          f"{missing or 'none'})")
+        shown = ",".join(header[:_NAMED_COLUMNS])
+        if len(header) > _NAMED_COLUMNS:
+            shown += f",... ({len(header)} columns)"
+        more = f" and {len(unknown) - _NAMED_COLUMNS} more" if len(unknown) > _NAMED_COLUMNS else ""
+        raise ConfigError(f"{where}: header {shown} must name the columns {','.join(_CSV_REQUIRED)} "
+                          f"and optionally edges, each once (unknown: {unknown[:_NAMED_COLUMNS] or 'none'}{more}, "
+                          f"missing: {missing or 'none'})")
     sites, links = [], []
     try:
         for line, row in enumerate(rows, start=2):

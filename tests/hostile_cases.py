@@ -649,10 +649,272 @@ def _nan_weights_model(folder: Path) -> None:
     (folder / "model.json").write_text(json.dumps(meta, indent=1))
 
 
+# -- from outside the probe: packed and re-encoded files, links that loop, /proc, pickles ----
+
+OUTSIDE = "outside"
+"""The folder of this section's fixtures, apart from the others (its links loop or lead to /etc)."""
+PROC_FILES = ("/proc/self/mem", "/proc/self/status")
+"""Kernel files that stat as regular files: one that cannot be read from its start, one that reads
+as text that is no configuration, log or table."""
+WIDE_COLUMNS = 1_000_000
+"""Columns in the header (and every row) of a runaway export: 10^6, as tried on the issue."""
+WIDE_ROWS = 3
+"""Rows of that export: enough to be a table, few enough to keep the file near 10 MB."""
+RAY_ADDRESSES = {"ray:// without a host": "ray://", "port 99999": ":99999", "port 0": "127.0.0.1:0",
+                 "a port in letters": "127.0.0.1:ray"}
+"""Cluster addresses no Ray cluster can have, refused before Ray is started."""
+ENCODINGS = ("gzip", "zip", "UTF-16 with BOM", "UTF-16 without BOM", "NUL bytes")
+"""What a valid text file becomes when it is packed, saved by another editor, or cut by a crash."""
+TOML_KEYS = ("a homoglyph key", "a zero-width space in a key", "a key given twice")
+JSON_KEYS = ("a homoglyph key", "a key given twice")
+"""Keys that look right and are not: a Cyrillic letter for a Latin one, an invisible character,
+or the same key twice (a JSON reader that keeps the last would read what the user never meant)."""
+PICKLES = ("a bare pickle", "a torch archive")
+"""Malicious weights and tables: files that run a command when unpickled (``__reduce__`` returning
+``os.system``), with every checksum updated, so that only the loader's own safety stands in the
+way: the command would create ``pickle_ran`` in the fixture folder, which the judge sees as a
+file written."""
+
+
+def _outside(rel: str) -> str:
+    return rel if rel.startswith("/") else _r(f"{OUTSIDE}/{rel}")
+
+
+def _outside_inputs(stem: str, kinds: tuple[str, ...], loop: str) -> dict[str, str]:
+    """Hostile inputs of one kind: ``stem``'s damaged copies, a link loop, and the /proc files."""
+    inputs = {what: _outside(f"{stem}_{_slug(what)}{Path(loop).suffix}") for what in kinds}
+    inputs["a symbolic link loop"] = _outside(loop)
+    inputs.update({path: path for path in PROC_FILES})
+    return inputs
+
+
+def _outside_crossed(commands, inputs: dict[str, str], label: str) -> list[Case]:
+    return [Case(f"outside: {program} {argv[0]}: {label.format(what)}", program,
+                 tuple(a.replace(IN, path) for a in argv))
+            for program, argv in commands for what, path in inputs.items()]
+
+
+def _outside_cases() -> list[Case]:
+    config_commands = {
+        "simulation": ("epds", ("simulate", "--config", IN)),
+        "campaign": ("skysim", ("dataset", "--config", IN, "--out", _r("fresh/dataset"))),
+        "experiments": ("epds", ("experiments", "--config", IN, "--out", _r("fresh/experiments"))),
+        "scenario": ("skysim", ("run", IN, "--out", _r("fresh/run"))),
+    }
+    cases = []
+    for stem, command in config_commands.items():
+        cases += _outside_crossed([command], _outside_inputs(stem, ENCODINGS + TOML_KEYS, "loop_a.toml"), "{} config")
+    log_commands = [
+        ("skysim", ("replay-log", "--log", IN, "--json")),
+        ("epds", ("evaluate", "--model", _r("model_ok"), "--csv", IN)),
+        ("epds", ("predict", "--model", _r("model_ok"), "--telemetry", IN, "--segment-s", "40")),
+        ("skysim", ("validate", "--data", IN, "--jobs", "1", "--quiet")),
+        ("skysim", ("plot-current", "--telemetry", IN, "--out", _r("fresh/c.png"))),
+    ]
+    wide = ENCODINGS + (f"{WIDE_COLUMNS} columns",)
+    cases += _outside_crossed(log_commands, _outside_inputs("log", wide, "loop_a.csv"), "{} log")
+    skyway_commands = [
+        ("epds", ("city", "--network", f"file:{IN}", "--out", _r("fresh/copy.geojson"))),
+        ("epds", ("simulate", "--network", f"file:{IN}", "--drones", "2")),
+    ]
+    skyways = _outside_inputs("sky", wide, "loop_a.csv")
+    skyways.update({f"GeoJSON {what}": _outside(f"sky_{_slug(what)}.geojson") for what in ENCODINGS + JSON_KEYS})
+    cases += _outside_crossed(skyway_commands, skyways, "skyway file {}")
+    model_commands = [
+        ("epds", ("predict", "--model", IN, "--telemetry", _r("ds_ok/telemetry.parquet"), "--segment-s", "20",
+                  "--at-s", "5")),
+        ("epds", ("evaluate", "--model", IN, "--dataset", _r("ds_ok"))),
+        ("epds", ("simulate", "--network", "cbd7", "--drones", "5", "--model", IN)),
+    ]
+    models = {f"model.json {what}": _outside(f"model_{_slug(what)}") for what in ENCODINGS + JSON_KEYS}
+    models.update({f"weights.pt a malicious pickle, {what}": _outside(f"model_{_slug(what)}") for what in PICKLES})
+    models.update({"a symbolic link loop": _outside("model_loop_a"), "/proc/self": "/proc/self",
+                   **{path: path for path in PROC_FILES}})
+    cases += _outside_crossed(model_commands, models, "model {}")
+    datasets = {f"manifest.json {what}": _outside(f"ds_{_slug(what)}") for what in ENCODINGS + JSON_KEYS}
+    datasets.update({f"{table} a malicious pickle, {what}": _outside(f"ds_{_slug(table)}_{_slug(what)}")
+                     for table in ("flights.parquet", "telemetry.parquet") for what in PICKLES})
+    datasets.update({"a zip of the dataset": _outside("ds_ok.zip"), "a symbolic link loop": _outside("ds_loop_a"),
+                     "/proc/self": "/proc/self", **{path: path for path in PROC_FILES}})
+    cases += _outside_crossed([("epds", ("train", "--dataset", IN, "--out", _r("fresh/model")))], datasets,
+                              "dataset {}")
+    cases += _outside_output_cases()
+    for what, address in RAY_ADDRESSES.items():
+        cases += [
+            Case(f"outside: skysim dataset --address {what}", "skysim",
+                 ("dataset", "--config", "configs/campaign_sample.toml", "--out", _r("fresh/dataset"), "--backend",
+                  "ray", "--address", address)),
+            Case(f"outside: epds experiments --address {what}", "epds",
+                 ("experiments", "--quick", "--out", _r("fresh/experiments"), "--backend", "ray", "--address",
+                  address)),
+        ]
+    cases.append(Case("outside: epds experiments --address no cluster", "epds",
+                      ("experiments", "--quick", "--out", _r("fresh/experiments"), "--backend", "ray", "--address",
+                       "127.0.0.1:1")))
+    return cases
+
+
+def _outside_output_cases() -> list[Case]:
+    """Links given as an output: to /etc/passwd as a file, to /etc as a folder, and loops of both."""
+    files = {
+        "epds city --out": ("epds", ("city", "--network", "city:20", "--out", "{o}.csv")),
+        "skysim replay-log --out": ("skysim", ("replay-log", "--log", _r("log_ok.csv"), "--out", "{o}.csv")),
+        "skysim fly --telemetry": ("skysim", ("fly", "--route", "N1,N2", "--telemetry", "{o}.csv")),
+        "skysim plot-current --out": ("skysim", ("plot-current", "--telemetry", _r("ds_ok/telemetry.parquet"),
+                                                 "--out", "{o}.png")),
+        "skysim fit-battery --out": ("skysim", ("fit-battery", "--data", _r("adir"), "--out", "{o}.json")),
+        "epds fluctuation --out": ("epds", ("fluctuation", "--csv", _r("log_ok.csv"), "--out", "{o}.json")),
+    }
+    folders = {
+        "skysim run --out": ("skysim", ("run", "configs/scenarios/demo.toml", "--out", "{o}")),
+        "skysim dataset --out": ("skysim", ("dataset", "--config", "configs/campaign_sample.toml", "--out", "{o}")),
+        "skysim demo --out": ("skysim", ("demo", "--out", "{o}")),
+        "epds train --out": ("epds", ("train", "--dataset", _r("ds_ok"), "--out", "{o}")),
+        "epds experiments --out": ("epds", ("experiments", "--quick", "--out", "{o}")),
+        "epds ecp-report --out": ("epds", ("ecp-report", "--dataset", _r("ds_ok"), "--out", "{o}")),
+    }
+    places = [(files, "a symbolic link to /etc/passwd", "etc_passwd"), (files, "a symbolic link loop", "out_loop_a"),
+              (folders, "a symbolic link to /etc", "etc_folder"), (folders, "a symbolic link loop", "dir_loop_a")]
+    return [Case(f"outside: {command} {what}", program, tuple(a.replace("{o}", _outside(link)) for a in argv))
+            for commands, what, link in places for command, (program, argv) in commands.items()]
+
+
+def _outside_fixtures(root: Path) -> None:
+    folder = root / OUTSIDE
+    folder.mkdir()
+    for stem, config in (("simulation", "configs/simulation.toml"), ("campaign", "configs/campaign_sample.toml"),
+                         ("experiments", "configs/experiments.toml"), ("scenario", "configs/scenarios/demo.toml")):
+        text = (PROJECT / config).read_text()
+        for what, data in {**_encoded(text.encode(), Path(config).name), **_toml_keys(text)}.items():
+            (folder / f"{stem}_{_slug(what)}.toml").write_bytes(data)
+    log = _log_text(_lying_mission(), "t,x,y,z,vbat").encode()
+    sky = (PROJECT / "assets" / "cities" / "city_example.csv").read_bytes()
+    for stem, text in (("log", log), ("sky", sky)):
+        for what, data in _encoded(text, f"{stem}.csv").items():
+            (folder / f"{stem}_{_slug(what)}.csv").write_bytes(data)
+        _wide_csv(folder / f"{stem}_{_slug(f'{WIDE_COLUMNS} columns')}.csv", text)
+    geojson = json.loads((PROJECT / "assets" / "cities" / "city_example.geojson").read_text())
+    for what, data in {**_encoded(json.dumps(geojson, indent=1).encode(), "city.geojson"),
+                       **_json_keys(geojson, "features", [])}.items():
+        (folder / f"sky_{_slug(what)}.geojson").write_bytes(data)
+    meta = json.loads((root / "model_ok" / "model.json").read_text())
+    for what, data in {**_encoded(json.dumps(meta, indent=1).encode(), "model.json"),
+                       **_json_keys(meta, "hidden", 1)}.items():
+        _linked_copy(root / "model_ok", folder / f"model_{_slug(what)}", {"model.json": data})
+    manifest = json.loads((root / "ds_ok" / "manifest.json").read_text())
+    for what, data in {**_encoded(json.dumps(manifest, indent=2).encode(), "manifest.json"),
+                       **_json_keys(manifest, "checksums", {})}.items():
+        _linked_copy(root / "ds_ok", folder / f"ds_{_slug(what)}", {"manifest.json": data})
+    marker = folder / "pickle_ran"
+    for what in PICKLES:
+        payload = _pickled_command(marker, what)
+        digest = hashlib.sha256(payload).hexdigest()
+        signed = dict(meta, weights=dict(meta["weights"], sha256=digest))
+        _linked_copy(root / "model_ok", folder / f"model_{_slug(what)}",
+                     {"weights.pt": payload, "model.json": json.dumps(signed, indent=1).encode()})
+        for table in ("flights.parquet", "telemetry.parquet"):
+            signed = dict(manifest, checksums=dict(manifest["checksums"], **{table: digest}))
+            _linked_copy(root / "ds_ok", folder / f"ds_{_slug(table)}_{_slug(what)}",
+                         {table: payload, "manifest.json": json.dumps(signed, indent=2).encode()})
+    shutil.make_archive(str(folder / "ds_ok"), "zip", root / "ds_ok")
+    for a, b in (("loop_a.toml", "loop_b.toml"), ("loop_a.csv", "loop_b.csv"), ("model_loop_a", "model_loop_b"),
+                 ("ds_loop_a", "ds_loop_b"), ("dir_loop_a", "dir_loop_b"),
+                 *((f"out_loop_a{s}", f"out_loop_b{s}") for s in (".csv", ".png", ".json"))):
+        (folder / a).symlink_to(folder / b)
+        (folder / b).symlink_to(folder / a)
+    for suffix in (".csv", ".png", ".json"):
+        (folder / f"etc_passwd{suffix}").symlink_to("/etc/passwd")
+    (folder / "etc_folder").symlink_to("/etc")
+
+
+def _encoded(data: bytes, name: str) -> dict[str, bytes]:
+    """``data`` (UTF-8 text) as each of :data:`ENCODINGS` makes it."""
+    import gzip
+    import io
+    import zipfile
+
+    packed = io.BytesIO()
+    with zipfile.ZipFile(packed, "w") as archive:
+        archive.writestr(name, data)
+    text = data.decode("utf-8")
+    middle = data.index(b"\n", len(data) // 2) + 1
+    return {"gzip": gzip.compress(data, mtime=0), "zip": packed.getvalue(),
+            "UTF-16 with BOM": text.encode("utf-16"), "UTF-16 without BOM": text.encode("utf-16-le"),
+            "NUL bytes": data[:middle] + b"\0" * 16 + data[middle:]}
+
+
+def _homoglyph(key: str) -> str:
+    """``key`` with its first Latin a, e, i or o written in Cyrillic: it looks the same."""
+    cyrillic = {"a": "\u0430", "e": "\u0435", "i": "\u0456", "o": "\u043e"}
+    at = next(i for i, c in enumerate(key) if c in cyrillic)
+    return key[:at] + cyrillic[key[at]] + key[at + 1:]
+
+
+def _toml_keys(text: str) -> dict[str, bytes]:
+    """The TOML ``text`` with its first key disguised each way of :data:`TOML_KEYS` (quoted, as a
+    bare key may hold neither a Cyrillic letter nor an invisible one)."""
+    lines = text.splitlines()
+    at = next(i for i, line in enumerate(lines) if line[:1].isalpha() and " = " in line)
+    key, value = lines[at].split(" = ", 1)
+    variants = {"a homoglyph key": [f'"{_homoglyph(key)}" = {value}'],
+                "a zero-width space in a key": [f'"{key[:1]}\u200b{key[1:]}" = {value}'],
+                "a key given twice": [lines[at], lines[at]]}
+    return {what: ("\n".join(lines[:at] + new + lines[at + 1:]) + "\n").encode() for what, new in variants.items()}
+
+
+def _json_keys(values: dict, key: str, decoy) -> dict[str, bytes]:
+    """The JSON object ``values`` with ``key`` disguised, or given twice: first as ``decoy``, then
+    as it was, so that a reader keeping the last key reads it as if nothing were wrong."""
+    text = json.dumps(values, indent=1)
+    disguised = {(_homoglyph(k) if k == key else k): v for k, v in values.items()}
+    return {"a homoglyph key": json.dumps(disguised, indent=1).encode(),
+            "a key given twice": ("{" + f"{json.dumps(key)}: {json.dumps(decoy)}," + text[1:]).encode()}
+
+
+def _wide_csv(path: Path, text: bytes) -> None:
+    """``text``'s header and first rows, each widened to :data:`WIDE_COLUMNS` columns (extra
+    columns named c0, c1, ... and empty in the rows)."""
+    header, *rows = text.decode().splitlines()
+    extra = WIDE_COLUMNS - header.count(",") - 1
+    with open(path, "w") as out:
+        out.write(header + "," + ",".join(f"c{i}" for i in range(extra)) + "\n")
+        for row in rows[:WIDE_ROWS]:
+            out.write(row + "," * extra + "\n")
+
+
+def _linked_copy(source: Path, target: Path, replaced: dict[str, bytes]) -> None:
+    """A copy of the folder ``source`` with the files named in ``replaced`` holding their new
+    bytes, the others hard links (cheap; each replaced file is a new one, so no link is written
+    through)."""
+    shutil.copytree(source, target, copy_function=os.link)
+    for name, data in replaced.items():
+        (target / name).unlink()
+        (target / name).write_bytes(data)
+
+
+def _pickled_command(marker: Path, what: str) -> bytes:
+    """A pickle that creates ``marker`` when loaded: bare, or inside a torch archive as
+    ``torch.save`` writes one."""
+    import io
+    import pickle
+
+    class Exploit:
+        def __reduce__(self):
+            return os.system, (f"touch {marker}",)
+
+    if what == "a bare pickle":
+        return pickle.dumps(Exploit())
+    import torch
+
+    archive = io.BytesIO()
+    torch.save(Exploit(), archive)
+    return archive.getvalue()
+
+
 def all_cases() -> list[Case]:
     return (_option_cases() + _config_cases() + _semantic_cases() + _log_cases() + _dataset_cases()
             + _model_cases() + _output_cases() + _size_cases() + _skyway_cases() + _accepted_cases()
-            + _single_file_cases() + _lying_log_cases() + _nesting_and_model_cases())
+            + _single_file_cases() + _lying_log_cases() + _nesting_and_model_cases() + _outside_cases())
 
 
 def _slug(what: str) -> str:
@@ -687,6 +949,7 @@ def materialise(root: Path) -> None:
     _single_file_fixtures(root)
     _lying_log_fixtures(root)
     _nesting_and_model_fixtures(root)
+    _outside_fixtures(root)
 
 
 def _scenarios(root: Path) -> None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import shutil
 import stat
 
@@ -132,3 +133,52 @@ def test_a_device_or_an_oversized_file_is_refused_before_it_is_read(tmp_path):
         handle.truncate(MAX_TEXT_FILE_BYTES + 1)
     with pytest.raises(ConfigError, match=f"more than {MAX_TEXT_FILE_BYTES} bytes"):
         read_toml(big)
+
+
+def test_a_json_key_given_twice_is_refused_by_name_at_any_depth(tmp_path):
+    for text in ('{"hidden": 1, "hidden": 64}', '{"a": [{"b": 1}, {"id": "C1", "id": "C2"}]}'):
+        path = tmp_path / "twice.json"
+        path.write_text(text)
+        with pytest.raises(ConfigError, match=r"twice.json: key '(hidden|id)' is given more than once"):
+            read_json_object(path, "a test file")
+    path.write_text('{"a": {"id": 1}, "b": {"id": 2}}')
+    assert read_json_object(path, "a test file") == {"a": {"id": 1}, "b": {"id": 2}}
+
+
+@pytest.mark.parametrize("key, named", [("s\u0435ed", "U+0435 CYRILLIC SMALL LETTER IE"),
+                                        ("s\u200beed", "U+200B ZERO WIDTH SPACE")])
+def test_a_key_that_only_looks_like_a_field_names_the_character_that_differs(tmp_path, key, named):
+    from epds.core.config import Field, check_section
+
+    with pytest.raises(ConfigError, match=rf"unknown field\(s\) \[{re.escape(ascii(key))}\] .*holds {re.escape(named)}"):
+        check_section({key: 1}, {"seed": Field(int)}, "a.toml")
+    with pytest.raises(ConfigError, match=r"unknown field\(s\) \['sed'\]; valid fields are \['seed'\]"):
+        check_section({"sed": 1}, {"seed": Field(int)}, "a.toml")
+
+
+def test_a_header_wider_than_any_log_is_refused_before_its_rows_are_read(tmp_path):
+    from epds.core.limits import MAX_LOG_COLUMNS
+    from epds.core.logs import read_columns
+    from epds.core.telemetry import read_table
+
+    def log(columns: int) -> str:
+        return "t,vbat," + ",".join(f"c{i}" for i in range(columns - 2)) + "\n0.0,3.9" + "," * (columns - 2) + "\n"
+
+    wide = tmp_path / "wide.csv"
+    wide.write_text(log(MAX_LOG_COLUMNS + 1))
+    for read in (read_columns, read_table):
+        with pytest.raises(ConfigError, match=f"names {MAX_LOG_COLUMNS + 1} columns, more than the {MAX_LOG_COLUMNS}"):
+            read(wide)
+    wide.write_text(log(MAX_LOG_COLUMNS))
+    assert len(read_columns(wide)) == MAX_LOG_COLUMNS
+
+
+def test_a_loop_of_links_given_as_an_output_is_named_a_loop(tmp_path):
+    from epds.core.single_file import check_target
+
+    for name in ("a", "b"):
+        (tmp_path / name).symlink_to(tmp_path / ("b" if name == "a" else "a"))
+    for write in (check_target, lambda p: OutputFolder(p, "skysim run").claim(),
+                  lambda p: check_target(p / "inside.csv")):
+        with pytest.raises(ConfigError, match="a is a symbolic link to .*b, which leads back round a loop of links"):
+            write(tmp_path / "a")

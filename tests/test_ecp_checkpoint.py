@@ -103,3 +103,36 @@ def test_metadata_that_disagrees_with_itself_or_the_weights_is_refused(trained, 
         read_model_folder(path)
     with pytest.raises(ConfigError, match=message):
         load_checkpoint(path)
+
+
+@pytest.mark.parametrize("archive", [True, False], ids=["a torch archive", "a bare pickle"])
+def test_weights_that_would_run_a_command_are_refused_and_never_run(tmp_path, archive):
+    import io
+    import os
+    import pickle
+    import shutil
+
+    from epds.core.errors import ConfigError
+    from epds.core.paths import shipped
+
+    ran = tmp_path / "ran"
+
+    class Exploit:
+        def __reduce__(self):
+            return os.system, (f"touch {ran}",)
+
+    folder = tmp_path / "model"
+    shutil.copytree(shipped("data", "models", "default"), folder)
+    if archive:
+        buffer = io.BytesIO()
+        torch.save(Exploit(), buffer)
+        (folder / "weights.pt").write_bytes(buffer.getvalue())
+    else:
+        (folder / "weights.pt").write_bytes(pickle.dumps(Exploit()))
+    meta = json.loads((folder / "model.json").read_text())
+    meta["weights"]["sha256"] = sha256_file(folder / "weights.pt")
+    (folder / "model.json").write_text(json.dumps(meta))
+    said = "asks to build posix.system, not tensors alone" if archive else "weights.pt is not a torch archive"
+    with pytest.raises(ConfigError, match=said):
+        load_checkpoint(folder)
+    assert not ran.exists()

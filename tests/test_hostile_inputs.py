@@ -90,6 +90,29 @@ def test_shipped_data_is_never_written_by_a_refused_command(root, capsys):
     assert snapshot(PROJECT / "data") == before
 
 
+def test_a_99_kmh_wind_blows_the_drone_away_and_says_so(capsys):
+    """Within the wind bound (100 km/h) the flight is flown, not refused: it ends ``blown_away``
+    with exit 1, the fly command's status for a flight that did not deliver."""
+    from skysim.cli import main
+
+    assert main(["fly", "--route", "N1,N2", "--wind", "const:27.5,0,0", "--json"]) == 1
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["outcome"] == "blown_away" and [s["outcome"] for s in summary["segments"]] == ["blown_away"]
+
+
+@pytest.mark.parametrize("argv", [("validate", "--data", "{loop}.csv", "--quiet"), ("run", "{loop}.toml")],
+                         ids=["skysim validate --data", "skysim run"])
+def test_a_loop_of_links_given_as_an_input_is_named_a_loop_not_missing(argv, tmp_path, capsys):
+    from skysim.cli import main
+
+    for suffix in (".csv", ".toml"):
+        (tmp_path / f"a{suffix}").symlink_to(tmp_path / f"b{suffix}")
+        (tmp_path / f"b{suffix}").symlink_to(tmp_path / f"a{suffix}")
+    assert main([a.replace("{loop}", str(tmp_path / "a")) for a in argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "Too many levels of symbolic links" in err[0], err
+
+
 def _command(program: str, *args: str) -> list[str]:
     return [sys.executable, "-m", f"{program}.cli", *args]
 

@@ -11,6 +11,7 @@ import math
 import re
 import stat
 import tomllib
+import unicodedata
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -105,7 +106,7 @@ def check_sections(raw: dict, sections, where: str) -> None:
     """The file has exactly the named top-level sections, each a table."""
     unknown = sorted(set(raw) - set(sections))
     if unknown:
-        raise ConfigError(f"{where}: unknown section(s) {unknown}; valid sections are {list(sections)}")
+        raise ConfigError(f"{where}: unknown section(s) {_unknown_names(unknown)}; valid sections are {list(sections)}")
     for name in sections:
         if name not in raw:
             raise ConfigError(f"{where}: missing section [{name}]")
@@ -117,7 +118,7 @@ def check_section(data: dict, spec: dict[str, Field], where: str) -> dict:
         raise ConfigError(f"{where} must be a table of fields")
     unknown = sorted(set(data) - set(spec))
     if unknown:
-        raise ConfigError(f"{where}: unknown field(s) {unknown}; valid fields are {sorted(spec)}")
+        raise ConfigError(f"{where}: unknown field(s) {_unknown_names(unknown)}; valid fields are {sorted(spec)}")
     out = {}
     for name, field in spec.items():
         if name not in data:
@@ -127,6 +128,20 @@ def check_section(data: dict, spec: dict[str, Field], where: str) -> dict:
             continue
         out[name] = check_value(data[name], field, f"{where}: field '{name}'")
     return out
+
+
+def _unknown_names(keys: list[str]) -> str:
+    """Unknown keys as a list, each written in ASCII, and what makes one that looks like a valid
+    name differ from it: its first character outside ASCII (a Cyrillic letter for a Latin one, a
+    zero-width space), which no field or section name holds; named, since on screen the key and
+    the name look the same."""
+    named = "[" + ", ".join(ascii(k) for k in keys) + "]"
+    for key in keys:
+        odd = next((c for c in key if not c.isascii()), None)
+        if odd is not None:
+            return (f"{named} ({ascii(key)} holds U+{ord(odd):04X} {unicodedata.name(odd, 'an unnamed character')}, "
+                    "which no field or section name holds: retype the key)")
+    return named
 
 
 def check_value(value: Any, field: Field, where: str) -> Any:
@@ -166,6 +181,18 @@ def _finite_float(text: str) -> float:
     return value
 
 
+def _once_each(pairs: list[tuple[str, Any]], where: str) -> dict:
+    """A JSON object whose keys are given once each: a key given twice would leave it to the
+    parser which value is read (Python's keeps the last, silently), so it is refused by name."""
+    values = dict(pairs)
+    if len(values) < len(pairs):
+        seen: set[str] = set()
+        twice = next(key for key, _ in pairs if key in seen or seen.add(key))
+        raise ConfigError(f"{where}: key {twice!r} is given more than once in one JSON object; give each key "
+                          "once: drop or rename the others")
+    return values
+
+
 def _kind_name(kinds: tuple[type, ...]) -> str:
     return " or ".join(k.__name__ for k in kinds)
 
@@ -184,7 +211,8 @@ def parse_json(text: str, where: str) -> Any:
     """JSON text checked for nesting and parsed with NaN and infinities refused."""
     check_nesting(text, where)
     try:
-        return json.loads(text, parse_constant=_no_constant, parse_float=_finite_float)
+        return json.loads(text, parse_constant=_no_constant, parse_float=_finite_float,
+                          object_pairs_hook=lambda pairs: _once_each(pairs, where))
     except json.JSONDecodeError as exc:
         raise ConfigError(f"{where}: not valid JSON at line {exc.lineno} ({exc.msg}); fix the syntax") from exc
     except ValueError as exc:

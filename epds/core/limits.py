@@ -49,6 +49,11 @@ MAX_LOG_EXTENT_M = 1_000.0
 """How far a logged position may lie from the log's first, or from the origin of the positioning
 system that gave it (a Crazyflie's radio range is about 1 km); beyond it the position column is
 not metres."""
+MAX_LOG_COLUMNS = 1_000
+"""Columns in a log's or telemetry file's header: the telemetry schema has 26 and a real log format
+read here needs at most five; a logger's export of many variables fits in 1,000, and a runaway
+header is refused before its rows are read (one of 10^6 columns took 6 s to read, only to be refused
+for what its rows lacked)."""
 MAX_WIND_KMH = 100.0
 """A wind spec's speed (``N20``, ``const:vx,vy,vz``): storm force; a Crazyflie gives up near
 20 km/h, and a faster wind is a typing slip, not a condition to fly in."""

@@ -12,9 +12,10 @@ without a UTF-8 byte-order mark; commas, semicolons with decimal commas, or tabs
 the Crazyflie's 0-65535, or text in a numeric column, is refused, not computed with. So is a log
 that claims what it does not hold: a column given twice (the same header, or two headers that
 name one column, ``vbat`` and ``pm.vbat``, ``time_s`` and ``timestamp``), a clock that stands
-still or runs back within a flight (:func:`check_time_order`), an infinite reading, and a vbat
-column without a reading (:func:`check_vbat`). Every reader of a log comes through here, so each
-of these rules is stated once.
+still or runs back within a flight (:func:`check_time_order`), an infinite reading, a vbat column
+without a reading (:func:`check_vbat`), and a header wider than any log (:func:`check_width`,
+before its rows are read). Every reader of a log comes through here, so each of these rules is
+stated once.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from epds.core.errors import ConfigError
-from epds.core.limits import MAX_LOG_EXTENT_M, MAX_LOG_S, VBAT_RANGE_V
+from epds.core.limits import MAX_LOG_COLUMNS, MAX_LOG_EXTENT_M, MAX_LOG_S, VBAT_RANGE_V
 
 NUMERIC_COLUMNS = ("x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "vbat", "v_terminal",
                    "current_a", "soc", "payload_g", "wind_speed_kmh", "wind_dir_deg",
@@ -105,6 +106,7 @@ def read_csv_text(path: Path, header_only: bool = False) -> tuple[list[str], lis
             first = fh.readline()
             delimiter = _delimiter(first)
             header = next(csv.reader([first], delimiter=delimiter), [])
+            check_width(header, str(path))
             rows = [] if header_only else [r for r in csv.reader(fh, delimiter=delimiter) if any(f.strip() for f in r)]
     except (UnicodeDecodeError, csv.Error) as exc:
         raise ConfigError(f"{path} is not a CSV text file ({' '.join(str(exc).split())[:160]})") from exc
@@ -131,6 +133,13 @@ def check_log_file(path: Path, what: str = "telemetry file") -> None:
                           "file and give that")
 
 
+def check_width(headers: list[str], where: str) -> None:
+    """A header of more than ``MAX_LOG_COLUMNS`` columns is no log: refused before its rows are read."""
+    if len(headers) > MAX_LOG_COLUMNS:
+        raise ConfigError(f"{where}: the header names {len(headers)} columns, more than the {MAX_LOG_COLUMNS} a log "
+                          "may have; export only the columns the log needs (time, position, vbat...)")
+
+
 def check_unique_headers(headers: list[str], where: str) -> None:
     """A header given twice leaves it to chance which column is read: refused, naming it."""
     seen: set[str] = set()
@@ -150,6 +159,7 @@ def read_columns(path: str | Path) -> dict[str, np.ndarray]:
         import pyarrow.parquet as pq
 
         try:
+            check_width(pq.read_schema(path).names, str(path))
             arrow = pq.read_table(path)
         except (OSError, ValueError) as exc:
             raise ConfigError(f"{path} is not a readable Parquet file ({' '.join(str(exc).split())[:160]})") from exc
@@ -184,6 +194,7 @@ def has_column(path: str | Path, name: str) -> bool:
             headers = pq.read_schema(path).names
         except (OSError, ValueError) as exc:
             raise ConfigError(f"{path} is not a readable Parquet file ({' '.join(str(exc).split())[:160]})") from exc
+        check_width(headers, str(path))
     else:
         headers, _ = read_csv_text(path, header_only=True)
     return any(column_name(str(h), str(path))[0] == name for h in headers)

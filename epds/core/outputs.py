@@ -13,6 +13,7 @@ Temporary files that an interrupted write left behind (``.NAME.XXXX.tmp``,
 
 from __future__ import annotations
 
+import errno
 import fcntl
 import os
 import re
@@ -65,6 +66,9 @@ class OutputFolder:
             raise ConfigError(f"output {path} is a file; name a folder to write into")
         if path.is_dir():
             self._check_owner()
+        leads = dead_link(path)
+        if leads is not None:
+            raise ConfigError(f"output {path} is a symbolic link {leads}; remove the link or name another folder")
         missing = [p for p in (path, *path.parents) if not p.exists()]
         self._made = missing[-1] if missing else None
         try:
@@ -118,6 +122,22 @@ class OutputFolder:
         if foreign:
             raise ConfigError(f"{self.path} holds {self.path / foreign[0]}, which this project did not write there; "
                               f"choose a new or empty output folder for {self.command}")
+
+
+def dead_link(path: Path) -> str | None:
+    """Where the symbolic link ``path`` leads when it leads to nothing (``"to T, which does not
+    exist"``, or round a loop of links); None for a path that is no link, or a link to something."""
+    if not path.is_symlink():
+        return None
+    try:
+        os.stat(path)
+    except FileNotFoundError:
+        return f"to {os.readlink(path)}, which does not exist"
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            return f"to {os.readlink(path)}, which leads back round a loop of links"
+        raise
+    return None
 
 
 def folder_owner(path: str | Path) -> str | None:

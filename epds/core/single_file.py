@@ -22,6 +22,7 @@ direction.
 
 from __future__ import annotations
 
+import errno
 import fcntl
 import os
 import stat
@@ -33,7 +34,7 @@ from pathlib import Path
 from epds.core.atomic import json_text, replace_atomically, sha256_file
 from epds.core.config import read_json_object
 from epds.core.errors import ConfigError
-from epds.core.outputs import LEDGER, folder_owner
+from epds.core.outputs import LEDGER, dead_link, folder_owner
 
 
 @dataclass(frozen=True)
@@ -89,13 +90,17 @@ def _check_kind(path: Path) -> None:
         info = path.lstat()
     except (FileNotFoundError, NotADirectoryError):
         info = None
+    except OSError as exc:
+        if exc.errno != errno.ELOOP:
+            raise
+        info = None
     if info is not None:
         mode = info.st_mode
         if stat.S_ISLNK(mode):
             pointed = os.readlink(path)
-            if not path.exists():
-                raise ConfigError(f"{path} is a symbolic link to {pointed}, which does not exist; remove the "
-                                  "link or name another file to write")
+            leads = dead_link(path)
+            if leads is not None:
+                raise ConfigError(f"{path} is a symbolic link {leads}; remove the link or name another file to write")
             raise ConfigError(f"{path} is a symbolic link to {pointed}; a link is never replaced or written "
                               f"through: name the file itself ({path.resolve()}) or another path")
         if stat.S_ISDIR(mode):
@@ -105,9 +110,10 @@ def _check_kind(path: Path) -> None:
             raise ConfigError(f"{path} is {kind}, not a file; name a regular file to write")
         return
     for folder in path.absolute().parents:
-        if folder.is_symlink() and not folder.exists():
-            raise ConfigError(f"cannot write {path}: {folder} is a symbolic link to {os.readlink(folder)}, which "
-                              "does not exist; remove the link or choose another place")
+        leads = dead_link(folder)
+        if leads is not None:
+            raise ConfigError(f"cannot write {path}: {folder} is a symbolic link {leads}; remove the link or choose "
+                              "another place")
         if folder.exists():
             return
 

@@ -22,7 +22,7 @@ import numpy as np
 
 from epds.core.atomic import atomic_path
 from epds.core.errors import ConfigError
-from epds.core.logs import check_log_file
+from epds.core.logs import check_log_file, check_width
 
 TELEMETRY_PERIOD_S = 0.1
 """Sampling interval of telemetry (the paper's 100 ms)."""
@@ -182,6 +182,7 @@ def read_table(path: str | Path) -> dict[str, np.ndarray]:
 def _read_parquet(path: Path) -> dict[str, np.ndarray]:
     import pyarrow.parquet as pq
 
+    check_width(pq.read_schema(path).names, f"telemetry file {path}")
     arrow = pq.read_table(path)
     return {n: arrow.column(n).to_numpy(zero_copy_only=False) for n in arrow.column_names}
 
@@ -192,6 +193,7 @@ def _read_csv(path: Path) -> dict[str, np.ndarray]:
         header = next(reader, None)
         if header is None:
             raise ConfigError(f"telemetry file {path} is empty")
+        check_width(header, f"telemetry file {path}")
         rows = list(reader)
     table = {}
     for j, name in enumerate(header):

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import copy
 import pickle
+import re
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -115,6 +116,11 @@ def save_checkpoint(checkpoint: Checkpoint, path: str | Path) -> Path:
     return path
 
 
+_UNSAFE_GLOBAL = re.compile(r"GLOBAL ([\w.]+)")
+"""What torch's weights-only unpickler names when a file asks for something other than tensors
+(``posix.system`` in a pickle that would run a command)."""
+
+
 def load_checkpoint(path: str | Path) -> Checkpoint:
     """Read a model folder written by :func:`save_checkpoint`, checking that its files match.
 
@@ -124,13 +130,21 @@ def load_checkpoint(path: str | Path) -> Checkpoint:
     """
     folder = read_model_folder(path)
     shape, pipeline, name = folder.shape, folder.pipeline, folder.weights.name
+    if not zipfile.is_zipfile(folder.weights):
+        raise ConfigError(f"{folder.path}: {name} is not a torch archive (torch.save writes a zip file, and so did "
+                          "`epds train`); a bare pickle is never loaded: restore the weights or retrain")
     try:
         model = SequenceModel(shape["kind"], pipeline.n_inputs, shape["len_in"], shape["len_pred"], shape["hidden"],
                               shape["layers"])
         state = torch.load(folder.weights, map_location="cpu", weights_only=True)
         model.load_state_dict(state)
+    except pickle.UnpicklingError as exc:
+        wanted = _UNSAFE_GLOBAL.search(str(exc))
+        raise ConfigError(f"{folder.path}: {name} asks to build {wanted.group(1) if wanted else 'objects'}, not "
+                          "tensors alone; torch refuses to load it (weights_only), so it is no model's weights: "
+                          "restore them or retrain") from exc
     except (KeyError, RuntimeError, ValueError, TypeError, AttributeError, EOFError, OSError,
-            pickle.UnpicklingError, zipfile.BadZipFile) as exc:
+            zipfile.BadZipFile) as exc:
         raise ConfigError(f"{folder.path}: the weights do not fit the model the metadata describes "
                           f"({' '.join(str(exc).split())[:160]})") from exc
     broken = [key for key, value in model.state_dict().items() if not bool(torch.isfinite(value).all())]

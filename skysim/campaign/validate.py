@@ -100,7 +100,7 @@ def find_logs(data: Path) -> tuple[list[FoundLog], list[str]]:
     data = Path(data)
     if data.is_dir():
         paths = sorted(p for p in data.rglob("*") if p.is_file() and p.suffix.lower() == ".csv")
-    elif data.exists():
+    elif data.exists() or data.is_symlink():
         check_log_file(data, "--data")
         paths = [data]
     else:

@@ -110,7 +110,7 @@ def find_scenario(name_or_path: str | Path) -> Path:
     scenario by name (``demo``) or by its path in the project (``configs/scenarios/demo.toml``),
     so the shipped scenarios run from any folder and from an installed wheel."""
     path = Path(name_or_path)
-    if path.exists():
+    if path.exists() or path.is_symlink():
         return path
     folder = shipped(*SCENARIO_FOLDER)
     if len(path.parts) == 1:
