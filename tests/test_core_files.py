@@ -126,7 +126,7 @@ def test_a_json_number_too_large_for_a_float_is_refused(tmp_path):
 
 
 def test_a_device_or_an_oversized_file_is_refused_before_it_is_read(tmp_path):
-    with pytest.raises(ConfigError, match="/dev/zero is not a regular file"):
+    with pytest.raises(ConfigError, match="/dev/zero is a device, not a regular file"):
         read_toml("/dev/zero")
     big = tmp_path / "big.toml"
     with open(big, "wb") as handle:

@@ -66,7 +66,7 @@ def test_checkpoint_files_that_do_not_match_are_refused(trained, tmp_path):
     (path / "weights.pt").write_bytes(b"not weights")
     with pytest.raises(ConfigError, match="checksum differs"):
         load_checkpoint(path)
-    with pytest.raises(ConfigError, match="not a model folder"):
+    with pytest.raises(ConfigError, match="model folder .*nothing does not exist"):
         load_checkpoint(tmp_path / "nothing")
 
 

@@ -18,6 +18,7 @@ from typing import Any
 
 from epds.core.errors import ConfigError
 from epds.core.limits import MAX_NESTING_DEPTH, MAX_TEXT_FILE_BYTES
+from epds.core.paths import path_kind
 
 
 @dataclass(frozen=True)
@@ -53,10 +54,9 @@ def read_text_file(path: Path, what: str, syntax: str, limit: int = MAX_TEXT_FIL
     the file when it is missing, ``syntax`` the kind of file to name instead."""
     try:
         info = path.stat()
-        if stat.S_ISDIR(info.st_mode):
-            raise ConfigError(f"{path} is a folder; name a {syntax} file")
-        if not stat.S_ISREG(info.st_mode):
-            raise ConfigError(f"{path} is not a regular file (a device, pipe or socket); name a {syntax} file")
+        kind = path_kind(info.st_mode)
+        if kind is not None:
+            raise ConfigError(f"{path} is {kind}, not a regular file; name a {syntax} file")
         with open(path, "rb") as handle:
             data = handle.read(limit + 1)
     except FileNotFoundError as exc:

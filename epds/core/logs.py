@@ -30,6 +30,7 @@ import numpy as np
 
 from epds.core.errors import ConfigError
 from epds.core.limits import MAX_LOG_COLUMNS, MAX_LOG_EXTENT_M, MAX_LOG_S, VBAT_RANGE_V
+from epds.core.paths import path_kind
 
 NUMERIC_COLUMNS = ("x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "vbat", "v_terminal",
                    "current_a", "soc", "payload_g", "wind_speed_kmh", "wind_dir_deg",
@@ -126,9 +127,8 @@ def check_log_file(path: Path, what: str = "telemetry file") -> None:
         raise ConfigError(f"{what} {path} cannot be read ({exc.strerror}); give a .csv or .parquet log") from None
     if stat.S_ISDIR(mode):
         raise ConfigError(f"{what} {path} is a folder, not a file; give one .csv or .parquet log in it")
-    if not stat.S_ISREG(mode):
-        kind = ("a named pipe (FIFO)" if stat.S_ISFIFO(mode) else "a device" if stat.S_ISCHR(mode) or
-                stat.S_ISBLK(mode) else "a socket" if stat.S_ISSOCK(mode) else "not a regular file")
+    kind = path_kind(mode)
+    if kind is not None:
         raise ConfigError(f"{what} {path} is {kind}, not a regular file; save the log to a .csv or .parquet "
                           "file and give that")
 

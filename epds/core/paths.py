@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import re
+import stat
 from functools import cache
 from importlib import resources
 from pathlib import Path
@@ -67,3 +68,13 @@ def file_safe(name: str) -> str:
     'astar_pad-free'
     """
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("._") or "unnamed"
+
+
+_KINDS = {stat.S_IFDIR: "a folder", stat.S_IFCHR: "a device", stat.S_IFBLK: "a device",
+          stat.S_IFIFO: "a named pipe (FIFO)", stat.S_IFSOCK: "a socket", stat.S_IFLNK: "a symbolic link"}
+
+
+def path_kind(mode: int) -> str | None:
+    """What a path of ``mode`` (``os.stat``'s ``st_mode``) is when it is no regular file, for a
+    message that names it ("a named pipe (FIFO)"); None for a regular file."""
+    return None if stat.S_ISREG(mode) else _KINDS.get(stat.S_IFMT(mode), "not a regular file")

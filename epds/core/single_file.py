@@ -35,6 +35,7 @@ from epds.core.atomic import json_text, replace_atomically, sha256_file
 from epds.core.config import read_json_object
 from epds.core.errors import ConfigError
 from epds.core.outputs import LEDGER, dead_link, folder_owner
+from epds.core.paths import path_kind
 
 
 @dataclass(frozen=True)
@@ -105,7 +106,7 @@ def _check_kind(path: Path) -> None:
                               f"through: name the file itself ({path.resolve()}) or another path")
         if stat.S_ISDIR(mode):
             raise ConfigError(f"{path} is a folder; name a file to write")
-        kind = _SPECIAL.get(stat.S_IFMT(mode))
+        kind = path_kind(mode)
         if kind is not None:
             raise ConfigError(f"{path} is {kind}, not a file; name a regular file to write")
         return
@@ -116,10 +117,6 @@ def _check_kind(path: Path) -> None:
                               "another place")
         if folder.exists():
             return
-
-
-_SPECIAL = {stat.S_IFCHR: "a device", stat.S_IFBLK: "a device", stat.S_IFIFO: "a named pipe (FIFO)",
-            stat.S_IFSOCK: "a socket"}
 
 
 def _check_not_input(path: Path, inputs: Iterable[str | Path]) -> None:

@@ -17,6 +17,7 @@ import numpy as np
 from epds.core.atomic import sha256_file
 from epds.core.config import Field, check_value, read_json_object
 from epds.core.errors import ConfigError
+from epds.core.paths import path_kind
 from epds.ecp.data.config import MODEL_KINDS, PERIOD_FIELD, SELECTIONS, TARGETS
 from epds.ecp.data.features import ENCODERS, FeaturePipeline
 
@@ -52,6 +53,16 @@ def read_model_folder(path: str | Path) -> ModelFolder:
     """The checked metadata of the model folder ``path``; a ConfigError names what is wrong."""
     path = Path(path)
     meta_path = path / META_FILE
+    try:
+        kind = path_kind(path.stat().st_mode)
+    except FileNotFoundError:
+        raise ConfigError(f"model folder {path} does not exist; name a folder `epds train` wrote") from None
+    except OSError as exc:
+        raise ConfigError(f"model folder {path} cannot be read ({exc.strerror}); name a folder `epds train` "
+                          "wrote") from None
+    if kind != "a folder":
+        raise ConfigError(f"model {path} is {kind or 'a file'}, not a model folder; name the folder `epds train` "
+                          "wrote (it holds model.json and weights.pt)")
     if not meta_path.is_file():
         raise ConfigError(f"{path} is not a model folder: {META_FILE} is missing (train one with `epds train`)")
     meta = read_json_object(meta_path, "model metadata")
