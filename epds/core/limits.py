@@ -2,8 +2,8 @@
 
 A size a user types (drones, nodes, seconds) has an upper bound so that a slip of the finger
 cannot start a run that never ends; a value read from a file (a battery voltage) has the range
-a real Crazyflie can produce, so that garbage is refused instead of computed with. The README's
-command table quotes these numbers.
+a real Crazyflie can produce, so that garbage is refused instead of computed with. docs/checks.md
+quotes these numbers.
 """
 
 MAX_SEED = 2**32 - 1
