@@ -227,7 +227,11 @@ def probe(names: list[str], signum: int = signal.SIGKILL) -> int:
             else:
                 summary += f"; the stopped run printed {len(stopped.stdout)} characters on stdout"
             failures += not ok
-            print(summary, flush=True)
+            reasons = [why for why, bad in (
+                (f"the stopped run's stdout held {len(stopped.stdout)} characters", stopped.stdout != ""
+                 and signum != signal.SIGKILL),
+                ("its straight run failed", writes and first.returncode != 0)) if bad]
+            print(summary + ("" if ok else " -- FAILED" + (f" ({'; '.join(reasons)})" if reasons else "")), flush=True)
             if again.returncode:
                 print("   " + again.stderr.strip()[-300:])
     return failures
