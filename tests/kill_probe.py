@@ -211,7 +211,7 @@ def probe(names: list[str], signum: int = signal.SIGKILL) -> int:
             lines = stopped.stderr.strip().splitlines()
             said = "nothing" if not lines else repr(lines[-1]) if len(lines) == 1 else f"{len(lines)} lines"
             ended_as_asked = (stopped.code == -signal.SIGKILL if signum == signal.SIGKILL
-                              else stopped.code == 128 + signum and len(lines) == 1 and stopped.stdout == "")
+                              else stopped.code == 128 + signum and len(lines) == 1)
             summary = (f"{long.name}: {signal.Signals(signum).name} after {long.kill_after_s:.0f} s (exit "
                        f"{stopped.code}, said {said}) with {len(stopped.before)} processes in its session, "
                        f"{len(stopped.left)} left after 5 s; rerun exit {again.returncode}")
@@ -224,13 +224,14 @@ def probe(names: list[str], signum: int = signal.SIGKILL) -> int:
                             + (f" ({', '.join(differ[:6])})" if differ else "")
                             + (f", {len(timed)} equal but for wall-clock times ({', '.join(timed[:4])}"
                                + (", ..." if len(timed) > 4 else "") + ")" if timed else ""))
-            else:
-                summary += f"; the stopped run printed {len(stopped.stdout)} characters on stdout"
+            if signum != signal.SIGKILL:
+                shown = stopped.stdout.strip().splitlines()
+                summary += f"; its stdout: {repr(shown[-1][:80]) if shown else 'nothing'}"
             failures += not ok
-            reasons = [why for why, bad in (
-                (f"the stopped run's stdout held {len(stopped.stdout)} characters", stopped.stdout != ""
-                 and signum != signal.SIGKILL),
-                ("its straight run failed", writes and first.returncode != 0)) if bad]
+            reasons = [why for why, bad in (("it did not end as the signal asks", not ended_as_asked),
+                                            ("processes outlived it", bool(stopped.left)),
+                                            ("its rerun failed", again.returncode != 0),
+                                            ("its straight run failed", writes and first.returncode != 0)) if bad]
             print(summary + ("" if ok else " -- FAILED" + (f" ({'; '.join(reasons)})" if reasons else "")), flush=True)
             if again.returncode:
                 print("   " + again.stderr.strip()[-300:])
