@@ -192,7 +192,7 @@ def compare(first: Path, second: Path) -> tuple[list[str], list[str]]:
     return differ, timed
 
 
-def probe(names: list[str], signum: int = signal.SIGKILL) -> int:
+def probe(names: list[str], signum: int = signal.SIGKILL, after_s: float | None = None) -> int:
     failures = 0
     with tempfile.TemporaryDirectory() as tmp:
         for long in COMMANDS:
@@ -206,13 +206,14 @@ def probe(names: list[str], signum: int = signal.SIGKILL) -> int:
             if writes:
                 first = run_through(long.command(resumed, data))
                 resumed.rename(straight)
-            stopped = stop_part_way(long.command(resumed, data), long.kill_after_s, signum)
+            delay_s = long.kill_after_s if after_s is None else after_s
+            stopped = stop_part_way(long.command(resumed, data), delay_s, signum)
             again = run_through(long.command(resumed, data))
             lines = stopped.stderr.strip().splitlines()
             said = "nothing" if not lines else repr(lines[-1]) if len(lines) == 1 else f"{len(lines)} lines"
             ended_as_asked = (stopped.code == -signal.SIGKILL if signum == signal.SIGKILL
                               else stopped.code == 128 + signum and len(lines) == 1)
-            summary = (f"{long.name}: {signal.Signals(signum).name} after {long.kill_after_s:.0f} s (exit "
+            summary = (f"{long.name}: {signal.Signals(signum).name} after {delay_s:.0f} s (exit "
                        f"{stopped.code}, said {said}) with {len(stopped.before)} processes in its session, "
                        f"{len(stopped.left)} left after 5 s; rerun exit {again.returncode}")
             ok = ended_as_asked and not stopped.left and again.returncode == 0
@@ -242,9 +243,11 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--signal", choices=("KILL", "TERM", "INT"), default="KILL",
                         help="the signal that stops each command part-way")
+    parser.add_argument("--after", type=float, default=None, metavar="S",
+                        help="seconds before the signal (default: each command's own, long enough to be mid-work)")
     parser.add_argument("names", nargs="*", help="the long commands to probe (all without names)")
     args = parser.parse_args(argv)
-    return 1 if probe(args.names, getattr(signal, f"SIG{args.signal}")) else 0
+    return 1 if probe(args.names, getattr(signal, f"SIG{args.signal}"), args.after) else 0
 
 
 if __name__ == "__main__":
