@@ -9,6 +9,7 @@ the metadata vouches for.
 
 from __future__ import annotations
 
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -54,14 +55,14 @@ def read_model_folder(path: str | Path) -> ModelFolder:
     path = Path(path)
     meta_path = path / META_FILE
     try:
-        kind = path_kind(path.stat().st_mode)
+        mode = path.stat().st_mode
     except FileNotFoundError:
         raise ConfigError(f"model folder {path} does not exist; name a folder `epds train` wrote") from None
     except OSError as exc:
         raise ConfigError(f"model folder {path} cannot be read ({exc.strerror}); name a folder `epds train` "
                           "wrote") from None
-    if kind != "a folder":
-        raise ConfigError(f"model {path} is {kind or 'a file'}, not a model folder; name the folder `epds train` "
+    if not stat.S_ISDIR(mode):
+        raise ConfigError(f"model {path} is {path_kind(mode) or 'a file'}, not a model folder; name the folder `epds train` "
                           "wrote (it holds model.json and weights.pt)")
     if not meta_path.is_file():
         raise ConfigError(f"{path} is not a model folder: {META_FILE} is missing (train one with `epds train`)")
