@@ -4,7 +4,7 @@ Each segment is one recorded flight of the same direction (or, where that direct
 never flown, of the most similar recorded one, scaled by the distance ratio; see
 :mod:`epds.network`), chosen deterministically from the seed, the drone and the leg number.
 A drone's pad recharges it in time proportional to the energy it put back
-(:meth:`epds.model.DroneSpec.recharge_s`).
+(:meth:`epds.definitions.DroneSpec.recharge_s`).
 """
 
 from __future__ import annotations

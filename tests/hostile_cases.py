@@ -423,10 +423,9 @@ def _single_file_cases() -> list[Case]:
 def _single_file_fixtures(root: Path) -> None:
     """A user's files, a device (a node like /dev/full where this runs as root, else a link to
     it, refused as a link), a pipe, links, and this project's own outputs with their ledger."""
-    from epds.city import skyway_geometry, write_skyway
     from epds.core.atomic import write_with
     from epds.core.single_file import writing_as
-    from epds.network import load_network_settings
+    from epds.network import load_network_settings, skyway_geometry, write_skyway
 
     folder = root / SINGLE
     for sub in ("own", "forced"):

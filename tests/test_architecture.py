@@ -1,12 +1,16 @@
 """Which way imports point (ARCHITECTURE.md), checked on the source with ``ast``.
 
-Every ``import`` and ``from ... import`` counts, at the top of a module or inside a function.
+Every ``import`` and ``from ... import`` counts, at the top of a module, inside a function or
+under ``TYPE_CHECKING``. No file imports its own importer, directly or round a circle, and no
+two folders import each other (the file graph of ``structure_scan.py``).
 """
 
 from __future__ import annotations
 
 import ast
 from pathlib import Path
+
+from structure_scan import back_arrows, circles, import_graph
 
 ROOT = Path(__file__).resolve().parents[1]
 SCHEDULER = ("epds.simulation", "epds.composition")
@@ -68,3 +72,34 @@ def test_the_checker_sees_imports_inside_functions(tmp_path):
     probe.write_text("def f():\n    from epds.simulation import simulate\n    import pybullet\n")
     assert {"epds.simulation", "epds.simulation.simulate", "pybullet"} <= imported_modules(probe)
     assert len(modules_under("skysim")) > 20 and len(modules_under("epds")) > 20
+
+
+def test_no_file_imports_its_own_importer():
+    found = circles(import_graph(ROOT))
+    assert found == [], "import circles: " + "; ".join(" <-> ".join(group) for group in found)
+
+
+def test_no_two_folders_import_each_other():
+    found = back_arrows(import_graph(ROOT))
+    assert found == [], "folders importing each other: " + "; ".join(f"{a} <-> {b}" for a, b in found)
+
+
+def test_the_checker_sees_a_circle_it_is_given(tmp_path):
+    """The two rules above would pass vacuously if the graph missed a circle: here ``a`` imports
+    ``b`` inside a function and ``b`` imports ``a`` relatively, and two folders import each other
+    through different files."""
+    package = tmp_path / "epds"
+    for folder in (package / "x", package / "y"):
+        folder.mkdir(parents=True)
+        (folder / "__init__.py").write_text("")
+    (package / "__init__.py").write_text("")
+    (package / "a.py").write_text("def f():\n    from epds import b\n")
+    (package / "b.py").write_text("from .a import f\n")
+    (package / "x" / "first.py").write_text("from epds.y.second import g\n")
+    (package / "x" / "third.py").write_text("")
+    (package / "y" / "second.py").write_text("g = 1\n")
+    (package / "y" / "fourth.py").write_text("from epds.x import third\n")
+    graph = import_graph(tmp_path)
+    assert circles(graph) == [["epds.a", "epds.b"]]
+    assert back_arrows(graph) == [("epds.a", "epds.b"), ("epds.x", "epds.y")]
+    assert len(import_graph(ROOT)) > 100

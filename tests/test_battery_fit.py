@@ -13,7 +13,8 @@ from epds.core.paths import shipped
 from epds.core.cell import DEFAULT_CELL_PARAMS, load_cell_params, voltage_trace
 from epds.core.drone import load_build
 from skysim.energy.bank import CellBank
-from skysim.energy.fit import HOVER_CSV, fit_battery, hover_trace, read_hover_logs
+from skysim.energy.fit import fit_battery
+from skysim.energy.fit_logs import HOVER_CSV, hover_trace, read_hover_logs
 from skysim.energy.power import load_power_model
 
 SAMPLE = Path(__file__).resolve().parents[1] / "data" / "battery" / "sample"
@@ -125,8 +126,8 @@ def _session_folder(folder: Path) -> Path:
     shipped cell's voltage under the hover current of the command (the motors stopped for the
     test's last second), then its recovery."""
     from epds.core.cell import load_cell_params
-    from skysim.energy.fit import HoverLog, session_trace
-    from skysim.vehicle.build import build_power
+    from skysim.energy.fit_logs import HoverLog, session_trace
+    from skysim.energy.power import build_power
 
     power = build_power(load_build("cf21_bare"))
     cell = load_cell_params().without_spread()
@@ -149,8 +150,8 @@ def _session_folder(folder: Path) -> Path:
 
 def test_a_motors_off_test_after_a_motor_test_is_the_recovery(tmp_path):
     """Only the rest that follows a load on the same power-up shows the cell recovering."""
-    from skysim.energy.fit import hover_sessions, session_trace
-    from skysim.vehicle.build import build_power
+    from skysim.energy.fit_logs import hover_sessions, session_trace
+    from skysim.energy.power import build_power
 
     folder = _session_folder(tmp_path)
     logs = read_hover_logs(folder / HOVER_CSV)
@@ -167,8 +168,9 @@ def test_the_recovery_rise_is_the_rc_pairs_relaxation(tmp_path):
     pairs charged under the load give back: sum of r_k dI (1 - exp(-T/tau_k)) exp(-t0/tau_k)
     (1 - mean of exp(-t/tau_k) over the test); a motor test that ends under load has none."""
     from epds.core.cell import load_cell_params
-    from skysim.energy.fit import recovery_rise, session_trace
-    from skysim.vehicle.build import build_power
+    from skysim.energy.fit import recovery_rise
+    from skysim.energy.fit_logs import session_trace
+    from skysim.energy.power import build_power
 
     power = build_power(load_build("cf21_bare"))
     cell = load_cell_params().without_spread()
@@ -195,7 +197,7 @@ def test_the_recovery_rise_is_the_rc_pairs_relaxation(tmp_path):
 def test_the_fit_recovers_a_known_cell_from_its_recovery(tmp_path, weighting):
     """Logs made by the shipped cell are fitted back to it, with the recovery as ordinary
     samples or as a data set of its own, and the recovery samples are counted and scored."""
-    from skysim.energy.fit import load_priors
+    from skysim.energy.fit_priors import load_priors
 
     folder = _session_folder(tmp_path)
     priors = load_priors() | {"recovery_weight": weighting}

@@ -14,7 +14,8 @@ from epds.core.units import MAH_PER_AMP_SECOND
 from epds.simulation import load_settings
 from skysim.energy.charger import Charger
 from skysim.vehicle.airframe import load_airframe
-from skysim.vehicle.build import build_airframe, build_power
+from skysim.energy.power import build_power
+from skysim.vehicle.build import build_airframe
 
 
 def test_a_powered_drone_charges_with_what_its_electronics_leave_of_the_input():

@@ -10,14 +10,14 @@ from dataclasses import replace
 import networkx as nx
 import pytest
 
-from epds.city import load_city_settings, read_skyway, skyway_geometry, write_skyway
+from epds.network import load_city_settings, read_skyway, skyway_geometry, write_skyway
 from epds.cli import main as epds_main
 from epds.core.errors import ConfigError
 from epds.core.limits import MAX_NODES
 from epds.core.paths import resolve
 from epds.network import build_network, cosine_similarity, load_measurements, parse_network_name
 from epds.planning import Problem, better, planner, walk_back
-from epds.planning_bench import run_planning_bench
+from epds.planning.latency_bench import run_planning_bench
 from epds.simulation import load_settings
 
 DATASET = "data/sample_dataset"

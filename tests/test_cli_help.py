@@ -86,9 +86,9 @@ def test_the_benchmarks_are_subcommands(main, argv, capsys):
 
 
 def test_the_python_m_benchmarks_keep_their_options(capsys):
-    from epds.bench import main as bench_main
-    from epds.ecp.bench import main as ecp_bench_main
-    from skysim.operation.bench import main as operation_main
+    from epds.simulation.delivery_bench import main as bench_main
+    from epds.ecp.inference_bench import main as ecp_bench_main
+    from skysim.operation.scenario_bench import main as operation_main
 
     for main, option in ((operation_main, "--scenario"), (bench_main, "--reservation-only"),
                          (ecp_bench_main, "--repeats")):
@@ -180,10 +180,10 @@ def test_simulate_epds_predicts_with_the_default_model_unless_told_otherwise(cap
 
 
 def test_one_seed_benchmarks_print_no_nan():
-    from epds.bench import delivery_comparison, delivery_lines, planning_lines, planning_times
-    from epds.core.atomic import json_text
+    from epds.simulation.delivery_bench import delivery_comparison, delivery_lines, planning_lines, planning_times
+    from epds.core.file_io import json_text
     from epds.simulation import load_settings
-    from skysim.operation.bench import format_lines
+    from skysim.operation.scenario_bench import format_lines
 
     settings = load_settings()
     delivery = delivery_comparison(settings, None, networks=("cbd7",), drones=(4,), seeds=1)
@@ -195,7 +195,7 @@ def test_one_seed_benchmarks_print_no_nan():
     row = {"seed": 0, **{name: {"physics_s": 100.0, "replay_s": 90.0, "delivered": 4, "failed": 0,
                                 "real_time_factor": 3.0, "prediction_error_pct": None}
                          for name in ("epds", "astar")}}
-    from skysim.operation.bench import _means
+    from skysim.operation.scenario_bench import _means
 
     lines = format_lines({"rows": [row], "means": _means([row])})
     assert not any("nan" in line.lower() for line in lines)

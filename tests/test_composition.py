@@ -22,7 +22,7 @@ from epds.composition import (
     usable_energy,
 )
 from epds.core.errors import ConfigError
-from epds.model import ER, PRED_RECHARGING, RECHARGING, Node, ReservationError
+from epds.definitions import ER, PRED_RECHARGING, RECHARGING, Node, ReservationError
 from epds.network import (
     Reference,
     best_match,

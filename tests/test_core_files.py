@@ -8,11 +8,13 @@ import os
 import re
 import shutil
 import stat
+from dataclasses import dataclass
 
 import pytest
 
-from epds.core.atomic import check_writable, json_text, write_json
-from epds.core.config import read_json_object, read_toml
+from epds.core.atomic import check_writable, write_json
+from epds.core.file_io import json_text
+from epds.core.config import read_json_object, read_section, read_toml, setting, spec_of
 from epds.core.dataset_files import FLIGHTS, TELEMETRY, verified, verified_dataset
 from epds.core.errors import ConfigError
 from epds.core.limits import MAX_NESTING_DEPTH, MAX_TEXT_FILE_BYTES
@@ -182,3 +184,24 @@ def test_a_loop_of_links_given_as_an_output_is_named_a_loop(tmp_path):
                   lambda p: check_target(p / "inside.csv")):
         with pytest.raises(ConfigError, match="a is a symbolic link to .*b, which leads back round a loop of links"):
             write(tmp_path / "a")
+
+
+@dataclass(frozen=True)
+class _Pad:
+    current_a: float = setting(float, minimum=0.0, exclusive_minimum=True, unit="A")
+    powered: bool = setting(bool, default=False)
+    roof: str = ""
+
+
+def test_a_dataclass_of_settings_is_read_with_its_defaults_bounds_and_names():
+    assert list(spec_of(_Pad)) == ["current_a", "powered"]
+    assert spec_of(_Pad)["current_a"].required and not spec_of(_Pad)["powered"].required
+    assert read_section(_Pad, {"current_a": 2}, "pads.toml [pad]", roof="N1") == _Pad(2.0, False, "N1")
+    assert read_section(_Pad, {"current_a": 0.5, "powered": True}, "pads.toml [pad]").powered
+    with pytest.raises(ConfigError, match=r"^pads.toml \[pad\]: missing field 'current_a'$"):
+        read_section(_Pad, {"powered": True}, "pads.toml [pad]")
+    with pytest.raises(ConfigError, match=r"field 'current_a' is 0.0 A; it must be > 0.0 A$"):
+        read_section(_Pad, {"current_a": 0.0}, "pads.toml [pad]")
+    with pytest.raises(ConfigError, match=r"unknown field\(s\) \['power'\]; valid fields are "
+                                          r"\['current_a', 'powered'\]"):
+        read_section(_Pad, {"current_a": 1.0, "power": True}, "pads.toml [pad]")

@@ -130,12 +130,12 @@ def test_sessions_flown_as_ray_tasks_give_the_same_dataset_byte_for_byte(small, 
     pytest.importorskip("ray")
     config, out, manifest = small
     ray_out = tmp_path / "ray"
-    ray_manifest = run_campaign(config, ray_out, csv=True, workers=2, show_progress=False, backend="ray")
+    ray_manifest = run_campaign(config, ray_out, csv=True, workers=2, show_progress=False, engine="ray")
     for name in ("telemetry.parquet", "flights.parquet", "telemetry.csv", "flights.csv"):
         assert (ray_out / name).read_bytes() == (out / name).read_bytes(), name
     assert ray_manifest["checksums"] == manifest["checksums"]
     resumed = tmp_path / "resumed"
-    partial = run_campaign(config, resumed, workers=1, show_progress=False, stop_after=1, backend="ray")
+    partial = run_campaign(config, resumed, workers=1, show_progress=False, stop_after=1, engine="ray")
     assert partial == {"complete": False, "sessions_saved": 1}
     assert not (resumed / "manifest.json").exists()
     run_campaign(config, resumed, workers=2, show_progress=False)
@@ -146,7 +146,7 @@ def test_sessions_flown_as_ray_tasks_give_the_same_dataset_byte_for_byte(small, 
 def test_a_campaign_backend_is_checked_before_the_folder_is_touched(small, tmp_path):
     config, _, _ = small
     with pytest.raises(ConfigError, match="unknown"):
-        run_campaign(config, tmp_path / "never", workers=1, show_progress=False, backend="dask")
+        run_campaign(config, tmp_path / "never", workers=1, show_progress=False, engine="dask")
     with pytest.raises(ConfigError, match="add --backend ray"):
         run_campaign(config, tmp_path / "never", workers=1, show_progress=False, address="127.0.0.1:6379")
     assert not (tmp_path / "never").exists()

@@ -10,10 +10,10 @@ import math
 import pytest
 
 import epds.composition.control_center as control_center
-import epds.model as model
+import epds.definitions as definitions
 from epds.composition import REASON_NO_DRONE
-from epds.model import ER, Node, ReservationError
-from epds.simulate_cli import main as simulate_main
+from epds.definitions import ER, Node, ReservationError
+from epds.cli import main as simulate_main
 from epds.simulation import DELIVERED, FAILED, dispatch_requests, load_run, load_settings, run_requests, simulate
 from epds.simulation.requests import drone_chains
 
@@ -84,8 +84,8 @@ def test_archiving_ended_stays_and_bisecting_long_timelines_change_no_decision(m
         return [(o.status, o.path, o.legs) for o in result.outcomes], result.grants, result.nodes, longest
 
     fast = fingerprint()
-    assert fast[3] > 2 * max(model._BISECT_FROM, control_center.PRUNE_ABOVE)
-    monkeypatch.setattr(model, "_BISECT_FROM", 10**9)
+    assert fast[3] > 2 * max(definitions._BISECT_FROM, control_center.PRUNE_ABOVE)
+    monkeypatch.setattr(definitions, "_BISECT_FROM", 10**9)
     monkeypatch.setattr(control_center, "PRUNE_ABOVE", 10**9)
     assert fingerprint() == fast
 
@@ -108,7 +108,7 @@ def test_simulate_command_runs_a_day_with_drones_serving_several_requests(capsys
 
 
 def test_bench_day_reports_each_run_from_a_process_of_its_own(capsys):
-    from epds.day_bench import fitted_exponent, main as bench_main
+    from epds.simulation.day_bench import fitted_exponent, main as bench_main
 
     assert bench_main(["--network", "city:30", "--drones", "4", "--requests", "16", "--day-s", "600",
                        "--approaches", "astar,astar/oracle", "--json", "--quiet"]) == 0

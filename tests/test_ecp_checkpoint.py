@@ -11,8 +11,8 @@ import torch
 from epds.ecp.checkpoint import load_checkpoint, save_checkpoint, train_checkpoint
 from epds.ecp.data import data_checksum, load_logs, split_flights
 from epds.ecp.model_folder import read_model_folder
-from epds.ecp.predict import load_predictor
-from epds.core.atomic import sha256_file
+from epds.ecp.checkpoint import load_predictor
+from epds.core.file_io import sha256_file
 from epds.core.errors import ConfigError
 from test_ecp_support import sample_dataset, tiny_config
 

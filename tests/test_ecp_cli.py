@@ -126,7 +126,7 @@ def _real_like_logs(folder, count):
 
 
 def test_the_inference_bench_predicts_the_rest_of_real_segments(capsys):
-    from epds.ecp.bench import main as bench_main
+    from epds.ecp.inference_bench import main as bench_main
 
     assert bench_main(["--drones", "3", "--repeats", "1", "--json"]) == 0
     result = json.loads(capsys.readouterr().out)

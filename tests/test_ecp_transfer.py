@@ -127,7 +127,7 @@ def test_training_records_its_randomisation_and_calibrates_an_interval(trained):
 
 def test_predicted_energy_lies_inside_its_interval(trained):
     from epds.ecp.data import load_config
-    from epds.ecp.predict import load_predictor
+    from epds.ecp.checkpoint import load_predictor
 
     predictor = load_predictor(trained, load_config(tiny_config_path()))
     segments = [s for s in sample_dataset().segments if len(s) > 60][:4]
@@ -209,7 +209,7 @@ def test_transfer_report_scores_every_variant_on_held_out_flights(tmp_path, caps
 
 
 def test_reservation_comparison_pairs_point_and_upper_by_seed(trained):
-    from epds.bench import reservation_comparison
+    from epds.simulation.delivery_bench import reservation_comparison
     from epds.simulation import load_settings
 
     point, upper = reservation_comparison(load_settings(), None, trained, drones=8, seeds=2)

@@ -8,12 +8,15 @@ import pytest
 from epds.core.drone import load_build
 from epds.core.events import EventKind
 from epds.core.layout import load_layout
-from skysim.campaign.bench import lanes_layout
+from skysim.campaign.flight_bench import lanes_layout
 from skysim.campaign.log_replay import read_log, replay_log
 from skysim.campaign.routes import RouteOrder, fly_routes
 from skysim.flight.fleet import Fleet
-from skysim.vehicle.build import build_airframe, build_power
-from skysim.world.wind import ConstantWind, wind_from_spec
+from skysim.flight.fleet_spec import FleetSpec
+from skysim.energy.power import build_power
+from skysim.vehicle.build import build_airframe
+from skysim.world.wind import ConstantWind
+from skysim.world.wind_spec import wind_from_spec
 
 KMH = 1.0 / 3.6
 
@@ -24,13 +27,13 @@ def layout():
 
 
 def segment_energy(layout, src, dst, wind, payload_g=0.0, seed=3, cruise_altitude=None):
-    with Fleet(layout, 1, seed=seed, wind=wind) as fleet:
-        fleet.place(0, src)
-        fleet.set_payload(0, payload_g)
+    with Fleet(FleetSpec(layout, 1, seed=seed, wind=wind)) as fleet:
+        fleet.pads.place(0, src)
+        fleet.pads.set_payload(0, payload_g)
         fleet.schedule(0, dst, 0.0, cruise_altitude=cruise_altitude)
         events = fleet.run(stop_on=frozenset({EventKind.LANDED, EventKind.CRASHED}))
         assert events[-1].kind == EventKind.LANDED, events
-        return fleet.segment_energy_mah(0)
+        return fleet.energy.since_takeoff_mah(0)
 
 
 def course(layout, src, dst):
@@ -78,8 +81,8 @@ def test_payload_draws_more_current_and_energy(layout):
 
 
 def test_fan_preset_blows_in_the_named_direction_in_telemetry(layout):
-    with Fleet(layout, 1, wind=wind_from_spec("E7.6", layout.bounds(), 0)) as fleet:
-        fleet.place(0, "N2")
+    with Fleet(FleetSpec(layout, 1, wind=wind_from_spec("E7.6", layout.bounds(), 0))) as fleet:
+        fleet.pads.place(0, "N2")
         fleet.schedule(0, "N5", 0.0)
         fleet.run(stop_on=frozenset({EventKind.LANDED}))
         table = fleet.telemetry()
@@ -90,7 +93,7 @@ def test_fan_preset_blows_in_the_named_direction_in_telemetry(layout):
 
 
 def test_route_recharges_on_the_intermediate_pad_to_full(layout):
-    with Fleet(layout, 1) as fleet:
+    with Fleet(FleetSpec(layout, 1)) as fleet:
         results = fly_routes(fleet, [RouteOrder(0, ("N1", "N4", "N7"))])
         table = fleet.telemetry()
         top_up_current_a = fleet.energy.charger.cc_current_a[0]

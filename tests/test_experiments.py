@@ -537,7 +537,7 @@ def test_ray_tasks_give_the_process_pools_results_byte_for_byte(tiny_run, tiny_c
     reference, _ = tiny_run
     out = tmp_path / "ray"
     summary = run_experiments(out, config_path=tiny_config, dataset=SAMPLE, workers=2, progress=False, log=_quiet,
-                              backend="ray")
+                              engine="ray")
     assert summary["complete"] and summary["units_computed"] == summary["units_total"]
     assert _results(out) == _results(reference)
     for name, (data_file, _) in DATA_FILES.items():
@@ -549,12 +549,12 @@ def test_ray_tasks_give_the_process_pools_results_byte_for_byte(tiny_run, tiny_c
 
 
 def test_a_backend_is_checked_before_any_work(tmp_path):
-    from epds.core.engines import check_backend
+    from epds.core.engines import check_engine
 
     with pytest.raises(ConfigError, match="unknown"):
-        check_backend("dask", None)
+        check_engine("dask", None)
     with pytest.raises(ConfigError, match="add --backend ray"):
-        check_backend("process", "127.0.0.1:6379")
+        check_engine("process", "127.0.0.1:6379")
     assert not (tmp_path / "never").exists()
 
 

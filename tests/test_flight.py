@@ -17,7 +17,9 @@ from epds.core.layout import load_layout
 from epds.core.telemetry import COLUMN_NAMES, write_table
 from skysim.campaign.routes import RouteOrder, fly_routes
 from skysim.flight.backend import PhysicsBackend
-from skysim.flight.fleet import Fleet, Mode
+from skysim.flight.fleet import Fleet
+from skysim.flight.fleet_spec import FleetSpec
+from skysim.flight.fleet_state import Mode
 from skysim.vehicle.airframe import load_airframe
 from skysim.world.bullet import pybullet as p
 from skysim.world.physics import World
@@ -65,8 +67,8 @@ def test_hover_rpm_and_altitude_hold(layout):
     plan = dataclasses.replace(load_plan_settings(), hover_s=12.0)
     airframe = load_airframe()
     settings = load_physics_settings()
-    with Fleet(layout, 1, plan_settings=plan) as fleet:
-        fleet.place(0, "N1")
+    with Fleet(FleetSpec(layout, 1, plan_settings=plan)) as fleet:
+        fleet.pads.place(0, "N1")
         segment = fleet.schedule(0, "N2", 0.0)
         climb = segment.legs[0].duration
         fleet.run(until_s=climb + 1.5)
@@ -74,9 +76,9 @@ def test_hover_rpm_and_altitude_hold(layout):
         while fleet.now < climb + 11.5:
             fleet.run(until_s=fleet.now + 0.1)
             rpms.append(fleet.motors.rpm[0].mean())
-            heights.append(fleet.pos[0, 2])
-        assert fleet.mode[0] == Mode.FLYING
-        mass_kg, kf = fleet.mass[0], airframe.kf * fleet.motors.kf_factor[0]
+            heights.append(fleet.state.pos[0, 2])
+        assert fleet.state.mode[0] == Mode.FLYING
+        mass_kg, kf = fleet.state.mass[0], airframe.kf * fleet.motors.kf_factor[0]
     assert mass_kg == pytest.approx(airframe.mass_kg + load_build().deck_mass_g / 1000.0)
     expected = math.sqrt(mass_kg * settings.gravity_mps2 / (4 * kf))
     assert np.mean(rpms) == pytest.approx(expected, rel=0.01)
@@ -89,8 +91,8 @@ def test_hover_rpm_and_altitude_hold(layout):
 def test_one_metre_segment_lands_on_the_pad_and_holds_cruise_altitude(layout):
     edge = layout.edge("N3", "N5")
     assert 0.9 < edge.length < 1.1
-    with Fleet(layout, 1) as fleet:
-        fleet.place(0, "N3")
+    with Fleet(FleetSpec(layout, 1)) as fleet:
+        fleet.pads.place(0, "N3")
         fleet.schedule(0, "N5", 0.0, speed=0.06, dst_pad=1)
         events = fleet.run()
         table = fleet.telemetry()
@@ -108,8 +110,8 @@ def test_one_metre_segment_lands_on_the_pad_and_holds_cruise_altitude(layout):
 def test_plan_through_a_building_crashes_naming_it(layout):
     edge = layout.edge("N1", "N7")
     assert edge.limiting_building == "F2"
-    with Fleet(layout, 1) as fleet:
-        fleet.place(0, "N1")
+    with Fleet(FleetSpec(layout, 1)) as fleet:
+        fleet.pads.place(0, "N1")
         fleet.schedule(0, "N7", 0.0, cruise_altitude=0.45)
         events = fleet.run()
     crash = [e for e in events if e.kind == EventKind.CRASHED]
@@ -121,7 +123,7 @@ def test_plan_through_a_building_crashes_naming_it(layout):
 def test_several_drones_fly_at_once_and_share_pads_first_come_first_served(layout):
     orders = [RouteOrder(0, ("N1", "N2")), RouteOrder(1, ("N3", "N2")),
               RouteOrder(2, ("N5", "N2"), depart_s=1.0)]
-    with Fleet(layout, 3) as fleet:
+    with Fleet(FleetSpec(layout, 3)) as fleet:
         results = fly_routes(fleet, orders)
         table = fleet.telemetry()
     assert [r.outcome for r in results] == ["delivered"] * 3
@@ -138,7 +140,7 @@ def test_arrivals_at_one_node_keep_their_separation_in_its_airspace(layout):
     """Both drones use N2's airspace; wherever they are there at once, they stay more than
     a drone's span apart (the station rule keeps their reference paths 0.12 m apart)."""
     orders = [RouteOrder(0, ("N1", "N2")), RouteOrder(1, ("N3", "N2"))]
-    with Fleet(layout, 2) as fleet:
+    with Fleet(FleetSpec(layout, 2)) as fleet:
         results = fly_routes(fleet, orders)
         zone = fleet.plan_settings.node_zone_radius_m
         table = fleet.telemetry()
@@ -156,7 +158,7 @@ def test_arrivals_at_one_node_keep_their_separation_in_its_airspace(layout):
 
 def test_same_seed_gives_identical_telemetry_bytes(layout, tmp_path):
     def run(path):
-        with Fleet(layout, 2, seed=7) as fleet:
+        with Fleet(FleetSpec(layout, 2, seed=7)) as fleet:
             fly_routes(fleet, [RouteOrder(0, ("N4", "N5")), RouteOrder(1, ("N6", "N5"))])
             write_table(fleet.telemetry(), path)
         return path.read_bytes()
@@ -168,16 +170,16 @@ def test_same_seed_gives_identical_telemetry_bytes(layout, tmp_path):
 
 
 def test_payload_over_the_maximum_is_refused(layout):
-    with Fleet(layout, 1) as fleet:
-        fleet.place(0, "N1")
+    with Fleet(FleetSpec(layout, 1)) as fleet:
+        fleet.pads.place(0, "N1")
         with pytest.raises(ConfigError, match="maximum payload"):
-            fleet.set_payload(0, 16.0)
+            fleet.pads.set_payload(0, 16.0)
 
 
 def test_the_pad_charger_ends_the_stay_when_the_backend_said_it_would(layout):
     """One recharge model: the stay the physics backend announces at touchdown is the time
     its charger takes, and the charger's end of charge is the ``charged`` event."""
-    with Fleet(layout, 1) as fleet:
+    with Fleet(FleetSpec(layout, 1)) as fleet:
         backend = PhysicsBackend(fleet, {0: "N3"}, speed_mps=0.06)
         assert isinstance(backend, FlightBackend)
         backend.start_segment(0, "N3", "N5", 0.0, 0.0)

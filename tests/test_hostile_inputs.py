@@ -164,7 +164,8 @@ def test_a_second_writer_on_a_folder_is_refused_at_once(tmp_path):
 
 
 def test_a_stale_temporary_file_is_cleaned_when_the_folder_is_claimed_again(tmp_path):
-    from epds.core.outputs import MARKER, OutputFolder
+    from epds.core.outputs import OutputFolder
+    from epds.core.single_file import MARKER
 
     folder = tmp_path / "out"
     with OutputFolder(folder, "epds train"):

@@ -20,7 +20,8 @@ from skysim.vehicle.control import matrix_to_euler
 from skysim.vehicle.rotor import RotorAero, _glauert
 from skysim.world.physics import World
 from skysim.world.settings import load_physics_settings
-from skysim.world.wind import relative_direction_deg, speed_and_direction, wind_from_spec
+from skysim.world.wind import relative_direction_deg, speed_and_direction
+from skysim.world.wind_spec import wind_from_spec
 
 
 @pytest.fixture(scope="module")
@@ -180,7 +181,7 @@ def test_city_flow_of_some_calm_points_is_that_of_the_moving_ones_alone():
 def test_the_bench_profile_counts_every_physics_step_and_bullets_share_of_the_window():
     """The profiled window makes one stepSimulation call per physics step and one force and one
     torque call per drone per step, and Bullet's share is a share of the window's own time."""
-    from skysim.campaign.bench import measure
+    from skysim.campaign.flight_bench import measure
 
     row = measure(2, 2.0, profile=True)
     profile = row["profile"]

@@ -18,7 +18,7 @@ import pytest
 
 from epds.cli import main as epds_main
 from epds.composition import APPROACHES
-from epds.model import ER
+from epds.definitions import ER
 from epds.network import Measurements, RecordedSegment, SkywayNetwork
 from epds.optimum import FCFS, FREE, build_instance, load_optimum_config, replay, solve_optimum
 from epds.optimum.options import K_SHORTEST

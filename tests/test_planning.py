@@ -12,7 +12,7 @@ from hypothesis import settings as hyp_settings
 from hypothesis import strategies as st
 
 from epds.core.errors import ConfigError, RouteError
-from epds.model import PayloadError
+from epds.definitions import PayloadError
 from epds.network import build_network, load_measurements
 from epds.planning import PLANNER_MODULES, NoFeasiblePath, evaluate_path, planner
 from epds.planning.astar import straight_line_time

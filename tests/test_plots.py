@@ -191,7 +191,7 @@ def test_cell_text_is_white_on_dark_cells_and_black_on_light_ones():
 
 @pytest.mark.parametrize("folds", [[0.0009, 0.0197], [0.001, 0.002, 0.03], [0.004, 0.0041]])
 def test_a_fold_interval_never_prints_a_negative_bound(folds):
-    from epds.ecp.experiment import confidence_interval, interval_text
+    from epds.ecp.energy_report import confidence_interval, interval_text
 
     ci = confidence_interval(folds)
     assert ci["low"] >= 0.0 and ci["high"] >= ci["mean"] >= ci["low"]
@@ -204,7 +204,7 @@ def test_a_fold_interval_never_prints_a_negative_bound(folds):
 
 
 def test_a_share_over_folds_stays_within_zero_and_one():
-    from epds.ecp.experiment import confidence_interval
+    from epds.ecp.energy_report import confidence_interval
 
     ci = confidence_interval([0.99, 1.0, 0.9], highest=1.0)
     assert 0.0 <= ci["low"] <= ci["high"] <= 1.0

@@ -8,7 +8,7 @@ import pytest
 
 from epds.cli import main
 from epds.gym.env import TakeoffSchedulingEnv
-from epds.simulate_cli import TIMING_KEYS
+from epds.simulation.results import TIMING_KEYS
 from epds.simulation import run_requests, simulate
 
 

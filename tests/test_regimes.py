@@ -22,7 +22,7 @@ from hypothesis import strategies as st
 
 from epds.composition import APPROACHES, RecordedEnergyPredictor, Regime, approach
 from epds.core.errors import ConfigError
-from epds.model import ER
+from epds.definitions import ER
 from epds.network import build_network, load_measurements
 from epds.replay import ReplayBackend
 from epds.simulation import DELIVERED, dispatch_requests, load_run, load_settings, mean_stop_recharge_s, simulate

@@ -392,10 +392,11 @@ def _two_towers():
 def _hover_current(wind, settle_s=6.0, measure_s=4.0):
     """Mean battery current of one bare drone hovering 0.7 m above its roof (1 m up)."""
     from skysim.flight.fleet import Fleet
+    from skysim.flight.fleet_spec import FleetSpec
 
     plan = dataclasses.replace(load_plan_settings(), hover_s=60.0)
-    with Fleet(_two_towers(), 1, plan_settings=plan, wind=wind, build=load_build("cf21_bare")) as fleet:
-        fleet.place(0, "A")
+    with Fleet(FleetSpec(_two_towers(), 1, plan_settings=plan, wind=wind, build=load_build("cf21_bare"))) as fleet:
+        fleet.pads.place(0, "A")
         fleet.schedule(0, "B", 0.0, cruise_altitude=1.0)
         events = fleet.run(until_s=settle_s + measure_s, stop_on=frozenset({EventKind.CRASHED}))
         assert not events or events[-1].kind != EventKind.CRASHED

@@ -19,9 +19,9 @@ from epds.backend import FlightBackend
 from epds.replay import ReplayBackend
 from epds.composition import APPROACHES, RecordedEnergyPredictor, Regime
 from epds.core.errors import ConfigError
-from epds.model import ER
+from epds.definitions import ER
 from epds.network import build_network, load_measurements
-from epds.simulate_cli import main as simulate_main
+from epds.cli import main as simulate_main
 from epds.simulation.results import prediction_warning
 from epds.simulation import (
     DELIVERED,
@@ -344,7 +344,7 @@ def test_simulate_command_rejects_bad_input_with_one_line(capsys):
 
 
 def test_simulate_registers_on_an_outside_parser():
-    code = ("import argparse, sys; from epds.simulate_cli import register, run; "
+    code = ("import argparse, sys; from epds.simulation.cli import register, run; "
             "p = argparse.ArgumentParser(prog='epds'); register(p.add_subparsers(dest='command')); "
             "a = p.parse_args(['simulate', '--drones', '5', '--approach', 'bellman-ford', '--json']); sys.exit(run(a))")
     proc = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True, text=True, timeout=120)

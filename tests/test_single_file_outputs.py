@@ -12,8 +12,8 @@ import pytest
 
 from epds.core.atomic import atomic_path, check_writable, write_json
 from epds.core.errors import ConfigError
-from epds.core.outputs import LEDGER, MARKER, OutputFolder
-from epds.core.single_file import writing_as
+from epds.core.outputs import OutputFolder
+from epds.core.single_file import LEDGER, MARKER, writing_as
 
 
 def ledger(folder) -> dict:

@@ -233,8 +233,8 @@ def test_a_hover_tests_jump_runs_from_its_full_command_to_the_motors_off(tmp_pat
     is measured from the last half second at the test's command, not from inside the ramp."""
     from epds.core.cell import load_cell_params, voltage_trace
     from epds.core.drone import load_build
-    from skysim.energy.fit import HOVER_CSV, HoverLog, hover_trace
-    from skysim.vehicle.build import build_power
+    from skysim.energy.fit_logs import HOVER_CSV, HoverLog, hover_trace
+    from skysim.energy.power import build_power
 
     power = build_power(load_build("cf21_bare"))
     cell = load_cell_params().without_spread()

@@ -15,11 +15,10 @@ from skysim.world.wind import (
     FanWind,
     Gusts,
     NoWind,
-    load_presets,
     relative_direction_deg,
     speed_and_direction,
-    wind_from_spec,
 )
+from skysim.world.wind_spec import load_presets, wind_from_spec
 
 CITY = (-1.0, 1.5, 0.0, 2.0)
 CENTRE = np.array([[0.25, 1.0, load_presets().fan.outlet_height_m]])

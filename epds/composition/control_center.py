@@ -33,7 +33,7 @@ import time
 from dataclasses import dataclass, field, replace
 
 from epds.composition.approaches import Regime
-from epds.model import PRED_RECHARGING, RECHARGING, Interval, Node
+from epds.definitions import PRED_RECHARGING, RECHARGING, Interval, Node
 from epds.network import SkywayNetwork
 
 PRUNE_ABOVE = 8

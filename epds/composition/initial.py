@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 from epds.composition.approaches import REASON_INVALID, REASON_PAYLOAD, REASON_UNREACHABLE
 from epds.core.errors import RouteError, SkywayError
-from epds.model import ECS, EPDS, ER, PRED_RECHARGING, RSC, DroneSpec, Node, PayloadError, detect_congestion
+from epds.definitions import ECS, EPDS, ER, PRED_RECHARGING, RSC, DroneSpec, Node, PayloadError, detect_congestion
 from epds.network import SkywayNetwork
 from epds.planning import NoFeasiblePath, PlanResult, planner
 

@@ -13,25 +13,13 @@ slowly than one switched off.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
-from epds.core.config import Field, check_section, read_toml
+from epds.core.config import Field, check_section, read_section, read_toml, setting, spec_of
 from epds.core.errors import ConfigError
 from epds.core.paths import shipped
 from epds.core.units import MAH_PER_AMP_SECOND
-
-_CHARGER_SPEC = {
-    "source": Field(str),
-    "cc_current_a": Field(float, minimum=0.0, exclusive_minimum=True, unit="A"),
-    "powered_on_pad": Field(bool),
-    "cv_voltage_v": Field(float, minimum=0.0, exclusive_minimum=True, unit="V"),
-    "termination_current_a": Field(float, minimum=0.0, exclusive_minimum=True, unit="A"),
-    "full_voltage_v": Field(float, minimum=0.0, exclusive_minimum=True, unit="V"),
-    "empty_rest_voltage_v": Field(float, minimum=0.0, exclusive_minimum=True, unit="V"),
-}
-_SPEC = {"charge_time_scale": Field(float, minimum=0.0, maximum=1000.0, exclusive_minimum=True),
-         "charger": Field(dict)}
 
 
 @dataclass(frozen=True)
@@ -42,13 +30,13 @@ class ChargerParams:
     powered on its pad (``powered_on_pad``) takes its electronics' current out of it first.
     """
 
-    source: str
-    cc_current_a: float
-    cv_voltage_v: float
-    termination_current_a: float
-    full_voltage_v: float
-    empty_rest_voltage_v: float
-    powered_on_pad: bool = False
+    source: str = setting(str)
+    cc_current_a: float = setting(float, minimum=0.0, exclusive_minimum=True, unit="A")
+    powered_on_pad: bool = setting(bool)
+    cv_voltage_v: float = setting(float, minimum=0.0, exclusive_minimum=True, unit="V")
+    termination_current_a: float = setting(float, minimum=0.0, exclusive_minimum=True, unit="A")
+    full_voltage_v: float = setting(float, minimum=0.0, exclusive_minimum=True, unit="V")
+    empty_rest_voltage_v: float = setting(float, minimum=0.0, exclusive_minimum=True, unit="V")
 
     def battery_current_a(self, on_pad_load_a: float = 0.0) -> float:
         """The constant current into the cell of a drone whose electronics draw ``on_pad_load_a``
@@ -70,9 +58,13 @@ class ChargingSettings:
     many real seconds (1.0, the default, is real time). Nothing else changes a charge's length.
     """
 
-    charge_time_scale: float
-    charger: ChargerParams
+    charge_time_scale: float = setting(float, minimum=0.0, maximum=1000.0, exclusive_minimum=True)
+    charger: ChargerParams = setting(dict)
     source: str
+
+    def time_scale_field(self) -> Field:
+        """The configuration field of a run's time scale: within this file's bounds, default its scale."""
+        return replace(spec_of(ChargingSettings)["charge_time_scale"], required=False, default=self.charge_time_scale)
 
     def recharge_rate_mah_per_s(self, on_pad_load_a: float) -> float:
         """Charge put back per simulated second during the constant-current phase."""
@@ -83,14 +75,14 @@ def load_charging(path: str | Path | None = None) -> ChargingSettings:
     """Read and validate the charging settings (default: the shipped ``assets/charging.toml``)."""
     path = Path(path) if path is not None else shipped("assets", "charging.toml")
     where = str(path)
-    values = check_section(read_toml(path), _SPEC, where)
-    charger = check_section(values["charger"], _CHARGER_SPEC, f"{where} [charger]")
-    if not charger["source"].strip():
+    values = check_section(read_toml(path), spec_of(ChargingSettings), where)
+    charger = read_section(ChargerParams, values["charger"], f"{where} [charger]")
+    if not charger.source.strip():
         raise ConfigError(f"{where} [charger]: field 'source' is empty; say where the numbers come from")
-    if charger["termination_current_a"] >= charger["cc_current_a"]:
+    if charger.termination_current_a >= charger.cc_current_a:
         raise ConfigError(f"{where} [charger]: field 'termination_current_a' must be below cc_current_a; "
                           "the taper ends below the charge current")
-    if charger["full_voltage_v"] > charger["cv_voltage_v"]:
+    if charger.full_voltage_v > charger.cv_voltage_v:
         raise ConfigError(f"{where} [charger]: field 'full_voltage_v' must not exceed cv_voltage_v; the charger "
                           "never goes above its regulation voltage")
-    return ChargingSettings(values["charge_time_scale"], ChargerParams(**charger), where)
+    return ChargingSettings(values["charge_time_scale"], charger, where)

@@ -20,9 +20,11 @@ import re
 import signal
 import sys
 from collections.abc import Callable
+from pathlib import Path
 
 from epds.core.errors import SkywayError
 from epds.core.interrupts import SIGNAL_EXIT_BASE, interruptible, interruption
+from epds.core.limits import MAX_SEED
 from epds.core.single_file import writing_as
 
 EXIT_INPUT_ERROR = 2
@@ -69,6 +71,16 @@ class _Subcommands(argparse._SubParsersAction):
         if kwargs.get("description") is None and kwargs.get("help"):
             kwargs["description"] = kwargs["help"]
         return super().add_parser(name, **kwargs)
+
+    def arrange(self, names: tuple[str, ...]) -> None:
+        """List the subcommands in the order of ``names`` (in --help and its usage line), so that a
+        program assembling several packages' commands keeps one order of its own."""
+        if sorted(names) != sorted(self.choices):
+            raise ValueError(f"the order names {sorted(names)}, the subcommands are {sorted(self.choices)}")
+        parsers = dict(self.choices)
+        self.choices.clear()
+        self.choices.update((name, parsers[name]) for name in names)
+        self._choices_actions.sort(key=lambda action: names.index(action.dest))
 
 
 class Parser(argparse.ArgumentParser):
@@ -155,10 +167,49 @@ def _checked(value, text: str, minimum, maximum, unit: str, exclusive_minimum: b
     return value
 
 
-def add_quiet(parser: argparse.ArgumentParser) -> None:
+def add_quiet(parser: argparse.ArgumentParser,
+              help: str = "no progress bar on stderr (one is drawn only when stderr is a terminal)") -> None:
     """``--quiet`` of a long command: its progress bar (on stderr, on a terminal only) is off."""
-    parser.add_argument("--quiet", action="store_true",
-                        help="no progress bar on stderr (one is drawn only when stderr is a terminal)")
+    parser.add_argument("--quiet", action="store_true", help=help)
+
+
+def add_network(parser: argparse.ArgumentParser, help: str, default: str | None = "cbd7") -> None:
+    """``--network``: a network name or skyway file, read by the caller (``epds.network``)."""
+    parser.add_argument("--network", default=default, help=help)
+
+
+def add_drones(parser: argparse.ArgumentParser, help: str, default: int | None = None,
+               maximum: int | None = None) -> None:
+    """``--drones``: a whole number of drones from 1 to ``maximum`` (the command's limit)."""
+    parser.add_argument("--drones", type=whole(1, maximum), default=default, help=help)
+
+
+def add_seed(parser: argparse.ArgumentParser, help: str, default: int | None = 0) -> None:
+    """``--seed``: the seed of every random draw the command makes, 0 to ``MAX_SEED``."""
+    parser.add_argument("--seed", type=whole(0, MAX_SEED), default=default, help=help)
+
+
+def add_json(parser: argparse.ArgumentParser, help: str = "print the result as one JSON object") -> None:
+    """``--json``: the result on stdout as JSON instead of a table."""
+    parser.add_argument("--json", action="store_true", help=help)
+
+
+def add_out(parser: argparse.ArgumentParser, help: str, default=None, required: bool = False) -> None:
+    """``--out``: where the command writes (a folder or a file, as its help says)."""
+    if required:
+        parser.add_argument("--out", type=Path, required=True, help=help)
+    else:
+        parser.add_argument("--out", type=Path, default=default, help=help)
+
+
+def bench_main(prog: str, doc: str, add_arguments: Callable[[argparse.ArgumentParser], None],
+               run: Callable[[argparse.Namespace], int], argv: list[str] | None = None) -> int:
+    """A benchmark module run as ``python -m``: its own parser of the options its command has
+    (``add_arguments``), its module docstring's first line as the description."""
+    parser = Parser(prog=prog, description=doc.splitlines()[0])
+    add_arguments(parser)
+    parser.set_defaults(command="")
+    return run_command(parser, argv, run)
 
 
 def add_force(parser: argparse.ArgumentParser) -> None:

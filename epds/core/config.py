@@ -2,6 +2,17 @@
 
 Every field is checked against a small declarative spec so that a typo or an out-of-range
 value fails on load with a message naming the file and the field, not later in a run.
+
+A configuration is declared once: a frozen dataclass whose fields are made by :func:`setting`
+carries each field's check, :func:`spec_of` reads the checks back in field order and
+:func:`read_section` checks a table and builds the dataclass from it::
+
+    @dataclass(frozen=True)
+    class Pad:
+        current_a: float = setting(float, minimum=0.0, exclusive_minimum=True, unit="A")
+        powered: bool = setting(bool, default=False)
+
+    read_section(Pad, {"current_a": 2.0}, "pads.toml [pad]")  # Pad(current_a=2.0, powered=False)
 """
 
 from __future__ import annotations
@@ -12,6 +23,7 @@ import re
 import stat
 import tomllib
 import unicodedata
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -34,6 +46,49 @@ class Field:
     exclusive_minimum: bool = False
     exclusive_maximum: bool = False
     unit: str = ""
+
+
+_CHECK = "config_check"
+_KEY = "config_key"
+_REQUIRED = object()
+
+
+def setting(kind: type | tuple[type, ...], *, default: Any = _REQUIRED, key: str | None = None,
+            **limits: Any) -> Any:
+    """A dataclass field that carries its configuration check (a :class:`Field`): the field is
+    required in the file unless it has a ``default``, which the dataclass then shares. ``key`` is
+    the file's name for it where that differs from the field's (``[drones] count`` read into
+    ``drones``)."""
+    required = default is _REQUIRED
+    metadata = {_CHECK: Field(kind, required=required, default=None if required else default, **limits)}
+    if key is not None:
+        metadata[_KEY] = key
+    if required:
+        return dataclasses.field(metadata=metadata)
+    return dataclasses.field(default=default, metadata=metadata)
+
+
+def _read_fields(cls: type) -> list[dataclasses.Field]:
+    return [f for f in dataclasses.fields(cls) if _CHECK in f.metadata]
+
+
+def spec_of(cls: type) -> dict[str, Field]:
+    """The checks of a dataclass's :func:`setting` fields by the file's names, in field order;
+    fields made otherwise (derived values, what the caller supplies) are not read from the file."""
+    return {f.metadata.get(_KEY, f.name): f.metadata[_CHECK] for f in _read_fields(cls)}
+
+
+def field_values(cls: type, data: dict, where: str, spec: dict[str, Field] | None = None) -> dict:
+    """``data`` checked against ``cls``'s settings (or ``spec``, the same names with checks a
+    caller fills in from other files), keyed by the dataclass's field names."""
+    values = check_section(data, spec_of(cls) if spec is None else spec, where)
+    return {f.name: values[f.metadata.get(_KEY, f.name)] for f in _read_fields(cls)}
+
+
+def read_section(cls: type, data: dict, where: str, **given: Any):
+    """``data`` checked against ``cls``'s settings, built into ``cls`` with ``given`` (the fields
+    that do not come from the file)."""
+    return cls(**field_values(cls, data, where), **given)
 
 
 def read_toml(path: str | Path) -> dict:

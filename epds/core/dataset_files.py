@@ -13,7 +13,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from epds.core.atomic import sha256_file
+from epds.core.file_io import sha256_file
 from epds.core.config import read_json_object
 from epds.core.errors import ConfigError
 

@@ -27,7 +27,8 @@ from epds.core.errors import ConfigError, SkywayError
 from epds.core.interrupts import held_from_workers, leave_signals_to_parent
 from epds.core.processes import die_with_parent
 
-BACKENDS = ("process", "ray")
+ENGINES = ("process", "ray")
+"""Where jobs can run, as ``--backend`` names them."""
 NO_RAY = ("--backend ray needs Ray: install the extra with `pip install .[ray]` (or `pip install 'ray==2.61.*'`), "
           "or leave out --backend for the local process pool")
 RAY_TASK_RETRIES = 3
@@ -131,14 +132,14 @@ class RayEngine(_Closing):
             self.ray.shutdown()
 
 
-def check_backend(backend: str, address: str | None) -> None:
-    """Refuse an unknown backend, an address without Ray, or Ray when it is not installed,
+def check_engine(engine: str, address: str | None) -> None:
+    """Refuse an unknown engine, an address without Ray, or Ray when it is not installed,
     before any work."""
-    if backend not in BACKENDS:
-        raise ConfigError(f"backend '{backend}' is unknown; choose one of {', '.join(BACKENDS)}")
-    if address is not None and backend != "ray":
+    if engine not in ENGINES:
+        raise ConfigError(f"backend '{engine}' is unknown; choose one of {', '.join(ENGINES)}")
+    if address is not None and engine != "ray":
         raise ConfigError("--address names a Ray cluster; add --backend ray")
-    if backend == "ray" and importlib.util.find_spec("ray") is None:
+    if engine == "ray" and importlib.util.find_spec("ray") is None:
         raise ConfigError(NO_RAY)
     if address is not None:
         check_reachable(address)

@@ -1,6 +1,6 @@
 """One vocabulary for what happens to a drone and what the scheduler decides.
 
-The fleet (:class:`skysim.flight.fleet.FleetEvent`), the flight backends
+The fleet (:class:`skysim.flight.fleet_state.FleetEvent`), the flight backends
 (:class:`epds.backend.FlightEvent`) and the schedule log
 (:class:`epds.simulation.ScheduleEvent`) all name their events with :class:`EventKind`, so
 one word means one thing everywhere: in code, in ``summary.json`` and in recordings. The

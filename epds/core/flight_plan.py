@@ -12,49 +12,31 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from epds.core.config import Field, check_section, read_toml
+from epds.core.config import Field, read_section, read_toml, setting
 from epds.core.errors import ConfigError
 from epds.core.limits import MAX_SEGMENT_S
 from epds.core.paths import shipped
-
-_PLAN_SPEC = {
-    "climb_speed_mps": Field(float, minimum=0.0, exclusive_minimum=True),
-    "descend_speed_mps": Field(float, minimum=0.0, exclusive_minimum=True),
-    "hover_s": Field(float, minimum=0.0, maximum=MAX_SEGMENT_S, unit="s"),
-    "return_lane_offset_m": Field(float, minimum=0.0),
-    "cruise_speed_mps": Field(float, minimum=0.0, exclusive_minimum=True),
-    "min_cruise_speed_mps": Field(float, minimum=0.0, exclusive_minimum=True),
-    "max_cruise_speed_mps": Field(float, minimum=0.0, exclusive_minimum=True),
-    "touchdown_height_m": Field(float, minimum=0.0, exclusive_minimum=True),
-    "touchdown_speed_mps": Field(float, minimum=0.0, exclusive_minimum=True),
-    "landing_timeout_s": Field(float, minimum=0.0, exclusive_minimum=True, maximum=MAX_SEGMENT_S, unit="s"),
-    "node_zone_radius_m": Field(float, minimum=0.0),
-    "node_zone_margin_s": Field(float, minimum=0.0, maximum=MAX_SEGMENT_S, unit="s"),
-    "hold_spacing_m": Field(float, minimum=0.0, exclusive_minimum=True),
-    "launch_bay_offset_m": Field(float, minimum=0.0, exclusive_minimum=True),
-    "separation_m": Field(float, minimum=0.0, exclusive_minimum=True),
-}
 
 
 @dataclass(frozen=True)
 class PlanSettings:
     """The validated flight-plan settings (see ``assets/flight/plan.toml`` for each one)."""
 
-    climb_speed_mps: float
-    descend_speed_mps: float
-    hover_s: float
-    return_lane_offset_m: float
-    cruise_speed_mps: float
-    min_cruise_speed_mps: float
-    max_cruise_speed_mps: float
-    touchdown_height_m: float
-    touchdown_speed_mps: float
-    landing_timeout_s: float
-    node_zone_radius_m: float
-    node_zone_margin_s: float
-    hold_spacing_m: float
-    launch_bay_offset_m: float
-    separation_m: float
+    climb_speed_mps: float = setting(float, minimum=0.0, exclusive_minimum=True)
+    descend_speed_mps: float = setting(float, minimum=0.0, exclusive_minimum=True)
+    hover_s: float = setting(float, minimum=0.0, maximum=MAX_SEGMENT_S, unit="s")
+    return_lane_offset_m: float = setting(float, minimum=0.0)
+    cruise_speed_mps: float = setting(float, minimum=0.0, exclusive_minimum=True)
+    min_cruise_speed_mps: float = setting(float, minimum=0.0, exclusive_minimum=True)
+    max_cruise_speed_mps: float = setting(float, minimum=0.0, exclusive_minimum=True)
+    touchdown_height_m: float = setting(float, minimum=0.0, exclusive_minimum=True)
+    touchdown_speed_mps: float = setting(float, minimum=0.0, exclusive_minimum=True)
+    landing_timeout_s: float = setting(float, minimum=0.0, exclusive_minimum=True, maximum=MAX_SEGMENT_S, unit="s")
+    node_zone_radius_m: float = setting(float, minimum=0.0)
+    node_zone_margin_s: float = setting(float, minimum=0.0, maximum=MAX_SEGMENT_S, unit="s")
+    hold_spacing_m: float = setting(float, minimum=0.0, exclusive_minimum=True)
+    launch_bay_offset_m: float = setting(float, minimum=0.0, exclusive_minimum=True)
+    separation_m: float = setting(float, minimum=0.0, exclusive_minimum=True)
 
     def vertical_legs(self, z_from: float, z_to: float, cruise_m: float) -> tuple[float, float, float]:
         """(climb m, descent m, fixed s) of a segment cruising at ``cruise_m``: the time of
@@ -80,7 +62,7 @@ class PlanSettings:
 def load_plan_settings(path: str | Path | None = None) -> PlanSettings:
     """Read and validate the flight-plan settings (default ``assets/flight/plan.toml``)."""
     path = Path(path) if path is not None else shipped("assets", "flight", "plan.toml")
-    settings = PlanSettings(**check_section(read_toml(path), _PLAN_SPEC, str(path)))
+    settings = read_section(PlanSettings, read_toml(path), str(path))
     if not settings.min_cruise_speed_mps <= settings.cruise_speed_mps <= settings.max_cruise_speed_mps:
         raise ConfigError(f"{path}: cruise_speed_mps {settings.cruise_speed_mps} lies outside "
                           f"min_cruise_speed_mps-max_cruise_speed_mps; fix the limits or the default")

@@ -13,20 +13,16 @@ Temporary files that an interrupted write left behind (``.NAME.XXXX.tmp``,
 
 from __future__ import annotations
 
-import errno
 import fcntl
 import os
 import re
 from pathlib import Path
 
 from epds.core.atomic import write_json
-from epds.core.config import read_json_object
 from epds.core.errors import ConfigError
+from epds.core.single_file import LEDGER, MARKER, dead_link, read_marker
 
-MARKER = ".skyway-output.json"
 LOCK = ".skyway-output.lock"
-LEDGER = ".skyway-files.json"
-"""The ledger of single-file outputs written in a folder (:mod:`epds.core.single_file`)."""
 _OWN = (MARKER, LOCK, LEDGER)
 _STALE_TEMPORARY = re.compile(r"^\..+\.[A-Za-z0-9_]{6,}\.tmp$")
 SAFE_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
@@ -113,7 +109,7 @@ class OutputFolder:
     def _check_owner(self) -> None:
         marker = self.path / MARKER
         if marker.is_file():
-            owner = (_read_marker(marker) or {}).get("command")
+            owner = (read_marker(marker) or {}).get("command")
             if owner != self.command:
                 raise ConfigError(f"{self.path} was written by {owner or 'an unknown command'} ({marker}); "
                                   f"choose another output folder for {self.command}")
@@ -122,36 +118,3 @@ class OutputFolder:
         if foreign:
             raise ConfigError(f"{self.path} holds {self.path / foreign[0]}, which this project did not write there; "
                               f"choose a new or empty output folder for {self.command}")
-
-
-def dead_link(path: Path) -> str | None:
-    """Where the symbolic link ``path`` leads when it leads to nothing (``"to T, which does not
-    exist"``, or round a loop of links); None for a path that is no link, or a link to something."""
-    if not path.is_symlink():
-        return None
-    try:
-        os.stat(path)
-    except FileNotFoundError:
-        return f"to {os.readlink(path)}, which does not exist"
-    except OSError as exc:
-        if exc.errno == errno.ELOOP:
-            return f"to {os.readlink(path)}, which leads back round a loop of links"
-        raise
-    return None
-
-
-def folder_owner(path: str | Path) -> str | None:
-    """The command of the nearest output folder above ``path`` (its marker's), or None when no
-    output folder holds it; an unreadable marker's owner is the empty name."""
-    for folder in Path(path).absolute().parents:
-        marker = folder / MARKER
-        if marker.is_file():
-            return (_read_marker(marker) or {}).get("command") or ""
-    return None
-
-
-def _read_marker(path: Path) -> dict | None:
-    try:
-        return read_json_object(path, "an output folder's marker")
-    except ConfigError:
-        return None

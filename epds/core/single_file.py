@@ -18,6 +18,10 @@ outside a command (a test, a notebook, a worker process) chooses its own paths: 
 refusals of inputs, devices, pipes, folders and links, but keeps and consults no ledger.
 A damaged or oversized ledger is read as empty: its files then count as the user's, the safe
 direction.
+
+The rule is checked and recorded by the writes of :mod:`epds.core.atomic`. The output folder's
+marker (which command owns a folder) and the dead-link check are kept here, since this rule
+consults them and the folder rule sits above it.
 """
 
 from __future__ import annotations
@@ -31,11 +35,15 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
-from epds.core.atomic import json_text, replace_atomically, sha256_file
 from epds.core.config import read_json_object
 from epds.core.errors import ConfigError
-from epds.core.outputs import LEDGER, dead_link, folder_owner
+from epds.core.file_io import json_text, replace_atomically, sha256_file
 from epds.core.paths import path_kind
+
+MARKER = ".skyway-output.json"
+"""The file that makes a folder an output folder of the command it names (:mod:`epds.core.outputs`)."""
+LEDGER = ".skyway-files.json"
+"""The ledger of single-file outputs written in a folder."""
 
 
 @dataclass(frozen=True)
@@ -174,3 +182,37 @@ def _locked(folder: Path) -> Iterator[None]:
         yield
     finally:
         os.close(handle)
+
+
+def dead_link(path: Path) -> str | None:
+    """Where the symbolic link ``path`` leads when it leads to nothing (``"to T, which does not
+    exist"``, or round a loop of links); None for a path that is no link, or a link to something."""
+    if not path.is_symlink():
+        return None
+    try:
+        os.stat(path)
+    except FileNotFoundError:
+        return f"to {os.readlink(path)}, which does not exist"
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            return f"to {os.readlink(path)}, which leads back round a loop of links"
+        raise
+    return None
+
+
+def folder_owner(path: str | Path) -> str | None:
+    """The command of the nearest output folder above ``path`` (its marker's), or None when no
+    output folder holds it; an unreadable marker's owner is the empty name."""
+    for folder in Path(path).absolute().parents:
+        marker = folder / MARKER
+        if marker.is_file():
+            return (read_marker(marker) or {}).get("command") or ""
+    return None
+
+
+def read_marker(path: Path) -> dict | None:
+    """An output folder's marker, or None when it cannot be read (its owner then unknown)."""
+    try:
+        return read_json_object(path, "an output folder's marker")
+    except ConfigError:
+        return None

@@ -26,12 +26,12 @@ _EXPORTS = {
     "Checkpoint": "checkpoint", "train_checkpoint": "checkpoint", "save_checkpoint": "checkpoint",
     "load_checkpoint": "checkpoint",
     "Predictor": "predict", "algorithm1": "predict", "ModelForecaster": "predict",
-    "EnergyPredictor": "predict", "load_predictor": "predict", "baseline_predictors": "predict",
+    "EnergyPredictor": "predict", "load_predictor": "checkpoint", "baseline_predictors": "predict",
     "Persistence": "baselines", "LinearExtrapolation": "baselines", "PhysicsEstimate": "baselines",
     "NominalCurrent": "baselines", "fit_nominal_current": "baselines",
     "EnergyModel": "energy", "energy_model_from_config": "energy",
     "evaluate_checkpoint": "evaluate", "window_rmse": "evaluate", "segment_energy": "evaluate",
-    "run_report": "experiment",
+    "run_report": "energy_report",
 }
 
 __all__ = sorted(_EXPORTS)

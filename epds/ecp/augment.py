@@ -22,41 +22,33 @@ seeded generator, fresh for every epoch.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
 from epds.core.atomic import write_json
-from epds.core.config import Field, check_section, read_json_object
+from epds.core.config import Field, check_section, read_json_object, setting, spec_of
 from epds.core.errors import ConfigError
 from epds.core.paths import resolve
 
 FLUCTUATION_FORMAT = "epds-vbat-fluctuation/1"
-_FLUCTUATION_SPEC = {
-    "format": Field(str, choices=(FLUCTUATION_FORMAT,)),
-    "std_v": Field(float, minimum=0.0, maximum=0.5),
-    "lag1": Field(float, minimum=0.0, maximum=0.999),
-    "period_s": Field(float, minimum=0.0, exclusive_minimum=True, maximum=10.0),
-    "smooth_s": Field(float, minimum=0.0, exclusive_minimum=True),
-    "source": Field(str),
-    "flights": Field(int, minimum=1),
-    "samples": Field(int, minimum=1),
-}
+_FORMAT_FIELD = {"format": Field(str, choices=(FLUCTUATION_FORMAT,))}
+"""What a fluctuation file says it is, checked before its values."""
 
 
 @dataclass(frozen=True)
 class Fluctuation:
     """vbat's wander around its slow trend: an AR(1) process of this spread and correlation."""
 
-    std_v: float
-    lag1: float
-    period_s: float
-    smooth_s: float
-    source: str
-    flights: int
-    samples: int
+    std_v: float = setting(float, minimum=0.0, maximum=0.5)
+    lag1: float = setting(float, minimum=0.0, maximum=0.999)
+    period_s: float = setting(float, minimum=0.0, exclusive_minimum=True, maximum=10.0)
+    smooth_s: float = setting(float, minimum=0.0, exclusive_minimum=True)
+    source: str = setting(str)
+    flights: int = setting(int, minimum=1)
+    samples: int = setting(int, minimum=1)
 
     def paths(self, rng: np.random.Generator, rows: int, length: int) -> np.ndarray:
         """``rows`` independent stationary AR(1) paths of ``length`` samples (volts)."""
@@ -69,8 +61,7 @@ class Fluctuation:
         return self.std_v * out
 
     def to_dict(self) -> dict:
-        return {"format": FLUCTUATION_FORMAT, "std_v": self.std_v, "lag1": self.lag1, "period_s": self.period_s,
-                "smooth_s": self.smooth_s, "source": self.source, "flights": self.flights, "samples": self.samples}
+        return {"format": FLUCTUATION_FORMAT, **asdict(self)}
 
 
 def measure(segments: Sequence, period_s: float, smooth_s: float, source: str) -> Fluctuation:
@@ -106,7 +97,8 @@ def save_fluctuation(fluctuation: Fluctuation, path: str | Path) -> Path:
 def load_fluctuation(path: str | Path) -> Fluctuation:
     """Read a fluctuation file written by :func:`save_fluctuation` (``epds fluctuation``)."""
     path = resolve(path)
-    values = check_section(read_json_object(path, "vbat fluctuation"), _FLUCTUATION_SPEC, str(path))
+    raw = read_json_object(path, "vbat fluctuation")
+    values = check_section(raw, _FORMAT_FIELD | spec_of(Fluctuation), str(path))
     del values["format"]
     return Fluctuation(**values)
 

@@ -23,13 +23,17 @@ import numpy as np
 import torch
 
 from epds import __version__
-from epds.core.atomic import sha256_file, write_json, write_with
+from epds.core.atomic import write_json, write_with
+from epds.core.file_io import sha256_file
 from epds.ecp.augment import augmentation_from_config
 from epds.ecp.baselines import NominalCurrent, fit_nominal_current
 from epds.ecp.data import (Dataset, EcpConfig, FeaturePipeline, Segment, Split, data_checksum,
-                           flight_fingerprints, require_windows, training_arrays, window_positions)
+                           flight_fingerprints, load_config, require_windows, training_arrays, window_positions)
+from epds.ecp.energy import energy_model_from_config
+from epds.ecp.intervals import VbatInterval, calibrate
 from epds.ecp.model_folder import FORMAT, META_FILE, WEIGHTS_FILE, read_model_folder
-from epds.ecp.models import SequenceModel, TrainResult, build_model, train_model
+from epds.ecp.models import SequenceModel, TrainResult, build_model, configure_torch, train_model
+from epds.ecp.predict import EnergyPredictor, ModelForecaster
 from epds.core.errors import ConfigError
 
 @dataclass
@@ -70,15 +74,11 @@ class Checkpoint:
     def interval(self):
         """The calibrated :class:`~epds.ecp.intervals.VbatInterval`, or None (a model saved before
         intervals existed)."""
-        from epds.ecp.intervals import VbatInterval
-
         data = self.meta.get("interval")
         return None if data is None else VbatInterval.from_dict(data)
 
     def forecaster(self):
         """This model as a :class:`~epds.ecp.predict.ModelForecaster`, its interval attached."""
-        from epds.ecp.predict import ModelForecaster
-
         return ModelForecaster(self.model, self.pipeline, self.target, self.name, interval=self.interval)
 
     def check_data(self, segments: Sequence[Segment], period_s: float) -> None:
@@ -154,6 +154,17 @@ def load_checkpoint(path: str | Path) -> Checkpoint:
                           "retrain it or restore its weights")
     model.eval()
     return Checkpoint(model, pipeline, folder.meta)
+
+
+def load_predictor(model_path, config: EcpConfig | None = None, method: str | None = None) -> EnergyPredictor:
+    """The scheduler's entry point: a trained model folder as a ready :class:`~epds.ecp.predict.Predictor`."""
+    config = config or load_config()
+    configure_torch(config.train["threads"])
+    ckpt = load_checkpoint(model_path)
+    if abs(float(ckpt.meta["period_s"]) - config.data["period_s"]) > 1e-9:
+        raise ConfigError(f"{model_path} was trained on {ckpt.meta['period_s']} s samples, the configuration "
+                          f"resamples to {config.data['period_s']} s")
+    return EnergyPredictor(ckpt.forecaster(), energy_model_from_config(config, method), ckpt.nominal, config)
 
 
 def train_checkpoint(dataset: Dataset, split: Split, config: EcpConfig, *, kind: str, selection: str,
@@ -265,9 +276,6 @@ def _training_record(dataset: Dataset, split: Split, train_segs, val_segs, confi
 
 
 def _calibrated(checkpoint: Checkpoint, val_segs, config: EcpConfig, source: str) -> dict:
-    from epds.ecp.intervals import calibrate
-    from epds.ecp.predict import ModelForecaster
-
     forecaster = ModelForecaster(checkpoint.model, checkpoint.pipeline, checkpoint.target, checkpoint.name)
     return calibrate(forecaster, val_segs, checkpoint.len_pred, config.data["eval_stride"],
                      config.interval["coverage"], source).to_dict()

@@ -15,12 +15,13 @@ from pathlib import Path
 
 import numpy as np
 
-from epds.core.atomic import sha256_file
+from epds.core.file_io import sha256_file
 from epds.core.config import Field, check_value, read_json_object
 from epds.core.errors import ConfigError
 from epds.core.paths import path_kind
 from epds.ecp.data.config import MODEL_KINDS, PERIOD_FIELD, SELECTIONS, TARGETS
-from epds.ecp.data.features import ENCODERS, FeaturePipeline
+from epds.ecp.data.encoders import ENCODERS
+from epds.ecp.data.features import FeaturePipeline
 
 FORMAT = "epds-ecp-model/1"
 WEIGHTS_FILE = "weights.pt"

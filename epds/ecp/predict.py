@@ -212,23 +212,6 @@ class EnergyPredictor:
         return [(sequences[i], energies[i], energies[n + i], energies[2 * n + i]) for i in range(n)]
 
 
-def load_predictor(model_path, config: EcpConfig | None = None, method: str | None = None) -> EnergyPredictor:
-    """The scheduler's entry point: a trained model folder as a ready :class:`Predictor`."""
-    from epds.ecp.checkpoint import load_checkpoint
-    from epds.ecp.data import load_config
-    from epds.ecp.energy import energy_model_from_config
-
-    from epds.ecp.models import configure_torch
-
-    config = config or load_config()
-    configure_torch(config.train["threads"])
-    ckpt = load_checkpoint(model_path)
-    if abs(float(ckpt.meta["period_s"]) - config.data["period_s"]) > 1e-9:
-        raise ConfigError(f"{model_path} was trained on {ckpt.meta['period_s']} s samples, the configuration "
-                          f"resamples to {config.data['period_s']} s")
-    return EnergyPredictor(ckpt.forecaster(), energy_model_from_config(config, method), ckpt.nominal, config)
-
-
 def baseline_predictors(config: EcpConfig, nominal: NominalCurrent, len_in: int,
                         method: str | None = None) -> dict[str, EnergyPredictor]:
     """Persistence, linear extrapolation and the physics estimate behind the same interface."""

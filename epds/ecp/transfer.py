@@ -36,7 +36,7 @@ from epds.ecp.checkpoint import Checkpoint, finetune_checkpoint, train_checkpoin
 from epds.ecp.data import Dataset, EcpConfig, Split, kfold_flights, split_flights, split_train_val
 from epds.ecp.energy import energy_model_from_config
 from epds.ecp.evaluate import baselines, segment_energy, summarise_energy, window_rmse
-from epds.ecp.experiment import confidence_interval, interval_text
+from epds.ecp.energy_report import confidence_interval, interval_text
 from epds.ecp.intervals import calibrate, coverage
 from epds.ecp.predict import EnergyPredictor
 

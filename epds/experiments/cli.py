@@ -17,23 +17,23 @@ import argparse
 import sys
 from pathlib import Path
 
-from epds.core.commands import whole
+from epds.core.commands import add_out, add_quiet, whole
 from epds.core.figures import add_format_option
-from epds.experiments.engines import BACKENDS
+from epds.experiments.engines import ENGINES
 from epds.experiments.units import EXPERIMENTS
 
 
-def register(subparsers) -> argparse.ArgumentParser:
+def register(subparsers) -> None:
     """Add the ``experiments`` subcommand to an ``argparse`` subparsers object."""
     p = subparsers.add_parser("experiments", help="reproduce the paper's experiments: data, plots and a report",
                               description=__doc__.splitlines()[0])
-    p.add_argument("--out", type=Path, default=Path("results"), help="output folder (default results/)")
+    add_out(p, "output folder (default results/)", default=Path("results"))
     p.add_argument("--quick", action="store_true",
                    help="fewer seeds and points ([quick.*] in the configuration): a check, not results")
     p.add_argument("--only", nargs="+", choices=list(EXPERIMENTS), default=None, metavar="NAME",
                    help=f"run only these experiments and write only their files: {', '.join(EXPERIMENTS)}")
     p.add_argument("--workers", type=whole(1, 64), default=None, help="worker processes (default [run] workers)")
-    p.add_argument("--backend", choices=BACKENDS, default="process",
+    p.add_argument("--backend", dest="engine", choices=ENGINES, default="process",
                    help="where the units run: the local process pool, or Ray tasks (the `ray` extra; a local "
                         "Ray instance for the run unless --address names a cluster); the results are the same")
     p.add_argument("--address", default=None,
@@ -42,10 +42,9 @@ def register(subparsers) -> argparse.ArgumentParser:
                    help="use this dataset folder instead of generating the campaign into OUT/dataset")
     p.add_argument("--config", type=Path, default=None,
                    help="experiments configuration (default configs/experiments.toml)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_quiet(p, "no progress bar")
     add_format_option(p)
     p.set_defaults(handler=run)
-    return p
 
 
 def run(args: argparse.Namespace) -> int:
@@ -55,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
     log = (lambda line: None) if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
     summary = run_experiments(args.out, config_path=args.config, quick=args.quick, only=args.only,
                               workers=args.workers, dataset=args.dataset, progress=not args.quiet, log=log,
-                              figure_format=args.figure_format, backend=args.backend, address=args.address)
+                              figure_format=args.figure_format, engine=args.engine, address=args.address)
     print(f"{summary['units_computed']} of {summary['units_total']} units computed in {summary['wall_s']:.0f} s; "
           f"report: {summary['files'].get('report')}")
     return 0

@@ -12,7 +12,7 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-from epds.core.atomic import digest_of
+from epds.core.file_io import digest_of
 from epds.core.config import Field, check_section, check_value, read_toml
 from epds.core.errors import ConfigError
 from epds.core.limits import MAX_RUN_S

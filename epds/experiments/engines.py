@@ -14,10 +14,10 @@ interrupted resumes from the store like a local one.
 
 from __future__ import annotations
 
-from epds.core.engines import BACKENDS, ProcessEngine, RayEngine, check_backend
+from epds.core.engines import ENGINES, ProcessEngine, RayEngine, check_engine
 from epds.experiments.worker import execute, start_worker
 
-__all__ = ["BACKENDS", "check_backend", "engine"]
+__all__ = ["ENGINES", "check_engine", "start_engine"]
 
 
 def _ray_execute(unit: dict, context: dict) -> dict:
@@ -26,9 +26,9 @@ def _ray_execute(unit: dict, context: dict) -> dict:
     return execute(unit, context)
 
 
-def engine(backend: str, workers: int, address: str | None = None):
+def start_engine(name: str, workers: int, address: str | None = None):
     """The engine a run's ``--backend`` names."""
-    check_backend(backend, address)
-    if backend == "ray":
+    check_engine(name, address)
+    if name == "ray":
         return RayEngine(workers, address, _ray_execute)
     return ProcessEngine(workers, execute, start_worker)

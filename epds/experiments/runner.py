@@ -34,7 +34,7 @@ from epds.core.processes import die_with_parent, finish_child
 from epds.experiments import delivery, gap, plots, prediction, report
 from epds.experiments.cache import clear_cache
 from epds.experiments.config import ExperimentsConfig, digest, load_config
-from epds.experiments.engines import check_backend, engine
+from epds.experiments.engines import check_engine, start_engine
 from epds.experiments.stats import interval
 from epds.experiments.store import Store
 from epds.experiments.units import EXPERIMENTS, NEEDS_SCHEDULER_MODEL, SCHEDULER_KEY, Unit, plan_units
@@ -58,13 +58,13 @@ def run_experiments(out: str | Path, *, config_path: str | Path | None = None, q
                     only: Sequence[str] | None = None, workers: int | None = None,
                     dataset: str | Path | None = None, progress: bool = True,
                     log: Callable[[str], None] = print, stop_after: int | None = None,
-                    figure_format: str | None = None, backend: str = "process", address: str | None = None) -> dict:
+                    figure_format: str | None = None, engine: str = "process", address: str | None = None) -> dict:
     """Run (or finish) the experiments into ``out``; return the run's summary.
 
     ``stop_after`` ends the run after that many units have been computed, as an
     interruption would (what is saved stays, and a rerun computes the rest). The figures are
     written as ``figure_format`` (png, pdf or svg); only the chosen experiments' files are written.
-    ``backend`` runs the units in the local process pool or as Ray tasks (at ``address``, or on a
+    ``engine`` runs the units in the local process pool or as Ray tasks (at ``address``, or on a
     local instance started for the run); the results are the same.
     """
     started = time.perf_counter()
@@ -75,17 +75,17 @@ def run_experiments(out: str | Path, *, config_path: str | Path | None = None, q
     if workers < 1:
         raise ConfigError(f"--workers must be at least 1, got {workers}")
     out = Path(out)
-    check_backend(backend, address)
+    check_engine(engine, address)
     with OutputFolder(out, "epds experiments", digest(config, {"quick": quick})):
         return _run_locked(Store(out), config, experiments, workers, quick, dataset, progress, log, stop_after,
-                           started, suffix, backend, address)
+                           started, suffix, engine, address)
 
 
 def _run_locked(store: Store, config: ExperimentsConfig, experiments: tuple[str, ...], workers: int, quick: bool,
                 dataset: str | Path | None, progress: bool, log: Callable[[str], None], stop_after: int | None,
-                started: float, suffix: str = ".png", backend: str = "process", address: str | None = None) -> dict:
+                started: float, suffix: str = ".png", engine: str = "process", address: str | None = None) -> dict:
     out = store.out
-    data_dir, identity = prepare_dataset(out, config, dataset, workers, log, progress=progress, backend=backend,
+    data_dir, identity = prepare_dataset(out, config, dataset, workers, log, progress=progress, engine=engine,
                                          address=address)
     store.open(digest(config, identity), {"config": config.values(), "quick": quick, "dataset": identity})
     context = {"out": str(out), "dataset": str(data_dir), "model": str(out / MODEL_DIR),
@@ -93,11 +93,11 @@ def _run_locked(store: Store, config: ExperimentsConfig, experiments: tuple[str,
     units = plan_units(config, experiments)
     missing = [u for u in units if store.load(u.key) is None or (u.key == SCHEDULER_KEY and not _model_saved(out))]
     log(f"{len(units)} units for {', '.join(experiments)}: {len(units) - len(missing)} saved, "
-        f"{len(missing)} to compute on {workers} worker(s) ({backend})")
+        f"{len(missing)} to compute on {workers} worker(s) ({engine})")
     with keeping(lambda: f"{sum(store.load(u.key) is not None for u in units)} of {len(units)} units kept in {out}, "
                  "rerun the same command to resume"):
         computed = compute(missing, context, workers, store, progress=progress, done=len(units) - len(missing),
-                           total=len(units), stop_after=stop_after, backend=backend, address=address)
+                           total=len(units), stop_after=stop_after, engine=engine, address=address)
     wall = time.perf_counter() - started
     run = {"started_unix_s": round(time.time() - wall, 1), "wall_s": round(wall, 1), "units_total": len(units),
            "units_computed": computed, "workers": workers, "cpu_count": os.cpu_count(),
@@ -111,11 +111,11 @@ def _run_locked(store: Store, config: ExperimentsConfig, experiments: tuple[str,
 
 
 def prepare_dataset(out: Path, config: ExperimentsConfig, dataset: str | Path | None, workers: int,
-                    log: Callable[[str], None], *, progress: bool = False, backend: str = "process",
+                    log: Callable[[str], None], *, progress: bool = False, engine: str = "process",
                     address: str | None = None) -> tuple[Path, dict]:
     """The dataset folder and what identifies it (its files' checksums). With ``progress`` on a
     terminal, the campaign's own progress bar shows on stderr while it is generated. The campaign
-    flies its sessions on the run's ``backend`` (``skysim dataset --backend``)."""
+    flies its sessions on the run's ``engine`` (``skysim dataset --backend``)."""
     if dataset is not None:
         folder = Path(dataset)
         return folder.resolve(), {"dataset": str(folder.resolve()), "checksums": _checksums(folder)}
@@ -129,7 +129,7 @@ def prepare_dataset(out: Path, config: ExperimentsConfig, dataset: str | Path | 
 
     shown = progress and is_terminal(sys.stderr)
     command = [sys.executable, "-m", "skysim.cli", "dataset", "--config", str(campaign), "--out", str(folder),
-               "--workers", str(workers), "--backend", backend] + ([] if address is None else ["--address", address]) \
+               "--workers", str(workers), "--backend", engine] + ([] if address is None else ["--address", address]) \
         + ([] if shown else ["--quiet"])
     parent = os.getpid()
     campaign_run = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=None if shown else subprocess.PIPE,
@@ -156,9 +156,9 @@ def _model_saved(out: Path) -> bool:
 
 
 def compute(units: list[Unit], context: dict, workers: int, store: Store, *, progress: bool, done: int, total: int,
-            stop_after: int | None = None, backend: str = "process", address: str | None = None) -> int:
-    """Run the units (the scheduler's model before the units that fly with it) on the ``backend``'s
-    engine (:mod:`epds.experiments.engines`); how many ran. One local worker runs them here."""
+            stop_after: int | None = None, engine: str = "process", address: str | None = None) -> int:
+    """Run the units (the scheduler's model before the units that fly with it) on the ``engine``
+    (:mod:`epds.experiments.engines`); how many ran. One local worker runs them here."""
     from epds.core.progress import ProgressBar
 
     bar = ProgressBar(total, "units", enabled=progress)
@@ -174,14 +174,14 @@ def compute(units: list[Unit], context: dict, workers: int, store: Store, *, pro
     if not units:
         bar.close()
         return 0
-    if workers == 1 and backend == "process":
+    if workers == 1 and engine == "process":
         computed = _compute_here(queue, waiting, context, store, bar, limit)
         bar.close()
         return computed
     running: dict = {}
     submitted = 0
     try:
-        with engine(backend, workers, address) as runner:
+        with start_engine(engine, workers, address) as runner:
             while queue or running or waiting:
                 while queue and len(running) < workers + 1 and submitted < limit:
                     unit = queue.popleft()

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-from epds.bench import interval95
+from epds.core.stats import interval95
 
 
 def interval(values: Sequence[float | None]) -> dict:

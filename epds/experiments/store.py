@@ -14,7 +14,8 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from epds.core.atomic import sha256_file, write_json
+from epds.core.atomic import write_json
+from epds.core.file_io import sha256_file
 from epds.core.config import read_json_object
 from epds.core.errors import ConfigError
 

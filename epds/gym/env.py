@@ -45,7 +45,7 @@ from epds.core.paths import resolve
 from epds.gym.config import GymConfig, Scenario, load_gym_config, scenario_from
 from epds.gym.decisions import PolicyCenter, SteppedScheduler
 from epds.gym.observation import Encoder, check_network_fits
-from epds.model import ER
+from epds.definitions import ER
 from epds.network import SkywayNetwork
 from epds.replay import ReplayBackend
 from epds.simulation import SimulationSettings, collect, load_run, load_settings, run_requests

@@ -36,7 +36,7 @@ import numpy as np
 from epds.core.errors import ConfigError
 from epds.gym.config import ObservationSizes
 from epds.gym.decisions import Decision, SteppedScheduler
-from epds.model import RECHARGING
+from epds.definitions import RECHARGING
 
 DRONE_FEATURES = ("planned", "plan_wait", "ready_for", "since_release", "flight", "battery", "segment_energy",
                   "leg_share", "legs_left", "done_share")

@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 from gymnasium import spaces
 
-from epds.core.atomic import json_text, sha256_file
+from epds.core.file_io import json_text, sha256_file
 from epds.core.config import read_json_object
 from epds.core.errors import ConfigError
 from epds.gym.observation import DRONE_FEATURES

@@ -32,9 +32,8 @@ from pathlib import Path
 import numpy as np
 
 from epds.core.atomic import write_json
-from epds.core.commands import Parser, add_force, number, run_command, whole
+from epds.core.commands import Parser, add_force, add_out, add_seed, number, run_command, whole
 from epds.core.figures import check_figure_path, save_figure
-from epds.core.limits import MAX_SEED
 from epds.simulation.results import DELIVERED
 
 TRAIN_SEED_BASE = 100_000
@@ -52,7 +51,7 @@ against EPDS on the same seeds (the training seeds, never the evaluation's)."""
 
 def build_parser() -> argparse.ArgumentParser:
     p = Parser(prog="python -m epds.gym.train", description=__doc__.splitlines()[0])
-    p.add_argument("--out", type=Path, required=True, help="folder to write the trained policy to")
+    add_out(p, "folder to write the trained policy to", required=True)
     p.add_argument("--scenario", type=Path, default=None,
                    help="scenario TOML (default: configs/gym.toml's [env] scenario, configs/gym/cbd7_10.toml)")
     p.add_argument("--config", type=Path, default=None, help="environment TOML (default configs/gym.toml)")
@@ -61,7 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--batch", type=whole(1, 1024), default=8, help="episodes per update")
     p.add_argument("--hidden", type=whole(1, 4096), default=64, help="units in each of the two hidden layers")
     p.add_argument("--lr", type=number(0.0, 1.0, exclusive_minimum=True), default=0.001, help="Adam's learning rate")
-    p.add_argument("--seed", type=whole(0, MAX_SEED), default=0, help="seed of the weights and the sampled actions")
+    add_seed(p, "seed of the weights and the sampled actions")
     p.add_argument("--threads", type=whole(1, 64), default=1, help="torch threads")
     p.add_argument("--figure", type=Path, default=None,
                    help="the training curve's figure, .png, .pdf or .svg (default: training.png in --out)")

@@ -15,7 +15,7 @@ from collections.abc import Mapping
 
 from epds.composition import ControlCenter, Regime, compose
 from epds.composition.control_center import _Request
-from epds.model import ReservationError
+from epds.definitions import ReservationError
 from epds.network import SkywayNetwork
 from epds.optimum.options import Instance
 from epds.optimum.solver import OptimumResult

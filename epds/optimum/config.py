@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from epds.core.config import Field, check_section, check_sections, read_toml
+from epds.core.config import check_sections, read_section, read_toml, setting
 from epds.core.paths import shipped
 
 MAX_TIME_LIMIT_S = 86_400.0
@@ -14,25 +14,17 @@ MAX_WORKERS = 64
 MAX_RANDOM_SEED = 2**31 - 1
 """CP-SAT's ``random_seed`` is a 32-bit signed integer."""
 
-_SPEC = {
-    "time_limit_s": Field(float, minimum=0.0, exclusive_minimum=True, maximum=MAX_TIME_LIMIT_S, unit="s"),
-    "resolution_s": Field(float, minimum=0.0, exclusive_minimum=True, maximum=1.0, unit="s"),
-    "workers": Field(int, minimum=1, maximum=MAX_WORKERS),
-    "random_seed": Field(int, minimum=0, maximum=MAX_RANDOM_SEED),
-    "work_limit": Field(float, minimum=0.0, maximum=MAX_TIME_LIMIT_S, required=False, default=0.0),
-}
-
 
 @dataclass(frozen=True)
 class OptimumConfig:
     """The validated ``[optimum]`` section."""
 
-    time_limit_s: float
-    resolution_s: float
-    workers: int
-    random_seed: int
+    time_limit_s: float = setting(float, minimum=0.0, exclusive_minimum=True, maximum=MAX_TIME_LIMIT_S, unit="s")
+    resolution_s: float = setting(float, minimum=0.0, exclusive_minimum=True, maximum=1.0, unit="s")
+    workers: int = setting(int, minimum=1, maximum=MAX_WORKERS)
+    random_seed: int = setting(int, minimum=0, maximum=MAX_RANDOM_SEED)
     source: str
-    work_limit: float = 0.0
+    work_limit: float = setting(float, minimum=0.0, maximum=MAX_TIME_LIMIT_S, default=0.0)
     """CP-SAT's deterministic time limit (its own unit of work, about a second's search on a
     small instance here); 0: none. With one worker a run stopped by it repeats exactly on any
     machine, which one stopped by the wall clock does not."""
@@ -50,4 +42,4 @@ def load_optimum_config(path: str | Path | None = None) -> OptimumConfig:
     raw = read_toml(path)
     where = str(path)
     check_sections(raw, ("optimum",), where)
-    return OptimumConfig(source=where, **check_section(raw["optimum"], _SPEC, f"{where} [optimum]"))
+    return read_section(OptimumConfig, raw["optimum"], f"{where} [optimum]", source=where)

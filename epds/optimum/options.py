@@ -23,7 +23,7 @@ import networkx as nx
 from epds.composition import PLANNERS, Failure, plan_requests
 from epds.composition.approaches import REASON_CRASH, REASON_UNREACHABLE
 from epds.core.errors import ConfigError
-from epds.model import ER
+from epds.definitions import ER
 from epds.network import SkywayNetwork
 from epds.planning import Problem
 from epds.replay import ReplayBackend

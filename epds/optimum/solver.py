@@ -75,7 +75,7 @@ from ortools.sat.python import cp_model
 from epds.composition import Failure
 from epds.core.errors import SkywayError
 from epds.core.interrupts import keeping
-from epds.model import ER
+from epds.definitions import ER
 from epds.optimum.config import OptimumConfig
 from epds.optimum.options import Instance
 from epds.simulation.results import DELIVERED, FAILED, LegRecord, Outcome, outcome, summarise

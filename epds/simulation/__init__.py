@@ -3,7 +3,7 @@
 - *request dispatcher* (:func:`dispatch_requests`): seeded random requests ER <S, D, P>;
 - *drone*: one per request, with its path, battery and leg records, or a fleet whose drones
   serve several requests in turn (:func:`~epds.simulation.requests.drone_chains`);
-- *node* and *skyway network*: :mod:`epds.model`, :mod:`epds.network`;
+- *node* and *skyway network*: :mod:`epds.definitions`, :mod:`epds.network`;
 - *path planner*: :mod:`epds.planning`, chosen by the approach, and its information regime
   (:class:`~epds.composition.Regime`: when a drone's stay on a pad becomes known);
 - *energy module*: a :class:`~epds.backend.FlightBackend` (the replay of a dataset by default);
@@ -42,7 +42,7 @@ from epds.composition import (
     load_ecp_predictor,
 )
 from epds.core.errors import ConfigError
-from epds.model import ER
+from epds.definitions import ER
 from epds.network import SkywayNetwork
 from epds.replay import ReplayBackend
 from epds.simulation.requests import dispatch_requests

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from epds.core.errors import ConfigError
-from epds.model import ER
+from epds.definitions import ER
 from epds.network import SkywayNetwork
 
 

@@ -12,7 +12,7 @@ import numpy as np
 
 from epds.composition import Grant, InitialComposition
 from epds.core.events import EventKind
-from epds.model import ER, Node
+from epds.definitions import ER, Node
 
 DELIVERED = "delivered"
 FAILED = "failed"

@@ -41,7 +41,7 @@ from epds.composition import (
 from epds.core.errors import ConfigError
 from epds.core.events import EventKind, Outcome
 from epds.core.units import MAH_PER_AMP_SECOND
-from epds.model import ER
+from epds.definitions import ER
 from epds.network import SkywayNetwork
 from epds.simulation.requests import drone_chains
 from epds.simulation.results import DELIVERED, FAILED, Forecast, LegRecord, Reservation, ScheduleEvent

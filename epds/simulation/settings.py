@@ -18,14 +18,23 @@ from pathlib import Path
 
 from epds.core.cell import load_cell_params
 from epds.core.charging import load_charging
-from epds.core.config import Field, check_section, check_sections, check_value, read_toml
+from epds.core.config import (
+    Field,
+    check_section,
+    check_sections,
+    check_value,
+    read_section,
+    read_toml,
+    setting,
+    spec_of,
+)
 from epds.core.drone import load_build
 from epds.core.errors import ConfigError
 from epds.core.flight_plan import load_plan_settings
 from epds.core.limits import MAX_DRONES, MAX_REQUESTS, MAX_RUN_S, MAX_SEED
 from epds.core.paths import shipped
 from epds.core.power_file import electronics_current_a
-from epds.model import DroneSpec
+from epds.definitions import DroneSpec
 from epds.network import (
     NetworkSettings,
     SkywayNetwork,
@@ -34,54 +43,49 @@ from epds.network import (
     network_settings,
 )
 
-_DRONE_SPEC = {
-    "build": Field(str),
-    "airframe_mass_g": Field(float, minimum=0.0, exclusive_minimum=True),
-    "max_payload_g": Field(float, minimum=0.0),
-    "current_per_g_a": Field(float, minimum=0.0),
-    "current_offset_a": Field(float, minimum=0.0),
-}
 _SECTIONS = ("simulation", "drone", "flight", "network")
 
 
-def simulation_spec() -> dict[str, Field]:
-    """The ``[simulation]`` fields; speed and charge time default to their home files."""
-    plan = load_plan_settings()
-    return {
-        "drones": Field(int, minimum=1, maximum=MAX_DRONES),
-        "requests": Field(int, minimum=1, maximum=MAX_REQUESTS, required=False, default=None),
-        "speed_mps": plan.speed_field(required=False),
-        "charge_time_scale": Field(float, minimum=0.0, exclusive_minimum=True, maximum=1000.0, required=False,
-                                   default=load_charging().charge_time_scale),
-        "stop_recharge_s": Field(float, minimum=1.0, maximum=MAX_RUN_S, required=False, default=None, unit="s"),
-        "prediction_share": Field(float, minimum=0.0, exclusive_minimum=True, maximum=0.95),
-        "seed": Field(int, minimum=0, maximum=MAX_SEED),
-        "release_interval_s": Field(float, minimum=0.0, maximum=MAX_RUN_S, unit="s"),
-        "payload_min_g": Field(float, minimum=0.0),
-        "payload_max_g": Field(float, minimum=0.0),
-        "recharge_at_destination": Field(bool),
-        "dataset": Field(str),
-    }
-
-
 @dataclass(frozen=True)
+class _DroneSection:
+    """``[drone]``: the build and the bare airframe's mass and current line, which
+    :func:`_drone` adds the build's decks to."""
+
+    build: str = setting(str)
+    airframe_mass_g: float = setting(float, minimum=0.0, exclusive_minimum=True)
+    max_payload_g: float = setting(float, minimum=0.0)
+    current_per_g_a: float = setting(float, minimum=0.0)
+    current_offset_a: float = setting(float, minimum=0.0)
+
+
+def simulation_spec() -> dict[str, Field]:
+    """The ``[simulation]`` fields; speed and charge time checked and defaulted by their home files."""
+    spec = spec_of(SimulationSettings)
+    spec["speed_mps"] = load_plan_settings().speed_field(required=False)
+    spec["charge_time_scale"] = load_charging().time_scale_field()
+    return spec
+
+
+@dataclass(frozen=True, kw_only=True)
 class SimulationSettings:
     """The validated ``configs/simulation.toml``. ``requests`` None gives each of the
     ``drones`` one request; a count gives that many requests to the ``drones``, each serving
     several in turn (:mod:`epds.simulation.requests`)."""
 
-    drones: int
-    requests: int | None
-    speed_mps: float
-    charge_time_scale: float
-    stop_recharge_s: float | None
-    prediction_share: float
-    seed: int
-    release_interval_s: float
-    payload_min_g: float
-    payload_max_g: float
-    recharge_at_destination: bool
-    dataset: str
+    drones: int = setting(int, minimum=1, maximum=MAX_DRONES)
+    requests: int | None = setting(int, minimum=1, maximum=MAX_REQUESTS, default=None)
+    speed_mps: float = setting(float)
+    """Within the flight plan's cruise limits, default its speed (:func:`simulation_spec`)."""
+    charge_time_scale: float = setting(float)
+    """Within ``assets/charging.toml``'s bounds, default its scale (:func:`simulation_spec`)."""
+    stop_recharge_s: float | None = setting(float, minimum=1.0, maximum=MAX_RUN_S, default=None, unit="s")
+    prediction_share: float = setting(float, minimum=0.0, exclusive_minimum=True, maximum=0.95)
+    seed: int = setting(int, minimum=0, maximum=MAX_SEED)
+    release_interval_s: float = setting(float, minimum=0.0, maximum=MAX_RUN_S, unit="s")
+    payload_min_g: float = setting(float, minimum=0.0)
+    payload_max_g: float = setting(float, minimum=0.0)
+    recharge_at_destination: bool = setting(bool)
+    dataset: str = setting(str)
     drone: DroneSpec
     network: NetworkSettings
     source: str
@@ -119,23 +123,23 @@ def load_settings(path: str | Path | None = None) -> SimulationSettings:
     if "charge_time_scale" in raw["simulation"] and "stop_recharge_s" in raw["simulation"]:
         raise ConfigError(f"{where} [simulation]: give stop_recharge_s or charge_time_scale, not both: each sets "
                           "the pads' pace")
-    drone = _drone(check_section(raw["drone"], _DRONE_SPEC, f"{where} [drone]"), simulation["charge_time_scale"])
+    drone = _drone(read_section(_DroneSection, raw["drone"], f"{where} [drone]"), simulation["charge_time_scale"])
     _check_payload_range(simulation["payload_min_g"], simulation["payload_max_g"], drone, f"{where} [simulation]")
     network = network_settings(raw["network"], raw["flight"], where)
     return SimulationSettings(drone=drone, network=network, source=where, **simulation)
 
 
-def _drone(values: dict, charge_time_scale: float) -> DroneSpec:
+def _drone(values: _DroneSection, charge_time_scale: float) -> DroneSpec:
     """The planner's drone: the bare airframe's mass and current line from the file, plus the
     build's decks (their mass off the payload, their current on the electronics and on the pad)."""
-    build = load_build(values["build"])
+    build = load_build(values.build)
     charging = replace(load_charging(), charge_time_scale=charge_time_scale)
     return DroneSpec(capacity_mah=load_cell_params(build.cell_path()).capacity_mah, charging=charging,
                      on_pad_load_a=electronics_current_a() + build.deck_current_a,
-                     airframe_mass_g=values["airframe_mass_g"] + build.deck_mass_g,
-                     max_payload_g=max(values["max_payload_g"] - build.deck_mass_g, 0.0),
-                     current_per_g_a=values["current_per_g_a"],
-                     current_offset_a=values["current_offset_a"] + build.deck_current_a)
+                     airframe_mass_g=values.airframe_mass_g + build.deck_mass_g,
+                     max_payload_g=max(values.max_payload_g - build.deck_mass_g, 0.0),
+                     current_per_g_a=values.current_per_g_a,
+                     current_offset_a=values.current_offset_a + build.deck_current_a)
 
 
 def load_network(spec: str, settings: SimulationSettings, dataset: str | Path | None = None) -> SkywayNetwork:

@@ -4,10 +4,10 @@ A campaign shares its flights out among wind conditions; each condition is one *
 the campaign's drones (the same cells every session) fly their routes together in one
 world under that wind, waiting first-come-first-served for pads and recharging at every
 stop. Sessions do not depend on each other, so they run in parallel on one engine: in local processes, or
-as Ray tasks (``backend="ray"``, :mod:`epds.core.engines`) on a local instance or a cluster.
+as Ray tasks (``engine="ray"``, :mod:`epds.core.engines`) on a local instance or a cluster.
 Each is saved by this process as soon as it is done, which makes an interrupted campaign
-resumable, whichever backend ran it: a rerun with the same arguments completes the missing
-sessions only. A session is deterministic, so the backend changes no byte of the dataset.
+resumable, whichever engine ran it: a rerun with the same arguments completes the missing
+sessions only. A session is deterministic, so the engine changes no byte of the dataset.
 
 Output directory:
 - ``telemetry.parquet`` every flight's 100 ms telemetry (``epds.core.telemetry`` schema);
@@ -28,9 +28,10 @@ from pathlib import Path
 import numpy as np
 
 from epds import __version__
-from epds.core.atomic import atomic_path, digest_of, sha256_file, write_json
+from epds.core.atomic import atomic_path, write_json
+from epds.core.file_io import digest_of, sha256_file
 from epds.core.dataset_files import FLIGHTS, MANIFEST, TELEMETRY, read_manifest, verified, verified_dataset
-from epds.core.engines import ProcessEngine, RayEngine, check_backend
+from epds.core.engines import ProcessEngine, RayEngine, check_engine
 from epds.core.config import Field, check_section, check_value, read_json_object, read_toml
 from epds.core.errors import ConfigError
 from epds.core.interrupts import keeping
@@ -42,7 +43,7 @@ from skysim.vehicle.airframe import load_airframe
 from skysim.campaign.routes import RouteOrder, RouteResult, fly_routes
 from epds.core.flight_plan import load_plan_settings
 from epds.core.progress import ProgressBar
-from skysim.world.wind import wind_from_spec
+from skysim.world.wind_spec import wind_from_spec
 from skysim.output.viewer import RecordingTarget
 from epds.core.events import EventKind
 
@@ -200,12 +201,13 @@ def _random_route(layout: CityLayout, start: str, hops: int, rng) -> tuple[str, 
 def run_session(config: CampaignConfig, session: Session, progress=None) -> dict:
     """Fly one session; return its telemetry, flight rows and end time."""
     from skysim.flight.fleet import Fleet
+    from skysim.flight.fleet_spec import FleetSpec
 
     layout = config.load_layout()
     wind_seed = int(np.random.SeedSequence([config.seed, session.index, 1]).generate_state(1)[0])
     field = wind_from_spec(session.wind, layout.bounds(), wind_seed, buildings=layout.buildings.values())
-    with Fleet(layout, config.drones, seed=wind_seed, cell_seed=config.seed, wind=field,
-               initial_voltage=config.initial_voltage_v) as fleet:
+    with Fleet(FleetSpec(layout, config.drones, seed=wind_seed, cell_seed=config.seed, wind=field,
+                         initial_voltage=config.initial_voltage_v)) as fleet:
         results = fly_routes(fleet, list(session.orders), on_route_done=progress)
         telemetry = fleet.telemetry()
         end_s = fleet.now
@@ -393,23 +395,23 @@ def _session_job(config: CampaignConfig, session: Session) -> tuple[int, dict]:
 
 def run_campaign(config: CampaignConfig, out: Path, *, csv: bool = False,
                  workers: int | None = None, show_progress: bool = True,
-                 stop_after: int | None = None, backend: str = "process", address: str | None = None) -> dict:
+                 stop_after: int | None = None, engine: str = "process", address: str | None = None) -> dict:
     """Run (or finish) a campaign into ``out``; return its manifest.
 
     The folder is claimed for ``skysim dataset`` and locked while the campaign runs
     (:class:`epds.core.outputs.OutputFolder`): another command aimed at it is refused at once.
     ``stop_after`` ends the run after that many sessions have been saved, as an
-    interruption would (the campaign is then incomplete and resumable). ``backend`` flies the
+    interruption would (the campaign is then incomplete and resumable). ``engine`` flies the
     sessions in local processes or as Ray tasks (at ``address``, or on a local instance
     started for the run); the dataset is the same.
     """
-    check_backend(backend, address)
+    check_engine(engine, address)
     with OutputFolder(out, "skysim dataset", config.digest()):
-        return _run_claimed(config, Path(out), csv, workers, show_progress, stop_after, backend, address)
+        return _run_claimed(config, Path(out), csv, workers, show_progress, stop_after, engine, address)
 
 
 def _run_claimed(config: CampaignConfig, out: Path, csv: bool, workers: int | None, show_progress: bool,
-                 stop_after: int | None, backend: str = "process", address: str | None = None) -> dict:
+                 stop_after: int | None, engine: str = "process", address: str | None = None) -> dict:
     layout = config.load_layout()
     sessions = plan_sessions(config, layout)
     store = CampaignStore(out, config)
@@ -420,11 +422,11 @@ def _run_claimed(config: CampaignConfig, out: Path, csv: bool, workers: int | No
         return f"{flown} of {total} flights kept in {out}, rerun the same command to resume"
 
     with keeping(kept):
-        return _run_sessions(config, out, csv, workers, show_progress, stop_after, backend, address, sessions, store)
+        return _run_sessions(config, out, csv, workers, show_progress, stop_after, engine, address, sessions, store)
 
 
 def _run_sessions(config: CampaignConfig, out: Path, csv: bool, workers: int | None, show_progress: bool,
-                  stop_after: int | None, backend: str, address: str | None, sessions: list[Session],
+                  stop_after: int | None, engine: str, address: str | None, sessions: list[Session],
                   store: CampaignStore) -> dict:
     done = store.open()
     if done is None:
@@ -436,7 +438,7 @@ def _run_sessions(config: CampaignConfig, out: Path, csv: bool, workers: int | N
     saved = 0
     workers = max(1, min(workers or os.cpu_count() or 1, len(todo) or 1))
     start = time.perf_counter()
-    if workers == 1 and backend == "process":
+    if workers == 1 and engine == "process":
         for session in todo:
             result = run_session(config, session, progress=lambda _r: bar.advance(1))
             store.save_session(session.index, result)
@@ -445,7 +447,7 @@ def _run_sessions(config: CampaignConfig, out: Path, csv: bool, workers: int | N
                 bar.close()
                 return {"complete": False, "sessions_saved": saved}
     elif todo:
-        saved = _run_on_engine(config, todo, store, workers, backend, address, bar, stop_after)
+        saved = _run_on_engine(config, todo, store, workers, engine, address, bar, stop_after)
         if stop_after is not None and saved >= stop_after:
             bar.close()
             return {"complete": False, "sessions_saved": saved}
@@ -459,17 +461,17 @@ PROGRESS_POLL_S = 0.2
 """How often the progress bar takes the flights that local workers report while sessions run."""
 
 
-def _run_on_engine(config: CampaignConfig, todo: list[Session], store: CampaignStore, workers: int, backend: str,
+def _run_on_engine(config: CampaignConfig, todo: list[Session], store: CampaignStore, workers: int, engine: str,
                    address: str | None, bar: ProgressBar, stop_after: int | None) -> int:
-    """The sessions on the backend's engine (:mod:`epds.core.engines`), at most ``workers`` + 1 in
+    """The sessions on ``engine`` (:mod:`epds.core.engines`), at most ``workers`` + 1 in
     flight, each saved here as it arrives; how many were saved. Local processes report each
     finished flight, Ray tasks each finished session."""
     queue = None
-    if backend == "ray":
-        engine = RayEngine(workers, address, _session_job)
+    if engine == "ray":
+        pool = RayEngine(workers, address, _session_job)
     else:
         queue = multiprocessing.get_context("spawn").Queue()
-        engine = ProcessEngine(workers, _session_job, _start_session_worker, (queue,))
+        pool = ProcessEngine(workers, _session_job, _start_session_worker, (queue,))
     flights = {s.index: len(s.orders) for s in todo}
     waiting = list(reversed(todo))
     running: list = []
@@ -479,15 +481,15 @@ def _run_on_engine(config: CampaignConfig, todo: list[Session], store: CampaignS
         while queue is not None and not queue.empty():
             bar.advance(queue.get())
 
-    with engine:
+    with pool:
         while waiting or running:
             while waiting and len(running) < workers + 1:
-                running.append(engine.submit(config, waiting.pop()))
-            done = engine.first_done(running, PROGRESS_POLL_S)
+                running.append(pool.submit(config, waiting.pop()))
+            done = pool.first_done(running, PROGRESS_POLL_S)
             take_reports()
             for handle in done:
                 running.remove(handle)
-                index, result = engine.result(handle)
+                index, result = pool.result(handle)
                 store.save_session(index, result)
                 if queue is None:
                     bar.advance(flights[index])

@@ -36,7 +36,7 @@ from epds.core.events import EventKind
 from epds.core.flight_plan import load_plan_settings
 from epds.core.layout import CityLayout, parse_layout
 from epds.core.units import KMH_PER_MPS, MAH_PER_AMP_SECOND
-from skysim.vehicle.build import build_power
+from skysim.energy.power import build_power
 from skysim.vehicle.motors import MotorSpread
 from skysim.world.wind import ConstantWind, NoWind, WindField
 
@@ -133,11 +133,13 @@ class _MotorPowerMeter:
 
 def _fleet(layout: CityLayout, n: int, build: str, wind: WindField, hover_s: float, seed: int):
     from skysim.flight.fleet import Fleet
+    from skysim.flight.fleet_spec import FleetSpec
 
     plan = dataclasses.replace(load_plan_settings(), hover_s=hover_s)
     drone = load_build(build)
-    return Fleet(layout, n, seed=seed, wind=wind, build=drone, plan_settings=plan,
-                 motor_spread=MotorSpread.none(), cell_params=load_cell_params(drone.cell_path()).without_spread())
+    return Fleet(FleetSpec(layout, n, seed=seed, wind=wind, build=drone, plan_settings=plan,
+                           motor_spread=MotorSpread.none(),
+                           cell_params=load_cell_params(drone.cell_path()).without_spread()))
 
 
 
@@ -159,7 +161,7 @@ def hover_motor_power(*, build: str = "cf21_bare", wind: WindField | None = None
         rest = fleet.airframe.rest_height_m
         altitude = roof + rest + (HOVER_ABOVE_ROOF_M if gap_m is None else gap_m)
         meter = _MotorPowerMeter(fleet)
-        fleet.place(0, "A")
+        fleet.pads.place(0, "A")
         plan = fleet.schedule(0, "B", 0.0, cruise_altitude=altitude)
         start = plan.legs[0].duration + SETTLE_AFTER_CLIMB_S
         _no_crash(fleet.run(until_s=start + measure_s, stop_on=frozenset({EventKind.CRASHED})))
@@ -178,7 +180,7 @@ def cruise_energy_per_m(wind_x_mps: float, *, build: str = "cf21_bare", seed: in
         roof = layout.node("A").pads[0].position[2]
         altitude = roof + fleet.airframe.rest_height_m + HOVER_ABOVE_ROOF_M
         meter = _MotorPowerMeter(fleet)
-        fleet.place(0, "A")
+        fleet.pads.place(0, "A")
         plan = fleet.schedule(0, "B", 0.0, cruise_altitude=altitude)
         cruise_start = sum(leg.duration for leg in plan.legs[:2])
         cruise_end = cruise_start + plan.legs[2].duration
@@ -215,10 +217,10 @@ def downwash_hover(*, build: str = "cf21_bare", gap_m: float = STACK_GAP_M, meas
             roof = layout.node("A").pads[0].position[2]
             altitude = roof + fleet.airframe.rest_height_m + HOVER_ABOVE_ROOF_M
             meter = _MotorPowerMeter(fleet)
-            fleet.place(0, "A")
+            fleet.pads.place(0, "A")
             lower = fleet.schedule(0, "B", lower_depart_s, cruise_altitude=altitude)
             if n == 2:
-                fleet.place(1, "C")
+                fleet.pads.place(1, "C")
                 upper = fleet.schedule(1, "A", 0.0, cruise_altitude=altitude + gap_m, speed=0.2)
                 over_a = sum(leg.duration for leg in upper.legs[:3])
                 hover_start = lower_depart_s + lower.legs[0].duration

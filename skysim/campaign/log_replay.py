@@ -7,7 +7,7 @@ period (averaged over each period when it is logged faster).
 The replay flies the log's own drone: a build (``assets/drones/builds.toml``) gives the
 airframe with its decks' mass, the electronics' current and the cell file. The simulated drone
 rests on the floor at the log's first position until the logged motors start (the first
-motor-on voltage drop, :func:`skysim.energy.fit.motor_start_index`), its cell resting at the
+motor-on voltage drop, :func:`skysim.energy.fit_logs.motor_start_index`), its cell resting at the
 charge that reads the log's pre-flight voltage, then tracks the logged path. A real log starts
 on the floor, and often ends there: the floor under the whole flight is the replay's pad,
 touching it near the floor is a take-off or a landing, and a log that ends on the floor ends
@@ -41,11 +41,14 @@ from epds.core.layout import CityLayout, parse_layout
 from epds.core.logs import GROUP_COLUMNS, check_vbat, flight_groups, read_columns, standardise_columns
 from epds.core.paths import shipped
 from epds.core.telemetry import TELEMETRY_PERIOD_S
-from skysim.energy.fit import load_priors, motor_start_index, soc_from_rest
-from skysim.energy.power import PowerModel
+from skysim.energy.cell_state import soc_from_rest
+from skysim.energy.fit_logs import motor_start_index
+from skysim.energy.fit_priors import load_priors
+from skysim.energy.power import PowerModel, build_power
 from skysim.flight.fleet import Fleet
+from skysim.flight.fleet_spec import FleetSpec
 from skysim.flight.plan import Leg, SegmentPlan
-from skysim.vehicle.build import build_airframe, build_power
+from skysim.vehicle.build import build_airframe
 
 BUILD_SHORT_NAMES = {"cf20": "cf20_battery_flights", "cf21": "cf21_paper"}
 """Short names ``--airframe`` accepts for the builds of the two Crazyflie generations."""
@@ -344,10 +347,10 @@ def replay_flight(flight: LoggedFlight, build: Build, *, payload_g: float = 0.0,
     v0 = DEFAULT_START_V if v0 is None else v0
     layout = replay_layout(flight)
     end_s = float(flight.times[-1])
-    with Fleet(layout, 1, seed=seed, initial_voltage=v0, airframe=airframe, power=power, cell_params=cell,
-               pads_feed_drones=False) as fleet:
-        fleet.place(0, "FLOOR")
-        fleet.set_payload(0, payload_g)
+    with Fleet(FleetSpec(layout, 1, seed=seed, initial_voltage=v0, airframe=airframe, power=power, cell_params=cell,
+                         pads_feed_drones=False)) as fleet:
+        fleet.pads.place(0, "FLOOR")
+        fleet.pads.set_payload(0, payload_g)
         plan = replay_plan(flight, layout, fleet.airframe.rest_height_m, phases)
         fleet.schedule_plan(0, plan, max(float(flight.times[phases.motor_on]) - MOTOR_START_LEAD_S, 0.0))
         stop = frozenset({EventKind.LANDED, EventKind.CRASHED})

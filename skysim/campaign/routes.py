@@ -206,7 +206,7 @@ class RouteRunner:
         segment.flight_s = event.flight_s
         segment.hold_s = event.hold_s
         segment.energy_mah = event.energy_mah
-        segment.distance_m = float(self.fleet.distance[drone])
+        segment.distance_m = float(self.fleet.state.distance[drone])
         segment.outcome, segment.detail = str(Outcome.OK), event.detail
         self.progress[drone] += 1
         if self.progress[drone] >= len(result.order.route) - 1:

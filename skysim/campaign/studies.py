@@ -12,10 +12,12 @@ from epds.core.events import EventKind, Outcome
 from epds.core.layout import CityLayout, load_layout
 from epds.core.telemetry import check_table_path, write_table
 from skysim.campaign.routes import RouteOrder, RouteResult, fly_routes
-from skysim.flight.fleet import Fleet, FleetEvent
+from skysim.flight.fleet import Fleet
+from skysim.flight.fleet_spec import FleetSpec
+from skysim.flight.fleet_state import FleetEvent
 from skysim.output.viewer import RECORDING_SUFFIXES, RecordingTarget, as_target
 from skysim.world.city_flow import CityFlow
-from skysim.world.wind import wind_from_spec
+from skysim.world.wind_spec import wind_from_spec
 
 DEMO_ROUTES = (("N1", "N2", "N3"), ("N7", "N5", "N6"), ("N3", "N5", "N4"))
 """Default demo: three drones whose routes share N5 (two pads) and cross the city."""
@@ -79,10 +81,10 @@ def run_demo(out_dir: Path, seed: int = 0, wind: str = "N6.1", record: Recording
 
 def _fly(layout: CityLayout, orders: list[RouteOrder], wind: str, seed: int, on_route_done=None):
     field = wind_from_spec(wind, layout.bounds(), seed, buildings=layout.buildings.values())
-    with Fleet(layout, len(orders), seed=seed, wind=field) as fleet:
+    with Fleet(FleetSpec(layout, len(orders), seed=seed, wind=field)) as fleet:
         results = fly_routes(fleet, orders, on_route_done)
         telemetry = fleet.telemetry()
-        events = list(fleet.events)
+        events = list(fleet.state.events)
     summary = {"layout": layout.name, "wind": wind, "seed": seed,
                "routes": [_route_summary(r) for r in results]}
     return summary, events, telemetry
@@ -127,13 +129,13 @@ def _fly_segment(layout: CityLayout, src: str, dst: str, wind: str, seed: int,
     """Fly ``src`` to ``dst`` once in ``wind``; the energy and what the air did on the way."""
     edge = layout.edge(src, dst)
     field = wind_from_spec(wind, layout.bounds(), seed, buildings=layout.buildings.values())
-    with Fleet(layout, 1, seed=seed, wind=field, initial_voltage=initial_voltage) as fleet:
-        fleet.place(0, src)
-        fleet.set_payload(0, payload_g)
+    with Fleet(FleetSpec(layout, 1, seed=seed, wind=field, initial_voltage=initial_voltage)) as fleet:
+        fleet.pads.place(0, src)
+        fleet.pads.set_payload(0, payload_g)
         fleet.schedule(0, dst, 0.0, speed=speed)
         events = fleet.run(stop_on=frozenset({EventKind.LANDED, EventKind.CRASHED}))
         table = fleet.telemetry()
-        energy = fleet.segment_energy_mah(0)
+        energy = fleet.energy.since_takeoff_mah(0)
     end = events[-1]
     outcome = Outcome.OK if end.kind == EventKind.LANDED else (end.outcome or Outcome.CRASH)
     row = {"segment": f"{src}-{dst}", "src": src, "dst": dst, "length_m": round(edge.length, 3),
@@ -300,16 +302,16 @@ def hover_endurance(*, payload_g: float = 0.0, initial_voltage: float = 4.15,
     if nominal:
         exact = {"motor_spread": MotorSpread.none(),
                  "cell_params": load_cell_params(drone.cell_path()).without_spread()}
-    with Fleet(layout, 1, seed=seed, plan_settings=plan, initial_voltage=initial_voltage,
-               build=drone, **exact) as fleet:
-        fleet.place(0, src)
-        fleet.set_payload(0, payload_g)
+    with Fleet(FleetSpec(layout, 1, seed=seed, plan_settings=plan, initial_voltage=initial_voltage,
+                         build=drone, **exact)) as fleet:
+        fleet.pads.place(0, src)
+        fleet.pads.set_payload(0, payload_g)
         fleet.schedule(0, layout.edges[0].b, 0.0)
         fall_mv = round(1000 * (initial_voltage - cutoff_v))
-        while fleet.now < max_s and fleet.v_terminal[0] > cutoff_v:
+        while fleet.now < max_s and fleet.energy.v_terminal[0] > cutoff_v:
             fleet.run(until_s=fleet.now + 1.0, stop_on=frozenset({EventKind.CRASHED}))
             if progress is not None:
-                progress(round(1000 * (initial_voltage - float(fleet.v_terminal[0]))), fall_mv, fleet.now)
+                progress(round(1000 * (initial_voltage - float(fleet.energy.v_terminal[0]))), fall_mv, fleet.now)
         table = fleet.telemetry()
         endurance = fleet.now
     hover = table["phase"] == "hover"

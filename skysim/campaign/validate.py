@@ -5,7 +5,7 @@ columns (:data:`FORMATS`):
 
 - ``cf21_hover``: the combined CF2.1 hover-test CSV (one test per ``source_file``). A test has
   no positions, only its thrust command: its cell is simulated under the current the command
-  draws (:mod:`skysim.energy.fit`), from the charge that reproduces its final rested reading.
+  draws (:mod:`skysim.energy.fit_logs`), from the charge that reproduces its final rested reading.
 - ``cf20_flight``: a CF2.0 battery flight (Kalman x, y, z and vbat every 10 ms), flown in the
   simulator with the ``cf20`` build (:func:`skysim.campaign.log_replay.replay_flight`).
 - ``mission``: a telemetry log with ``t,x,y,z,vbat`` (100 ms), flown with the mission build
@@ -39,9 +39,10 @@ from epds.core.outputs import OutputFolder
 from epds.core.telemetry import TELEMETRY_PERIOD_S
 from skysim.campaign.log_replay import (LoggedFlight, compare_vbat, load_validation_settings, read_log,
                                         replay_flight, resolve_build, window_samples)
-from skysim.energy.fit import (Trace, has_unlogged_load_change, hover_trace, load_priors, read_hover_logs,
-                               soc_from_final_rest)
-from skysim.vehicle.build import build_power
+from skysim.energy.cell_state import soc_from_final_rest
+from skysim.energy.fit_logs import Trace, has_unlogged_load_change, hover_trace, read_hover_logs
+from skysim.energy.fit_priors import load_priors
+from skysim.energy.power import build_power
 
 FORMATS = {
     "cf21_hover": ("timestamp (s)", "battery_voltage (v)", "thrust", "source_file"),

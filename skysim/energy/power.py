@@ -10,11 +10,12 @@ or less power for the same thrust: the caller gives that ratio per motor
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
+from epds.core.drone import Build
 from epds.core.errors import ConfigError
 from epds.core.power_file import read_power_file
 from epds.core.units import GRAMS_PER_KG
@@ -148,3 +149,10 @@ def load_power_model(path: Path | str | None = None) -> PowerModel:
         paper_current_intercept_a=paper["intercept_a"],
         table=ThrustTable.from_rows(rows),
     )
+
+
+def build_power(build: Build, power: PowerModel | None = None) -> PowerModel:
+    """The power model with the build's decks' current added to the electronics' (a deck draws
+    it in flight and on a pad; :mod:`epds.core.drone`)."""
+    base = power or load_power_model()
+    return replace(base, electronics_current_a=base.electronics_current_a + build.deck_current_a)

@@ -139,6 +139,10 @@ class EnergySystem:
         self._takeoff_mah[drone] = self.drawn_mah[drone]
         self._takeoff_soc[drone] = self.bank.state.soc[drone]
 
+    def total_drawn_mah(self, drone: int) -> float:
+        """Charge the drone has drawn since the fleet began (charging counts negative)."""
+        return float(self.drawn_mah[drone])
+
     def since_takeoff_mah(self, drone: int) -> float:
         """Charge drawn since the drone's last take-off (mAh)."""
         return float(self.drawn_mah[drone] - self._takeoff_mah[drone])

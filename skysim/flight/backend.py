@@ -37,7 +37,8 @@ from epds.backend import IN_FLIGHT_PHASES, FlightEvent
 from epds.core.events import EventKind, Outcome
 from epds.core.telemetry import TELEMETRY_PERIOD_S
 from epds.core.units import MAH_PER_AMP_SECOND
-from skysim.flight.fleet import Fleet, FleetEvent, Mode
+from skysim.flight.fleet import Fleet
+from skysim.flight.fleet_state import FleetEvent, Mode
 from skysim.flight.plan import HOLD_LEG, OVER_PAD_LEG, SegmentPlan, approach_legs, plan_held_segment
 from skysim.flight.stations import Airspace, Lanes, Occupancy, Place, Stands
 
@@ -108,11 +109,11 @@ class PhysicsBackend:
         for drone, node in sorted(sources.items()):
             free = self.stands.free_pads(node, self.layout.node(node).pad_count)
             if free:
-                fleet.place(drone, node, free[0])
+                fleet.pads.place(drone, node, free[0])
                 self.stands.put(drone, Place.PAD, node, free[0])
                 self.idle.add(drone)
             else:
-                fleet.retire(drone)
+                fleet.pads.retire(drone)
                 self.stands.put(drone, Place.RACK, node)
 
     def label_flight(self, drone_id: int, flight_id: int) -> None:
@@ -175,11 +176,11 @@ class PhysicsBackend:
 
     def hover_energy_mah(self, drone_id: int, seconds: float) -> float:
         """Charge for ``seconds`` at the drone's last measured current (it is hovering)."""
-        return float(max(self.fleet.current[drone_id], 0.0)) * seconds * MAH_PER_AMP_SECOND
+        return float(max(self.fleet.energy.current[drone_id], 0.0)) * seconds * MAH_PER_AMP_SECOND
 
     def recharge_s(self, drone_id: int, energy_mah: float) -> float:
         """The pad charger's time for a cell ``energy_mah`` below the charge it took off with."""
-        return self.fleet.charge_time_s(drone_id, start_mah_below=energy_mah)
+        return self.fleet.pads.charge_time_s(drone_id, start_mah_below=energy_mah)
 
     def charge(self, drone_id: int, energy_mah: float, now_s: float) -> float:
         """Plug the drone into its pad; the charge time comes from its cell as it is now."""
@@ -187,8 +188,8 @@ class PhysicsBackend:
             raise RuntimeError(f"drone {drone_id} is not on a pad; only a landed drone can charge")
         self.idle.discard(drone_id)
         self.charging.add(drone_id)
-        self.fleet.start_charging(drone_id)
-        return max(self.fleet.charge_end_s(drone_id) - now_s, 0.0)
+        self.fleet.pads.start_charging(drone_id)
+        return max(self.fleet.pads.charge_end_s(drone_id) - now_s, 0.0)
 
     def land(self, drone_id: int, pad: int, now_s: float) -> None:
         segment = self.flights.get(drone_id)
@@ -207,7 +208,7 @@ class PhysicsBackend:
             self.legs[drone_id] -= 1
         place = self.stands.at(drone_id)
         if place == Place.PAD:
-            self.fleet.stop_charging(drone_id)
+            self.fleet.pads.stop_charging(drone_id)
             if final:
                 self._stow(drone_id)
                 self.stands.put(drone_id, Place.GONE)
@@ -220,8 +221,8 @@ class PhysicsBackend:
     def abort(self, drone_id: int, now_s: float) -> None:
         self.aborted.add(drone_id)
         self.launches.pop(drone_id, None)
-        if drone_id in self.flights and self.fleet.mode[drone_id] == Mode.FLYING:
-            self.fleet.take_down(drone_id, "given up by the scheduler: battery exhausted holding")
+        if drone_id in self.flights and self.fleet.state.mode[drone_id] == Mode.FLYING:
+            self.fleet.judge.take_down(drone_id, "given up by the scheduler: battery exhausted holding")
             self._forget_flight(drone_id)
 
     # -- what the physics does ---------------------------------------------------------------
@@ -240,11 +241,11 @@ class PhysicsBackend:
             return
         if segment.released:
             segment.over_pad_s = event.time_s
-            segment.over_pad_mah = self.fleet.drawn_mah(drone)
+            segment.over_pad_mah = self.fleet.energy.total_drawn_mah(drone)
             self._try_descents()
             return
         segment.arrival_s = event.time_s
-        segment.arrival_mah = self.fleet.drawn_mah(drone)
+        segment.arrival_mah = self.fleet.energy.total_drawn_mah(drone)
         self.outbox.append(FlightEvent(EventKind.ARRIVED, drone, event.time_s, segment.src, segment.dst,
                                        event.time_s - segment.takeoff_s,
                                        segment.arrival_mah - segment.start_mah, event.detail,
@@ -263,7 +264,7 @@ class PhysicsBackend:
         self.airspace.leave(segment.dst, drone)
         self.stands.put(drone, Place.PAD, segment.dst, segment.cleared_pad)
         self.finished[drone] = segment
-        drawn = self.fleet.drawn_mah(drone) - segment.start_mah
+        drawn = self.fleet.energy.total_drawn_mah(drone) - segment.start_mah
         airborne = event.time_s - segment.takeoff_s
         delay = max(segment.takeoff_s - segment.depart_s, 0.0)
         self.ground_delays.append(delay)
@@ -296,11 +297,11 @@ class PhysicsBackend:
                 self.outbox.append(FlightEvent(EventKind.CHARGED, drone, event.time_s, node, node, 0.0, 0.0,
                                                self.destroyed[drone]))
             return
-        drawn = self.fleet.drawn_mah(drone) - segment.start_mah
+        drawn = self.fleet.energy.total_drawn_mah(drone) - segment.start_mah
         hold_s, hold_mah = segment.hold_s, segment.hold_mah
         if not segment.released and math.isfinite(segment.arrival_s):
             hold_s = event.time_s - segment.arrival_s
-            hold_mah = self.fleet.drawn_mah(drone) - segment.arrival_mah
+            hold_mah = self.fleet.energy.total_drawn_mah(drone) - segment.arrival_mah
         self._forget_flight(drone)
         self.finished[drone] = segment
         self.outbox.append(FlightEvent(EventKind.CRASHED, drone, event.time_s, segment.src, segment.dst,
@@ -331,8 +332,8 @@ class PhysicsBackend:
 
     def _stow(self, drone: int) -> None:
         """Take a drone off its pad into the station's rack (out of the world)."""
-        self.fleet.stop_charging(drone)
-        self.fleet.retire(drone)
+        self.fleet.pads.stop_charging(drone)
+        self.fleet.pads.retire(drone)
         self.idle.discard(drone)
         self.stands.put(drone, Place.RACK, self.stands.node[drone])
 
@@ -361,15 +362,15 @@ class PhysicsBackend:
                 back_m: float, now: float) -> None:
         fleet = self.fleet
         if pad is None:
-            fleet.place_in_bay(drone, segment.src, plan.legs[0].start)
-        fleet.stop_charging(drone)
+            fleet.pads.place_in_bay(drone, segment.src, plan.legs[0].start)
+        fleet.pads.stop_charging(drone)
         self.idle.discard(drone)
-        fleet.set_payload(drone, segment.payload_g)
+        fleet.pads.set_payload(drone, segment.payload_g)
         segment.chunk = fleet.log.chunk_count
         fleet.schedule_plan(drone, plan, now, flight_id=segment.flight_id, segment=segment.leg, hold_leg=HOLD_LEG)
         segment.plan = plan
         segment.takeoff_s = now
-        segment.start_mah = fleet.drawn_mah(drone)
+        segment.start_mah = fleet.energy.total_drawn_mah(drone)
         self.airspace.take(segment.src, drone, path)
         self.lanes.join(segment.src, segment.dst, drone, back_m)
         self.flights[drone] = segment
@@ -379,7 +380,7 @@ class PhysicsBackend:
         self._try_descents()
         now = self.fleet.now
         for drone, segment in sorted(self.flights.items(), key=lambda item: item[1].arrival_s):
-            if segment.released or segment.cleared_pad is None or not self.fleet.holding(drone):
+            if segment.released or segment.cleared_pad is None or not self.fleet.pads.holding(drone):
                 continue
             if not self.lanes.is_first(segment.src, segment.dst, drone):
                 continue
@@ -395,30 +396,30 @@ class PhysicsBackend:
         is over (idle, or waiting to take off) goes to the rack to make room."""
         now = self.fleet.now
         for drone, segment in list(self.flights.items()):
-            if not segment.released or segment.descending or not self.fleet.holding(drone):
+            if not segment.released or segment.descending or not self.fleet.pads.holding(drone):
                 continue
             occupant = self.stands.occupant(segment.dst, segment.cleared_pad)
             if occupant is not None:
                 if occupant not in self.idle and occupant not in self.launches:
                     continue
                 self._stow(occupant)
-            self.fleet.open_hold(drone)
+            self.fleet.pads.open_hold(drone)
             segment.descending = True
             settled = segment.over_pad_s + self.fleet.plan_settings.hover_s
             if now - settled >= self.min_hold_s:
                 segment.hold_s += now - settled
-                segment.hold_mah += (self.fleet.drawn_mah(drone) - segment.over_pad_mah) * \
+                segment.hold_mah += (self.fleet.energy.total_drawn_mah(drone) - segment.over_pad_mah) * \
                     (now - settled) / max(now - segment.over_pad_s, _EPS)
 
     def _release(self, drone: int, segment: _Segment, plan: SegmentPlan, path: Occupancy, now: float) -> None:
         fleet = self.fleet
-        fleet.release_hold(drone, plan, OVER_PAD_LEG)
+        fleet.pads.release_hold(drone, plan, OVER_PAD_LEG)
         segment.released = True
         occupant = self.stands.occupant(segment.dst, segment.cleared_pad)
         if occupant in self.idle:
             self._stow(occupant)
         if now - segment.arrival_s >= self.min_hold_s:
             segment.hold_s = now - segment.arrival_s
-            segment.hold_mah = fleet.drawn_mah(drone) - segment.arrival_mah
+            segment.hold_mah = fleet.energy.total_drawn_mah(drone) - segment.arrival_mah
         self.lanes.leave(segment.src, segment.dst, drone)
         self.airspace.take(segment.dst, drone, path)

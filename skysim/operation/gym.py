@@ -22,12 +22,13 @@ from epds.backend import FlightBackend
 from epds.core.errors import ConfigError
 from epds.core.layout import load_layout
 from epds.gym.env import register_backend  # importing epds.gym registers the environment's id
-from epds.model import ER
+from epds.definitions import ER
 from epds.network import SkywayNetwork
 from epds.simulation import SimulationSettings
 from skysim.flight.backend import PhysicsBackend
 from skysim.flight.fleet import Fleet
-from skysim.world.wind import wind_from_spec
+from skysim.flight.fleet_spec import FleetSpec
+from skysim.world.wind_spec import wind_from_spec
 
 CELL_SEED = 7
 """Seed of the drones' cells, the demo scenario's (configs/scenarios/demo.toml)."""
@@ -42,14 +43,14 @@ class EpisodeBackend(PhysicsBackend):
 
 def physics_backend(network: SkywayNetwork, settings: SimulationSettings, requests: Sequence[ER], *,
                     wind: str = "none", cell_seed: int = CELL_SEED) -> FlightBackend:
-    """A fresh world flying the episode's requests (``wind``: a spec of ``skysim.world.wind``)."""
+    """A fresh world flying the episode's requests (``wind``: a spec of ``skysim.world.wind_spec``)."""
     layout = load_layout()
     if network.name != layout.name:
         raise ConfigError(f"the physics backend flies the city {layout.name}, not network {network.name}; "
                           f"give the scenario network = \"{layout.name}\"")
     field = wind_from_spec(wind, layout.bounds(), settings.seed, buildings=layout.buildings.values())
-    fleet = Fleet(layout, len(requests), seed=settings.seed, wind=field, cell_seed=cell_seed,
-                  charge_time_scale=settings.charge_time_scale)
+    fleet = Fleet(FleetSpec(layout, len(requests), seed=settings.seed, wind=field, cell_seed=cell_seed,
+                            charge_time_scale=settings.charge_time_scale))
     return EpisodeBackend(fleet, {r.id: r.source for r in requests}, speed_mps=settings.speed_mps)
 
 

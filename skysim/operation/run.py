@@ -23,14 +23,15 @@ from pathlib import Path
 
 import numpy as np
 
-from epds.core.atomic import check_writable, digest_of, write_json
+from epds.core.atomic import check_writable, write_json
+from epds.core.file_io import digest_of
 from epds.core.figures import figure_suffix
 from epds.core.interrupts import keeping
 from epds.core.paths import file_safe
 from epds.composition import SegmentPredictor, approach, load_ecp_predictor
 from epds.core.layout import CityLayout, load_layout
 from epds.backend import FlightEvent
-from epds.model import ER
+from epds.definitions import ER
 from epds.core.outputs import OutputFolder
 from epds.core.paths import resolve
 from epds.network import SkywayNetwork
@@ -45,11 +46,12 @@ from epds.simulation import (
 from epds.simulation.results import TIMING_KEYS, prediction_warning
 from epds.core.telemetry import write_table
 from skysim.flight.fleet import Fleet
+from skysim.flight.fleet_spec import FleetSpec
 from skysim.flight.backend import PhysicsBackend
 from skysim.output.recording import Event, PadStatusChange, write_recording
 from skysim.output.viewer import RECORDING_SUFFIXES, RecordingTarget, as_target
 from skysim.operation.scenario import Scenario
-from skysim.world.wind import wind_from_spec
+from skysim.world.wind_spec import wind_from_spec
 from epds.core.events import EventKind
 
 
@@ -124,8 +126,8 @@ def fly_approach(scenario: Scenario, approach_name: str, *, layout: CityLayout |
     requests = scenario_requests(scenario, network)
     wind = wind_from_spec(scenario.wind, layout.bounds(), scenario.seed, buildings=layout.buildings.values())
     started = time.perf_counter()
-    with Fleet(layout, len(requests), seed=scenario.seed, wind=wind, cell_seed=scenario.cell_seed,
-               charge_time_scale=scenario.charge_time_scale) as fleet:
+    with Fleet(FleetSpec(layout, len(requests), seed=scenario.seed, wind=wind, cell_seed=scenario.cell_seed,
+                         charge_time_scale=scenario.charge_time_scale)) as fleet:
         backend = (PhysicsBackend(fleet, {r.id: r.source for r in requests}, speed_mps=scenario.speed_mps)
                    if watch is None else _WatchedBackend(fleet, requests, speed_mps=scenario.speed_mps, watch=watch))
         result = simulate(network, requests, approach_name=approach_name, settings=settings, backend=backend,

@@ -18,7 +18,7 @@ from pathlib import Path
 
 from epds.composition import APPROACHES, Regime, approach
 from epds.core.charging import load_charging
-from epds.core.config import Field, check_section, check_sections, read_toml
+from epds.core.config import Field, check_section, check_sections, field_values, read_section, read_toml, setting, spec_of
 from epds.core.errors import ConfigError, RouteError
 from epds.core.flight_plan import load_plan_settings
 from epds.core.layout import CityLayout, load_layout
@@ -26,69 +26,75 @@ from epds.core.limits import MAX_RUN_S
 from epds.core.outputs import check_name
 from epds.core.paths import DEFAULT_MODEL, resolve, shipped
 from epds.ecp.model_folder import read_model_folder
-from epds.model import ER
+from epds.definitions import ER
 from skysim.vehicle.airframe import load_airframe
-from skysim.world.wind import wind_from_spec
+from skysim.world.wind_spec import wind_from_spec
 
 
-def _scenario_spec() -> dict[str, Field]:
-    return {
-        "name": Field(str),
-        "city": Field(str, choices=("cbd7",)),
-        "wind": Field(str),
-        "seed": Field(int, minimum=0),
-        "approaches": Field(list),
-        "charge_time_scale": Field(float, minimum=0.0, exclusive_minimum=True, maximum=1000.0, required=False,
-                                   default=load_charging().charge_time_scale),
-        "prediction_share": Field(float, minimum=0.0, exclusive_minimum=True, maximum=0.95),
-        "recharge_at_destination": Field(bool),
-        "dataset": Field(str),
-        "model": Field(str, required=False, default=DEFAULT_MODEL),
-        "simulation_config": Field(str, required=False, default=""),
-    }
-
-
-def _drones_spec() -> dict[str, Field]:
-    return {
-        "count": Field(int, minimum=1, maximum=200),
-        "speed_mps": load_plan_settings().speed_field(required=False),
-        "cell_seed": Field(int, minimum=0),
-    }
-_GENERATOR_SPEC = {
-    "payload_min_g": Field(float, minimum=0.0),
-    "payload_max_g": Field(float, minimum=0.0),
-    "release_interval_s": Field(float, minimum=0.0, maximum=MAX_RUN_S, unit="s"),
-}
-_REQUEST_SPEC = {
-    "source": Field(str),
-    "destination": Field(str),
-    "payload_g": Field(float, minimum=0.0, required=False, default=0.0),
-    "release_s": Field(float, minimum=0.0, maximum=MAX_RUN_S, required=False, default=0.0, unit="s"),
-}
 _SECTIONS = ("scenario", "drones", "requests")
 
 
-@dataclass(frozen=True)
-class Scenario:
+@dataclass(frozen=True, kw_only=True)
+class ScenarioSection:
+    """``[scenario]``: what is flown, where, and with which approaches and model."""
+
+    name: str = setting(str)
+    city: str = setting(str, choices=("cbd7",))
+    wind: str = setting(str)
+    seed: int = setting(int, minimum=0)
+    approaches: tuple[str, ...] = setting(list)
+    charge_time_scale: float = setting(float)
+    """Within ``assets/charging.toml``'s bounds, default its scale (:func:`_section_spec`)."""
+    prediction_share: float = setting(float, minimum=0.0, exclusive_minimum=True, maximum=0.95)
+    recharge_at_destination: bool = setting(bool)
+    dataset: str = setting(str)
+    model: str = setting(str, default=DEFAULT_MODEL)
+    simulation_config: str = setting(str, default="")
+
+
+@dataclass(frozen=True, kw_only=True)
+class DronesSection:
+    """``[drones]``: how many fly, their speed and the seed of their cells' spread."""
+
+    drones: int = setting(int, minimum=1, maximum=200, key="count")
+    speed_mps: float = setting(float)
+    """Within the flight plan's cruise limits, default its speed (:func:`_section_spec`)."""
+    cell_seed: int = setting(int, minimum=0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class RequestGenerator:
+    """``[requests]`` without a list: the seeded generator's payloads and release pace."""
+
+    payload_min_g: float = setting(float, minimum=0.0)
+    payload_max_g: float = setting(float, minimum=0.0)
+    release_interval_s: float = setting(float, minimum=0.0, maximum=MAX_RUN_S, unit="s")
+
+
+@dataclass(frozen=True, kw_only=True)
+class _ListedRequest:
+    """One ``[[requests.list]]`` entry."""
+
+    source: str = setting(str)
+    destination: str = setting(str)
+    payload_g: float = setting(float, minimum=0.0, default=0.0)
+    release_s: float = setting(float, minimum=0.0, maximum=MAX_RUN_S, default=0.0, unit="s")
+
+
+def _section_spec(section: type) -> dict[str, Field]:
+    """A section's checks, the speed and the charge time checked and defaulted by their home files."""
+    spec = spec_of(section)
+    if "speed_mps" in spec:
+        spec["speed_mps"] = load_plan_settings().speed_field(required=False)
+    if "charge_time_scale" in spec:
+        spec["charge_time_scale"] = load_charging().time_scale_field()
+    return spec
+
+
+@dataclass(frozen=True, kw_only=True)
+class Scenario(ScenarioSection, DronesSection, RequestGenerator):
     """A validated scenario; ``requests`` is empty when they come from the seeded generator."""
 
-    name: str
-    city: str
-    wind: str
-    seed: int
-    approaches: tuple[str, ...]
-    charge_time_scale: float
-    prediction_share: float
-    recharge_at_destination: bool
-    dataset: str
-    model: str
-    simulation_config: str
-    drones: int
-    speed_mps: float
-    cell_seed: int
-    payload_min_g: float
-    payload_max_g: float
-    release_interval_s: float
     requests: tuple[ER, ...]
     source: str
 
@@ -131,9 +137,9 @@ def load_scenario(path: str | Path) -> Scenario:
     raw = read_toml(path)
     where = str(path)
     check_sections(raw, _SECTIONS, where)
-    scenario = check_section(raw["scenario"], _scenario_spec(), f"{where} [scenario]")
+    scenario = check_section(raw["scenario"], _section_spec(ScenarioSection), f"{where} [scenario]")
     check_name(scenario["name"], f"{where} [scenario] name")
-    drones = check_section(raw["drones"], _drones_spec(), f"{where} [drones]")
+    drones = field_values(DronesSection, raw["drones"], f"{where} [drones]", _section_spec(DronesSection))
     layout = load_layout()
     try:
         wind_from_spec(scenario["wind"], layout.bounds(), scenario["seed"], buildings=layout.buildings.values())
@@ -141,13 +147,13 @@ def load_scenario(path: str | Path) -> Scenario:
         raise ConfigError(f"{where} [scenario] wind: {exc}") from exc
     requests_raw = dict(raw["requests"])
     listed = requests_raw.pop("list", None)
-    generator = check_section(requests_raw, _GENERATOR_SPEC, f"{where} [requests]")
+    generator = check_section(requests_raw, spec_of(RequestGenerator), f"{where} [requests]")
     if generator["payload_min_g"] > generator["payload_max_g"]:
         raise ConfigError(f"{where} [requests]: payload_min_g {generator['payload_min_g']:g} is above "
                           f"payload_max_g {generator['payload_max_g']:g}; swap them")
-    _check_release_span(drones["count"], generator["release_interval_s"], f"{where} [requests]")
+    _check_release_span(drones["drones"], generator["release_interval_s"], f"{where} [requests]")
     approaches = _approaches(scenario.pop("approaches"), where)
-    requests = _listed_requests(listed, drones["count"], where, layout)
+    requests = _listed_requests(listed, drones["drones"], where, layout)
     for key in ("dataset", "model", "simulation_config"):
         if scenario[key] and not resolve(scenario[key]).exists():
             raise ConfigError(f"{where} [scenario] {key}: {scenario[key]} does not exist; give a path relative "
@@ -157,8 +163,7 @@ def load_scenario(path: str | Path) -> Scenario:
             read_model_folder(resolve(scenario["model"]))
         except ConfigError as exc:
             raise ConfigError(f"{where} [scenario] model: {exc}") from exc
-    return Scenario(approaches=approaches, drones=drones["count"], speed_mps=drones["speed_mps"],
-                    cell_seed=drones["cell_seed"], requests=requests, source=where, **scenario, **generator)
+    return Scenario(approaches=approaches, requests=requests, source=where, **scenario, **drones, **generator)
 
 
 def _check_release_span(count: int, interval_s: float, where: str) -> None:
@@ -196,20 +201,20 @@ def _listed_requests(listed, count: int, where: str, layout: CityLayout) -> tupl
     requests = []
     for index, item in enumerate(listed):
         at = f"{where} [[requests.list]] #{index + 1}"
-        values = check_section(item, _REQUEST_SPEC, at)
+        request = read_section(_ListedRequest, item, at)
         for key in ("source", "destination"):
             try:
-                layout.node(values[key])
+                layout.node(getattr(request, key))
             except RouteError as exc:
                 raise ConfigError(f"{at} {key}: {exc}") from exc
-        if values["source"] == values["destination"]:
-            raise ConfigError(f"{at}: source and destination are both {values['source']}; a delivery goes "
+        if request.source == request.destination:
+            raise ConfigError(f"{at}: source and destination are both {request.source}; a delivery goes "
                               "between two nodes")
         try:
-            load_airframe().check_payload(values["payload_g"])
+            load_airframe().check_payload(request.payload_g)
         except ConfigError as exc:
             raise ConfigError(f"{at} payload_g: {exc}") from exc
-        requests.append(ER(index, values["source"], values["destination"], values["payload_g"], values["release_s"]))
+        requests.append(ER(index, request.source, request.destination, request.payload_g, request.release_s))
     return tuple(requests)
 
 

@@ -13,49 +13,53 @@ from pathlib import Path
 
 import numpy as np
 
-from epds.core.config import Field, check_section, read_toml
+from epds.core.config import Field, check_section, read_toml, setting, spec_of
 from epds.core.paths import shipped
 from skysim.vehicle.airframe import Airframe
 
-_POSITION_SPEC = {
-    name: Field(float, minimum=0.0)
-    for name in ("kp_xy", "kd_xy", "ki_xy", "kp_z", "kd_z", "ki_z", "integral_limit_m_s")
-} | {
-    "max_tilt_deg": Field(float, minimum=1.0, maximum=60.0),
-    "min_vertical_acc_fraction": Field(float, minimum=0.0, maximum=1.0),
-}
 
-_ATTITUDE_SPEC = {
-    name: Field(float, minimum=0.0, exclusive_minimum=True)
-    for name in ("kr_roll_pitch", "kw_roll_pitch", "kr_yaw", "kw_yaw")
-}
+def _gain(positive: bool = False):
+    """A gain's setting: never negative, and above zero where a zero gain would leave an axis
+    uncontrolled."""
+    return setting(float, minimum=0.0, exclusive_minimum=positive)
 
 
 @dataclass(frozen=True)
-class ControlGains:
-    """Gains of the cascaded controller (``assets/control/cf21x_pid.toml``)."""
+class PositionGains:
+    """``[position]``: the position loop's PID gains and the limits on what it may ask for."""
 
-    kp_xy: float
-    kd_xy: float
-    ki_xy: float
-    kp_z: float
-    kd_z: float
-    ki_z: float
-    integral_limit_m_s: float
-    max_tilt_deg: float
-    min_vertical_acc_fraction: float
-    kr_roll_pitch: float
-    kw_roll_pitch: float
-    kr_yaw: float
-    kw_yaw: float
+    kp_xy: float = _gain()
+    kd_xy: float = _gain()
+    ki_xy: float = _gain()
+    kp_z: float = _gain()
+    kd_z: float = _gain()
+    ki_z: float = _gain()
+    integral_limit_m_s: float = setting(float, minimum=0.0)
+    max_tilt_deg: float = setting(float, minimum=1.0, maximum=60.0)
+    min_vertical_acc_fraction: float = setting(float, minimum=0.0, maximum=1.0)
+
+
+@dataclass(frozen=True)
+class AttitudeGains:
+    """``[attitude]``: the geometric attitude loop's gains."""
+
+    kr_roll_pitch: float = _gain(positive=True)
+    kw_roll_pitch: float = _gain(positive=True)
+    kr_yaw: float = _gain(positive=True)
+    kw_yaw: float = _gain(positive=True)
+
+
+@dataclass(frozen=True)
+class ControlGains(AttitudeGains, PositionGains):
+    """Gains of the cascaded controller (``assets/control/cf21x_pid.toml``), both loops'."""
 
 
 def load_control_gains(path: str | Path | None = None) -> ControlGains:
     path = Path(path) if path is not None else shipped("assets", "control", "cf21x_pid.toml")
     data = read_toml(path)
     check_section(data, {"position": Field(dict), "attitude": Field(dict)}, str(path))
-    position = check_section(data["position"], _POSITION_SPEC, f"{path} [position]")
-    attitude = check_section(data["attitude"], _ATTITUDE_SPEC, f"{path} [attitude]")
+    position = check_section(data["position"], spec_of(PositionGains), f"{path} [position]")
+    attitude = check_section(data["attitude"], spec_of(AttitudeGains), f"{path} [attitude]")
     return ControlGains(**position, **attitude)
 
 

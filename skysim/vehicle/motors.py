@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from epds.core.config import Field, check_section, check_sections, read_toml
+from epds.core.config import check_sections, read_section, read_toml, setting
 from epds.core.paths import shipped
 from skysim.vehicle.airframe import Airframe
 
@@ -118,10 +118,21 @@ class MotorSpread:
         return 1.0 + self.kf_relative_sd * z[0], 1.0 + self.power_relative_sd * z[1]
 
 
-_SD = Field(float, minimum=0.0, maximum=0.2)
-_SPREAD_SPEC = {"relative_sd": _SD, "source": Field(str)}
-_DRAW_SPEC = {"clip_sd": Field(float, minimum=0.0, maximum=4.0), "source": Field(str)}
-"""With sd at most 0.2 and clips at most 4 sd, every factor stays above 0.2."""
+@dataclass(frozen=True)
+class _Spread:
+    """``[kf]`` or ``[power]``: one factor's relative spread between drones, and its source."""
+
+    relative_sd: float = setting(float, minimum=0.0, maximum=0.2)
+    source: str = setting(str)
+
+
+@dataclass(frozen=True)
+class _Draw:
+    """``[draw]``: where each draw is clipped. With sd at most 0.2 and clips at most 4 sd, every
+    factor stays above 0.2."""
+
+    clip_sd: float = setting(float, minimum=0.0, maximum=4.0)
+    source: str = setting(str)
 
 
 def load_motor_spread(path: str | Path | None = None) -> MotorSpread:
@@ -130,7 +141,7 @@ def load_motor_spread(path: str | Path | None = None) -> MotorSpread:
     where = str(path)
     raw = read_toml(path)
     check_sections(raw, ("kf", "power", "draw"), where)
-    kf = check_section(raw["kf"], _SPREAD_SPEC, f"{where} [kf]")
-    power = check_section(raw["power"], _SPREAD_SPEC, f"{where} [power]")
-    draw = check_section(raw["draw"], _DRAW_SPEC, f"{where} [draw]")
-    return MotorSpread(kf["relative_sd"], power["relative_sd"], draw["clip_sd"])
+    kf = read_section(_Spread, raw["kf"], f"{where} [kf]")
+    power = read_section(_Spread, raw["power"], f"{where} [power]")
+    draw = read_section(_Draw, raw["draw"], f"{where} [draw]")
+    return MotorSpread(kf.relative_sd, power.relative_sd, draw.clip_sd)

@@ -31,36 +31,47 @@ from typing import Iterable
 
 import numpy as np
 
-from epds.core.config import Field, check_section, check_sections, read_toml
+from epds.core.config import check_sections, read_section, read_toml, setting
 from epds.core.errors import ConfigError
 from epds.core.layout import Building
 from epds.core.paths import shipped
-from skysim.world.wind import CALM_MS, WindField, _points, _Summable
+from skysim.world.wind import CALM_MS, Summable, WindField, as_points
+
+
+def _positive():
+    """A length or exponent above zero (a fresh dataclass field for each use)."""
+    return setting(float, minimum=0.0, exclusive_minimum=True)
+
+
+def _share():
+    """A share of the approach speed, 0 to 1 (a fresh dataclass field for each use)."""
+    return setting(float, minimum=0.0, maximum=1.0)
 
 
 @dataclass(frozen=True)
 class UpwashSettings:
     """The vertical flow a windward face makes; lengths in scaling lengths R."""
 
-    stagnation_height_fraction: float
-    share: float
-    below_stagnation_share: float
-    upstream_reach_in_R: float
-    over_roof_reach_in_R: float
-    depth_above_roof_in_R: float
-    edge_fade_in_R: float
+    stagnation_height_fraction: float = setting(float, minimum=0.0, maximum=1.0, exclusive_minimum=True,
+                                                exclusive_maximum=True)
+    share: float = _share()
+    below_stagnation_share: float = _share()
+    upstream_reach_in_R: float = _positive()
+    over_roof_reach_in_R: float = _positive()
+    depth_above_roof_in_R: float = _positive()
+    edge_fade_in_R: float = _positive()
 
 
 @dataclass(frozen=True)
 class WakeSettings:
     """The shelter and downwash behind a lee face; lengths in scaling lengths R."""
 
-    cavity_length_in_R: float
-    shelter_depth: float
-    decay_exponent: float
-    length_in_cavities: float
-    shear_layer_growth_in_R: float
-    lee_downwash_share: float
+    cavity_length_in_R: float = _positive()
+    shelter_depth: float = setting(float, minimum=0.0, maximum=1.0, exclusive_maximum=True)
+    decay_exponent: float = _positive()
+    length_in_cavities: float = setting(float, minimum=1.0, exclusive_minimum=True)
+    shear_layer_growth_in_R: float = _positive()
+    lee_downwash_share: float = _share()
 
 
 @dataclass(frozen=True)
@@ -69,36 +80,13 @@ class CityFlowSettings:
     wake: WakeSettings
 
 
-_POSITIVE = Field(float, minimum=0.0, exclusive_minimum=True)
-_SHARE = Field(float, minimum=0.0, maximum=1.0)
-_UPWASH_SPEC = {
-    "stagnation_height_fraction": Field(float, minimum=0.0, maximum=1.0, exclusive_minimum=True,
-                                        exclusive_maximum=True),
-    "share": _SHARE,
-    "below_stagnation_share": _SHARE,
-    "upstream_reach_in_R": _POSITIVE,
-    "over_roof_reach_in_R": _POSITIVE,
-    "depth_above_roof_in_R": _POSITIVE,
-    "edge_fade_in_R": _POSITIVE,
-}
-_WAKE_SPEC = {
-    "cavity_length_in_R": _POSITIVE,
-    "shelter_depth": Field(float, minimum=0.0, maximum=1.0, exclusive_maximum=True),
-    "decay_exponent": _POSITIVE,
-    "length_in_cavities": Field(float, minimum=1.0, exclusive_minimum=True),
-    "shear_layer_growth_in_R": _POSITIVE,
-    "lee_downwash_share": _SHARE,
-}
-
-
 def load_city_flow_settings(path: Path | str | None = None) -> CityFlowSettings:
     """Read and validate the city-flow file (default ``assets/wind/city_flow.toml``)."""
     path = Path(path) if path is not None else shipped("assets", "wind", "city_flow.toml")
     doc = read_toml(path)
     check_sections(doc, ("upwash", "wake"), str(path))
-    upwash = check_section(doc["upwash"], _UPWASH_SPEC, f"{path} [upwash]")
-    wake = check_section(doc["wake"], _WAKE_SPEC, f"{path} [wake]")
-    return CityFlowSettings(UpwashSettings(**upwash), WakeSettings(**wake))
+    return CityFlowSettings(read_section(UpwashSettings, doc["upwash"], f"{path} [upwash]"),
+                            read_section(WakeSettings, doc["wake"], f"{path} [wake]"))
 
 
 _TINY = np.finfo(float).tiny
@@ -121,7 +109,7 @@ def scaling_length(height: np.ndarray, width: np.ndarray) -> np.ndarray:
     return np.cbrt(small * small * large)
 
 
-class CityFlow(_Summable):
+class CityFlow(Summable):
     """``base`` as it blows through ``buildings``: upwash at windward faces, shelter in wakes."""
 
     def __init__(self, base: WindField, buildings: Iterable[Building],
@@ -154,12 +142,12 @@ class CityFlow(_Summable):
         self._top_bound = height + np.maximum(up.depth_above_roof_in_R * widest, widest_edge)
 
     def velocity(self, t: float, positions: np.ndarray) -> np.ndarray:
-        pts = _points(positions)
+        pts = as_points(positions)
         return self.meet(self.base.velocity(t, pts), pts)
 
     def mean_velocity(self, positions: np.ndarray) -> np.ndarray:
         """The city flow of the base's gust-free field (the base must have ``mean_velocity``)."""
-        pts = _points(positions)
+        pts = as_points(positions)
         return self.meet(self.base.mean_velocity(pts), pts)
 
     def meet(self, base_velocity: np.ndarray, positions: np.ndarray) -> np.ndarray:
@@ -171,7 +159,7 @@ class CityFlow(_Summable):
         moves at every point, as it nearly always does, the points are taken by slices, not by
         an index: a fleet asks at every controller update.)
         """
-        pts = _points(positions)
+        pts = as_points(positions)
         vel = np.array(base_velocity, dtype=float, copy=True)
         if self._height.size == 0:
             return vel

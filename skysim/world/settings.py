@@ -5,27 +5,19 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from epds.core.config import Field, check_section, read_toml
+from epds.core.config import read_section, read_toml, setting
 from epds.core.errors import ConfigError
 from epds.core.paths import shipped
 from epds.core.telemetry import TELEMETRY_PERIOD_S
-
-_SIM_SPEC = {
-    "physics_hz": Field(int, minimum=60, maximum=2000),
-    "control_decimation": Field(int, minimum=1, maximum=20),
-    "gravity_mps2": Field(float, minimum=0.0, exclusive_minimum=True),
-    "air_density_kgpm3": Field(float, minimum=0.0, exclusive_minimum=True),
-}
-
 
 @dataclass(frozen=True)
 class PhysicsSettings:
     """The validated ``assets/sim.toml``: Bullet's step, the controller's rate, constants."""
 
-    physics_hz: int
-    control_decimation: int
-    gravity_mps2: float
-    air_density_kgpm3: float
+    physics_hz: int = setting(int, minimum=60, maximum=2000)
+    control_decimation: int = setting(int, minimum=1, maximum=20)
+    gravity_mps2: float = setting(float, minimum=0.0, exclusive_minimum=True)
+    air_density_kgpm3: float = setting(float, minimum=0.0, exclusive_minimum=True)
 
     @property
     def telemetry_period_s(self) -> float:
@@ -48,8 +40,7 @@ class PhysicsSettings:
 def load_physics_settings(path: str | Path | None = None) -> PhysicsSettings:
     """Read and validate the physics settings (default ``assets/sim.toml``)."""
     path = Path(path) if path is not None else shipped("assets", "sim.toml")
-    values = check_section(read_toml(path), _SIM_SPEC, str(path))
-    settings = PhysicsSettings(**values)
+    settings = read_section(PhysicsSettings, read_toml(path), str(path))
     steps = settings.telemetry_period_s * settings.physics_hz
     if abs(steps - round(steps)) > 1e-9 or round(steps) % settings.control_decimation:
         raise ConfigError(

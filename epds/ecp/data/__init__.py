@@ -5,12 +5,13 @@ The paper's three preprocessing tasks, in order, are cleaning each flight segmen
 packaging windows of ``len_in`` inputs and up to ``len_pred`` vbat targets. Flights are
 split whole: no flight has segments on both sides of a train/test split.
 
-Modules, each importing at run time only those listed above it:
+The logs themselves are read by :mod:`epds.core.logs` (Parquet/CSV columns, Crazyflie log
+names mapped to the schema). Modules, each importing only those listed above it:
 
-- :mod:`~epds.ecp.data.reading`: Parquet/CSV columns; Crazyflie log names mapped to the schema;
-- :mod:`~epds.ecp.data.cleaning`: :class:`Segment`, :func:`clean_segment`, prediction windows;
-- :mod:`~epds.ecp.data.features`: :class:`FeaturePipeline` and the feature encoders;
+- :mod:`~epds.ecp.data.encoders`: the encoded features, each a function of a Segment's columns;
 - :mod:`~epds.ecp.data.config`: :class:`EcpConfig` and :func:`load_config` (``configs/ecp.toml``);
+- :mod:`~epds.ecp.data.cleaning`: :class:`Segment`, :func:`clean_segment`, prediction windows;
+- :mod:`~epds.ecp.data.features`: :class:`FeaturePipeline`, normalisation and PCA;
 - :mod:`~epds.ecp.data.datasets`: :class:`Dataset`, :func:`load_dataset`, :func:`load_logs`,
   checksums and flight fingerprints;
 - :mod:`~epds.ecp.data.sequences`: window positions and :class:`TrainingArrays`;

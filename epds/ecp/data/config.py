@@ -6,13 +6,13 @@ typo or an out-of-range value fails on load with the file and field named, not m
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
 from epds.core.config import Field, check_section, check_value, read_toml
 from epds.core.errors import ConfigError
 from epds.core.paths import resolve, shipped
-from epds.ecp.data.features import ENCODERS
+from epds.ecp.data.encoders import ENCODERS
 
 SELECTIONS = ("vbat", "all", "pca")
 MODEL_KINDS = ("bilstm", "rnn")
@@ -107,56 +107,44 @@ _REPORT_SPEC = {
 }
 
 
-def _optional(spec: Field) -> Field:
-    """The same check, for an override that may be left out."""
-    return replace(spec, required=False)
+_QUICK_OVERRIDES = {"folds": "report", "epochs": "train", "sweep_len_in": "report", "sweep_len_pred": "report",
+                    "ci_len_pred": "report", "sweep_epochs": "report", "max_train_windows": "train",
+                    "real_epochs": "report"}
+"""``[report.quick]``: each override and the section whose field it replaces, checked like that
+field; folds and epochs must be given, the others may be left out."""
+_QUICK_REQUIRED = ("folds", "epochs")
+
+_SPEC = "ecp_section"
 
 
-_QUICK_SPEC = {
-    "folds": _REPORT_SPEC["folds"],
-    "epochs": _TRAIN_SPEC["epochs"],
-    "sweep_len_in": _optional(_REPORT_SPEC["sweep_len_in"]),
-    "sweep_len_pred": _optional(_REPORT_SPEC["sweep_len_pred"]),
-    "ci_len_pred": _optional(_REPORT_SPEC["ci_len_pred"]),
-    "sweep_epochs": _optional(_REPORT_SPEC["sweep_epochs"]),
-    "max_train_windows": _optional(_TRAIN_SPEC["max_train_windows"]),
-    "real_epochs": _optional(_REPORT_SPEC["real_epochs"]),
-}
-"""``[report.quick]``: overrides checked like the fields they replace."""
-
-_SECTIONS = {"data": _DATA_SPEC, "features": _FEATURES_SPEC, "model": _MODEL_SPEC,
-             "train": _TRAIN_SPEC, "augment": _AUGMENT_SPEC, "finetune": _FINETUNE_SPEC,
-             "interval": _INTERVAL_SPEC, "energy": _ENERGY_SPEC, "report": _REPORT_SPEC}
+def _section(spec: dict[str, Field]):
+    """A section of the file: a dict of the fields of ``spec``."""
+    return field(metadata={_SPEC: spec})
 
 
 @dataclass(frozen=True)
 class EcpConfig:
     """The validated contents of ``configs/ecp.toml``, one dict per section."""
 
-    data: dict
-    features: dict
-    model: dict
-    train: dict
-    augment: dict
-    finetune: dict
-    interval: dict
-    energy: dict
-    report: dict
+    data: dict = _section(_DATA_SPEC)
+    features: dict = _section(_FEATURES_SPEC)
+    model: dict = _section(_MODEL_SPEC)
+    train: dict = _section(_TRAIN_SPEC)
+    augment: dict = _section(_AUGMENT_SPEC)
+    finetune: dict = _section(_FINETUNE_SPEC)
+    interval: dict = _section(_INTERVAL_SPEC)
+    energy: dict = _section(_ENERGY_SPEC)
+    report: dict = _section(_REPORT_SPEC)
     source: str
 
     def quick(self) -> EcpConfig:
         """The same configuration with the ``[report.quick]`` overrides applied."""
         overrides = self.report.get("quick") or {}
-        report = dict(self.report)
-        train = dict(self.train)
+        sections = {"report": dict(self.report), "train": dict(self.train)}
         for name, value in overrides.items():
-            if value is None:
-                continue
-            if name in ("epochs", "max_train_windows"):
-                train[name] = value
-            else:
-                report[name] = value
-        return replace(self, report=report, train=train)
+            if value is not None:
+                sections[_QUICK_OVERRIDES[name]][name] = value
+        return replace(self, **sections)
 
     def feature_list(self, selection: str) -> tuple[str, ...]:
         """Encoded feature names behind a selection (PCA works on the 'all' set)."""
@@ -176,11 +164,12 @@ def load_config(path: str | Path | None = None) -> EcpConfig:
     """Read and validate the prediction configuration (default ``configs/ecp.toml``)."""
     path = Path(path) if path is not None else shipped(*DEFAULT_CONFIG)
     raw = read_toml(path)
-    unknown = sorted(set(raw) - set(_SECTIONS))
+    specs = {f.name: f.metadata[_SPEC] for f in fields(EcpConfig) if _SPEC in f.metadata}
+    unknown = sorted(set(raw) - set(specs))
     if unknown:
-        raise ConfigError(f"{path}: unknown section(s) {unknown}; valid sections are {sorted(_SECTIONS)}")
+        raise ConfigError(f"{path}: unknown section(s) {unknown}; valid sections are {sorted(specs)}")
     sections = {}
-    for name, spec in _SECTIONS.items():
+    for name, spec in specs.items():
         if name not in raw:
             raise ConfigError(f"{path}: missing section [{name}]")
         sections[name] = check_section(raw[name], spec, f"{path} [{name}]")
@@ -199,12 +188,18 @@ def load_config(path: str | Path | None = None) -> EcpConfig:
     for name in ("sweep_len_in", "sweep_len_pred", "ci_len_pred"):
         _check_int_list(report[name], f"{where} [report] {name}")
     if report["quick"] is not None:
-        quick = check_section(report["quick"], _QUICK_SPEC, f"{where} [report.quick]")
+        quick = check_section(report["quick"], _quick_spec(specs), f"{where} [report.quick]")
         for name in ("sweep_len_in", "sweep_len_pred", "ci_len_pred"):
             if quick[name] is not None:
                 _check_int_list(quick[name], f"{where} [report.quick] {name}")
         report["quick"] = quick
     return EcpConfig(source=where, **sections)
+
+
+def _quick_spec(specs: dict[str, dict[str, Field]]) -> dict[str, Field]:
+    """The checks of ``[report.quick]``: each override's field, as its section ``specs`` check it."""
+    return {name: replace(specs[section][name], required=name in _QUICK_REQUIRED)
+            for name, section in _QUICK_OVERRIDES.items()}
 
 
 def _check_str_list(values: list, where: str) -> list[str]:

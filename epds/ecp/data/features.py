@@ -1,13 +1,12 @@
-"""Feature selection: encoding a Segment's columns, normalisation and PCA.
+"""Feature selection: the encoded features of a selection, normalisation and PCA.
 
-A selection is ``vbat`` only, ``all`` of the paper's feature set (angles as sin/cos, location
-role one-hot), or ``pca`` of the whole set. Normalisation and PCA are fitted on training
-flights only, so nothing about the test flights leaks into the inputs.
+A selection is ``vbat`` only, ``all`` of the paper's feature set (:mod:`~epds.ecp.data.encoders`),
+or ``pca`` of the whole set. Normalisation and PCA are fitted on training flights only, so
+nothing about the test flights leaks into the inputs.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Sequence
 
@@ -15,37 +14,11 @@ import numpy as np
 
 from epds.core.errors import ConfigError
 from epds.ecp.data.cleaning import Segment
+from epds.ecp.data.encoders import ENCODERS
 
 if TYPE_CHECKING:
     from epds.ecp.data.config import EcpConfig
 
-
-def _identity(name):
-    return ((name,), lambda s: s.column(name))
-
-
-def _sin(name, scale):
-    return ((name,), lambda s: np.sin(s.column(name) * scale))
-
-
-def _cos(name, scale):
-    return ((name,), lambda s: np.cos(s.column(name) * scale))
-
-
-def _role(role):
-    return (("loc_role",), lambda s: (s.column("loc_role") == role).astype(float))
-
-
-_DEG = math.pi / 180.0
-ENCODERS = {
-    **{n: _identity(n) for n in ("x", "y", "z", "roll", "pitch", "vbat", "wind_speed_kmh",
-                                 "distance_m", "payload_g")},
-    "yaw_sin": _sin("yaw", 1.0), "yaw_cos": _cos("yaw", 1.0),
-    "wind_dir_sin": _sin("wind_dir_deg", _DEG), "wind_dir_cos": _cos("wind_dir_deg", _DEG),
-    "wind_rel_sin": _sin("wind_rel_deg", _DEG), "wind_rel_cos": _cos("wind_rel_deg", _DEG),
-    "loc_start": _role("start"), "loc_fly": _role("fly"), "loc_destination": _role("destination"),
-}
-"""Encoded feature -> (raw columns it needs, function of a Segment)."""
 
 STD_FLOOR = 1e-6
 """A feature (nearly) constant on the training flights is scaled by 1 instead of by ~0."""

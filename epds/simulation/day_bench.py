@@ -2,7 +2,7 @@
 
 ``epds bench-day [--network city:500] [--drones 2000] [--requests 20000] [--day-s 86400]
 [--approaches astar,epds] [--seed S] [--scaling] [--out DIR] [--format png] [--json] [--quiet]``
-(also ``python -m epds.day_bench``).
+(also ``python -m epds.simulation.day_bench``).
 
 The requests are released over ``--day-s`` (exponential gaps of ``day-s / requests`` on average)
 and served by the ``--drones`` in turn, each from where its drone's previous delivery ended
@@ -31,11 +31,14 @@ from pathlib import Path
 
 import numpy as np
 
-from epds.core.atomic import json_text
-from epds.core.commands import Parser, add_force, add_quiet, number, run_command, whole
+from epds.core.file_io import json_text
+from epds.core.commands import (add_drones, add_force, add_json, add_network, add_out, add_quiet, add_seed,
+                                bench_main, number, whole)
 from epds.core.errors import ConfigError, SkywayError
-from epds.core.limits import MAX_DRONES, MAX_REQUESTS, MAX_RUN_S, MAX_SEED
+from epds.core.limits import MAX_DRONES, MAX_REQUESTS, MAX_RUN_S
 
+MODULE = "epds.simulation.day_bench"
+"""This module's name for ``python -m``, which runs each day in a process of its own (``--one``)."""
 DAY_S = MAX_RUN_S
 TARGET_WALL_S = 60.0
 TARGET_PEAK_GB = 4.0
@@ -86,7 +89,7 @@ def run_child(network: str, drones: int, requests: int, day_s: float, approach: 
     spec = json.dumps({"network": network, "drones": drones, "requests": requests, "day_s": day_s,
                        "approach": approach, "seed": seed})
     parent = os.getpid()
-    done = subprocess.run([sys.executable, "-m", "epds.day_bench", "--one", spec], capture_output=True, text=True,
+    done = subprocess.run([sys.executable, "-m", MODULE, "--one", spec], capture_output=True, text=True,
                           preexec_fn=lambda: die_with_parent(parent))
     if done.returncode != 0:
         last = (done.stderr.strip().splitlines() or ["no message"])[-1]
@@ -149,20 +152,20 @@ def scaling_figure(result: dict, path: Path) -> Path:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The options of ``epds bench-day`` and of ``python -m epds.day_bench``."""
-    parser.add_argument("--network", default="city:500", help="the network of the day (default: a 500-node city)")
-    parser.add_argument("--drones", type=whole(1, MAX_DRONES), default=2000, help="drones in the fleet")
+    """The options of ``epds bench-day`` and of ``python -m epds.simulation.day_bench``."""
+    add_network(parser, "the network of the day (default: a 500-node city)", default="city:500")
+    add_drones(parser, "drones in the fleet", default=2000, maximum=MAX_DRONES)
     parser.add_argument("--requests", type=whole(1, MAX_REQUESTS), default=20000,
                         help="requests released over the day, served by the drones in turn")
     parser.add_argument("--day-s", type=number(1.0, MAX_RUN_S, unit="s"), default=DAY_S,
                         help="the span the requests are released over, s")
     parser.add_argument("--approaches", default="astar,epds",
                         help="comma-separated approaches to run (see epds simulate --approach)")
-    parser.add_argument("--seed", type=whole(0, MAX_SEED), default=0, help="seed of the requests and the replay")
+    add_seed(parser, "seed of the requests and the replay")
     parser.add_argument("--scaling", action="store_true",
                         help="also measure how the wall time grows with nodes and with drones (about 5 minutes)")
-    parser.add_argument("--out", type=Path, default=None, help="folder for day_scaling.png (with --scaling)")
-    parser.add_argument("--json", action="store_true", help="print every figure as one JSON object")
+    add_out(parser, "folder for day_scaling.png (with --scaling)")
+    add_json(parser, "print every figure as one JSON object")
     add_force(parser)
     add_quiet(parser)
 
@@ -245,10 +248,7 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         print(json_text(day))
         return 0
-    parser = Parser(prog="python -m epds.day_bench", description=__doc__.splitlines()[0])
-    add_arguments(parser)
-    parser.set_defaults(command="")
-    return run_command(parser, argv, run)
+    return bench_main(f"python -m {MODULE}", __doc__, add_arguments, run, argv)
 
 
 if __name__ == "__main__":

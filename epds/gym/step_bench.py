@@ -2,7 +2,7 @@
 
 ::
 
-    python -m epds.gym.bench [--scenario configs/gym/cbd7_10.toml] [--steps 20000] [--vector 8] [--json]
+    python -m epds.gym.step_bench [--scenario configs/gym/cbd7_10.toml] [--steps 20000] [--vector 8] [--json]
 
 Actions are drawn from the action space (seeded), episodes reset as they end and the resets
 count in the time, as in training. The vector is Gymnasium's ``SyncVectorEnv`` (one process;
@@ -16,19 +16,17 @@ import sys
 import time
 from pathlib import Path
 
-from epds.core.atomic import json_text
-from epds.core.commands import Parser, run_command, whole
+from epds.core.file_io import json_text
+from epds.core.commands import add_json, bench_main, whole
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = Parser(prog="python -m epds.gym.bench", description=__doc__.splitlines()[0])
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of ``python -m epds.gym.step_bench``."""
     p.add_argument("--scenario", type=Path, default=None,
                    help="scenario TOML (default: configs/gym.toml's [env] scenario, configs/gym/cbd7_10.toml)")
     p.add_argument("--steps", type=whole(1, 10_000_000), default=20_000, help="environment steps timed per case")
     p.add_argument("--vector", type=whole(1, 256), default=8, help="environments in the vector")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.set_defaults(command="")
-    return p
+    add_json(p, "print one JSON object")
 
 
 def single_rate(scenario, steps: int) -> float:
@@ -84,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    return run_command(build_parser(), argv, run)
+    return bench_main("python -m epds.gym.step_bench", __doc__, add_arguments, run, argv)
 
 
 if __name__ == "__main__":

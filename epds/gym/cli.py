@@ -19,15 +19,17 @@ import argparse
 import math
 from pathlib import Path
 
-from epds.core.atomic import json_text
-from epds.core.commands import whole
+from epds.core.file_io import json_text
+from epds.core.commands import add_drones, add_json, whole
 from epds.core.limits import MAX_DRONES, MAX_SEED
+from epds.simulation.cli import breakdown_lines
+from epds.simulation.results import TIMING_KEYS
 
 MAX_SEEDS = 10_000
 EXIT_SOME_FAILED = 1
 
 
-def register(subparsers) -> argparse.ArgumentParser:
+def register(subparsers) -> None:
     """Add the ``policy-eval`` subcommand to an ``argparse`` subparsers object."""
     p = subparsers.add_parser("policy-eval", help="score a take-off policy (reference or trained) over seeds",
                               description=__doc__.splitlines()[0])
@@ -36,15 +38,14 @@ def register(subparsers) -> argparse.ArgumentParser:
                         "(python -m epds.gym.train)")
     p.add_argument("--scenario", type=Path, default=None,
                    help="scenario TOML (default: configs/gym.toml's [env] scenario, configs/gym/cbd7_10.toml)")
-    p.add_argument("--drones", type=whole(1, MAX_DRONES), default=None,
-                   help="drones, one request each, instead of the scenario's (default: the scenario's)")
+    add_drones(p, "drones, one request each, instead of the scenario's (default: the scenario's)",
+               maximum=MAX_DRONES)
     p.add_argument("--seeds", type=whole(1, MAX_SEEDS), default=10, help="episodes, one per seed")
     p.add_argument("--first-seed", type=whole(0, MAX_SEED), default=None,
                    help="seed of the first episode, the others follow it (default: the scenario's seed)")
     p.add_argument("--config", type=Path, default=None, help="environment TOML (default configs/gym.toml)")
-    p.add_argument("--json", action="store_true", help="print one JSON object (the same bytes for the same input)")
+    add_json(p, "print one JSON object (the same bytes for the same input)")
     p.set_defaults(handler=run)
-    return p
 
 
 def run(args: argparse.Namespace) -> int:
@@ -78,8 +79,6 @@ def run(args: argparse.Namespace) -> int:
 
 def strip_timings(summary: dict) -> dict:
     """The summary without its wall-clock values, which differ between identical runs."""
-    from epds.simulate_cli import TIMING_KEYS
-
     return {k: v for k, v in summary.items() if k not in TIMING_KEYS}
 
 
@@ -98,8 +97,6 @@ def mean_summary(runs: list[dict]) -> dict:
 
 
 def report_lines(report: dict) -> list[str]:
-    from epds.simulate_cli import breakdown_lines
-
     def seconds(value) -> str:
         return "-" if value is None else f"{value:.2f}"
 

@@ -1,7 +1,7 @@
 """Planning latency: how long one planner takes to plan one request on a network.
 
 ``epds bench-planning [--network city:500] [--requests 1000] [--planners LIST] [--seed S]
-[--dataset DIR] [--config FILE] [--json] [--quiet]``
+[--dataset DIR] [--config FILE] [--json] [--quiet]`` (also ``python -m epds.planning.latency_bench``).
 
 Requests are origin-destination pairs (and payloads from the configuration's range) drawn from
 a seeded generator, each planned alone on an idle network, as the control center plans a new
@@ -24,9 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
-from epds.core.atomic import json_text
-from epds.core.commands import Parser, add_quiet, run_command, whole
-from epds.core.limits import MAX_BENCH_REQUESTS, MAX_SEED
+from epds.core.file_io import json_text
+from epds.core.commands import add_json, add_network, add_quiet, add_seed, bench_main, whole
+from epds.core.limits import MAX_BENCH_REQUESTS
 
 PLANNERS = ("epds", "astar", "dijkstra", "bellman-ford", "brute-force")
 TARGET_MEDIAN_MS = 5.0
@@ -144,19 +144,20 @@ def planner_list(text: str) -> tuple[str, ...]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``epds bench-planning`` and of ``python -m epds.planning.latency_bench``."""
     from epds.network import NETWORK_KINDS
 
-    parser.add_argument("--network", default="city:500", help=NETWORK_KINDS)
+    add_network(parser, NETWORK_KINDS, default="city:500")
     parser.add_argument("--requests", type=whole(1, MAX_BENCH_REQUESTS), default=1000,
                         help=f"requests to plan, each by every planner (at most {MAX_BENCH_REQUESTS})")
     parser.add_argument("--planners", type=planner_list, default=",".join(PLANNERS),
                         help="comma-separated planners to time")
-    parser.add_argument("--seed", type=whole(0, MAX_SEED), default=0, help="seed of the requests")
+    add_seed(parser, "seed of the requests")
     parser.add_argument("--dataset", type=Path, default=None,
                         help="dataset folder the energies come from (default: the config's, data/sample_dataset)")
     parser.add_argument("--config", type=Path, default=None,
                         help="simulation configuration (default: configs/simulation.toml)")
-    parser.add_argument("--json", action="store_true", help="print the numbers as one JSON object")
+    add_json(parser, "print the numbers as one JSON object")
     add_quiet(parser)
 
 
@@ -174,20 +175,8 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def register(subparsers) -> argparse.ArgumentParser:
-    """Add ``bench-planning`` to an ``argparse`` subparsers object."""
-    p = subparsers.add_parser("bench-planning", help="time to plan one request on a network, median and 99th "
-                                                     "percentile per planner", description=__doc__.splitlines()[0])
-    add_arguments(p)
-    p.set_defaults(handler=run)
-    return p
-
-
 def main(argv: list[str] | None = None) -> int:
-    parser = Parser(prog="python -m epds.planning_bench", description=__doc__.splitlines()[0])
-    add_arguments(parser)
-    parser.set_defaults(command="")
-    return run_command(parser, argv, run)
+    return bench_main("python -m epds.planning.latency_bench", __doc__, add_arguments, run, argv)
 
 
 if __name__ == "__main__":

@@ -12,7 +12,7 @@
   end of its calibrated interval, 30 drones on cbd7 (``--reservation-only`` runs just that).
 
 ``epds bench [--dataset DIR] [--seeds N] [--model MODEL] [--reservation-only] [--json] [--quiet]``
-(also ``python -m epds.bench``, the same options); :func:`run_bench` is what a ``make bench``
+(also ``python -m epds.simulation.delivery_bench``, the same options); :func:`run_bench` is what a ``make bench``
 target calls. With one seed there is no interval: the tables leave it out and the JSON has null.
 """
 
@@ -26,9 +26,10 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from epds.core.atomic import json_text
-from epds.core.commands import Parser, add_quiet, run_command, whole
+from epds.core.file_io import json_text
+from epds.core.commands import add_json, add_quiet, bench_main, whole
 from epds.core.errors import SkywayError
+from epds.core.stats import interval95
 
 if TYPE_CHECKING:
     from epds.composition import SegmentPredictor
@@ -41,17 +42,6 @@ MAX_SEEDS = 1000
 BASELINES = ("astar", "dijkstra")
 PLANNERS = ("epds", "astar", "dijkstra", "bellman-ford", "brute-force")
 SCALE_PLANNERS = ("epds", "astar", "dijkstra", "bellman-ford")
-
-
-def interval95(values: Sequence[float]) -> tuple[float, float]:
-    """Mean and half-width of its 95 % confidence interval (Student t)."""
-    from scipy import stats
-
-    mean = statistics.fmean(values)
-    if len(values) < 2:
-        return mean, math.nan
-    half = stats.t.ppf(0.975, len(values) - 1) * statistics.stdev(values) / math.sqrt(len(values))
-    return mean, float(half)
 
 
 def _pm(mean: float, half: float, width: int, digits: int, half_width: int) -> str:
@@ -305,7 +295,7 @@ def planning_lines(title: str, rows: list[dict]) -> list[str]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The options of ``epds bench`` and of ``python -m epds.bench``."""
+    """The options of ``epds bench`` and of ``python -m epds.simulation.delivery_bench``."""
     parser.add_argument("--dataset", type=Path, default=None,
                         help="dataset folder the replay serves (default: the simulation config's, "
                              "data/sample_dataset)")
@@ -316,7 +306,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--reservation-only", action="store_true",
                         help="only the comparison of reserving from the point or the interval's upper end "
                              "(needs --model)")
-    parser.add_argument("--json", action="store_true", help="print the numbers as one JSON object at the end")
+    add_json(parser, "print the numbers as one JSON object at the end")
     add_quiet(parser)
 
 
@@ -346,10 +336,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = Parser(prog="python -m epds.bench", description=__doc__.splitlines()[0])
-    add_arguments(parser)
-    parser.set_defaults(command="")
-    return run_command(parser, argv, run)
+    return bench_main("python -m epds.simulation.delivery_bench", __doc__, add_arguments, run, argv)
 
 
 if __name__ == "__main__":

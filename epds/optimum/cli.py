@@ -21,31 +21,28 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from epds.core.atomic import json_text
-from epds.core.commands import number, whole
-from epds.core.limits import MAX_OPTIMUM_DRONES, MAX_SEED
+from epds.core.file_io import json_text
+from epds.core.commands import add_drones, add_json, add_network, add_seed, number, whole
+from epds.core.limits import MAX_OPTIMUM_DRONES
 from epds.network import NETWORK_KINDS
-from epds.simulate_cli import add_pace_options
+from epds.optimum.config import MAX_TIME_LIMIT_S
+from epds.simulation.cli import add_pace_options, breakdown_lines, run_settings
 
 EXIT_REPLAY_DISAGREES = 1
 MAX_K_PATHS = 50
 """More of the fastest paths per request than this only grows the model."""
 
 
-def register(subparsers) -> argparse.ArgumentParser:
+def register(subparsers) -> None:
     """Add the ``optimum`` subcommand to an ``argparse`` subparsers object."""
-    from epds.optimum.config import MAX_TIME_LIMIT_S
-
     p = subparsers.add_parser("optimum", help="the optimal schedule of a simulation's requests (CP-SAT) and its "
                                               "proven lower bound",
                               description=__doc__.splitlines()[0])
-    p.add_argument("--network", default="cbd7", help=NETWORK_KINDS)
-    p.add_argument("--drones", type=whole(1, MAX_OPTIMUM_DRONES), default=None,
-                   help=f"drones, one request each (at most {MAX_OPTIMUM_DRONES}; default: the config's "
-                        "[simulation] drones)")
-    p.add_argument("--seed", type=whole(0, MAX_SEED), default=None,
-                   help="seed of the requests and of the replayed flights, as epds simulate's (default: the "
-                        "config's [simulation] seed)")
+    add_network(p, NETWORK_KINDS)
+    add_drones(p, f"drones, one request each (at most {MAX_OPTIMUM_DRONES}; default: the config's "
+                  "[simulation] drones)", maximum=MAX_OPTIMUM_DRONES)
+    add_seed(p, "seed of the requests and of the replayed flights, as epds simulate's (default: the "
+                "config's [simulation] seed)", default=None)
     p.add_argument("--time-limit", type=number(0.0, MAX_TIME_LIMIT_S, exclusive_minimum=True, unit="s"),
                    default=None, help="CP-SAT's wall-clock limit, seconds (default: the solver config's "
                                       "time_limit_s, 60 s)")
@@ -63,15 +60,13 @@ def register(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--config", type=Path, default=None, help="simulation TOML (default configs/simulation.toml)")
     p.add_argument("--solver-config", type=Path, default=None,
                    help="the solver's TOML (default configs/optimum.toml)")
-    p.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    add_json(p, "print the result as one JSON object")
     p.set_defaults(handler=run)
-    return p
 
 
 def run(args: argparse.Namespace) -> int:
     """Solve the instance the arguments describe, replay the schedule, print both."""
     from epds.optimum import FCFS, FREE, ReplayMismatch, build_instance, load_optimum_config, replay, solve_optimum
-    from epds.simulate_cli import breakdown_lines, run_settings
     from epds.simulation import run_requests
 
     config = load_optimum_config(args.solver_config).with_time_limit(args.time_limit).with_work_limit(

@@ -7,8 +7,8 @@ prediction of the batch, and the same drones predicted one by one. One torch thr
 scheduler runs it.
 
 ``epds bench-ecp [--model data/models/default] [--dataset data/sample_dataset]
-[--drones 50] [--share 0.2] [--repeats 20] [--json]`` (also ``python -m epds.ecp.bench``, the
-same options).
+[--drones 50] [--share 0.2] [--repeats 20] [--json]`` (also ``python -m epds.ecp.inference_bench``,
+the same options).
 """
 
 from __future__ import annotations
@@ -20,8 +20,8 @@ import sys
 import time
 from pathlib import Path
 
-from epds.core.atomic import json_text
-from epds.core.commands import Parser, number, run_command, whole
+from epds.core.file_io import json_text
+from epds.core.commands import add_drones, add_json, bench_main, number, whole
 from epds.core.errors import ConfigError, SkywayError
 from epds.core.paths import DEFAULT_MODEL, shipped
 
@@ -44,7 +44,7 @@ def measure(model: Path, dataset: Path, drones: int, share: float, repeats: int)
     import torch
 
     from epds.ecp.data import load_config, load_dataset
-    from epds.ecp.predict import load_predictor
+    from epds.ecp.checkpoint import load_predictor
 
     config = load_config()
     predictor = load_predictor(model, config)
@@ -89,19 +89,18 @@ def measure(model: Path, dataset: Path, drones: int, share: float, repeats: int)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The options of ``epds bench-ecp`` and of ``python -m epds.ecp.bench``."""
+    """The options of ``epds bench-ecp`` and of ``python -m epds.ecp.inference_bench``."""
     parser.add_argument("--model", type=Path, default=None,
                         help="trained energy model folder to time (default: the shipped data/models/default)")
     parser.add_argument("--dataset", type=Path, default=None,
                         help="dataset folder whose segments the drones observe (default: the shipped "
                              "data/sample_dataset)")
-    parser.add_argument("--drones", type=whole(1, MAX_DRONES), default=50,
-                        help=f"drones predicted in one batch (at most {MAX_DRONES})")
+    add_drones(parser, f"drones predicted in one batch (at most {MAX_DRONES})", default=50, maximum=MAX_DRONES)
     parser.add_argument("--share", type=number(0.0, 1.0, exclusive_minimum=True), default=0.2,
                         help="share of each segment observed before the rest is predicted, below 1")
     parser.add_argument("--repeats", type=whole(1, MAX_REPEATS), default=20,
                         help="timed repetitions; the median is reported (one by one: a tenth as many)")
-    parser.add_argument("--json", action="store_true", help="print the timings as one JSON object")
+    add_json(parser, "print the timings as one JSON object")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -127,10 +126,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = Parser(prog="python -m epds.ecp.bench", description=__doc__.splitlines()[0])
-    add_arguments(parser)
-    parser.set_defaults(command="")
-    return run_command(parser, argv, run)
+    return bench_main("python -m epds.ecp.inference_bench", __doc__, add_arguments, run, argv)
 
 
 if __name__ == "__main__":

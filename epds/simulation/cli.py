@@ -17,6 +17,9 @@ names another trained energy model (``epds train``); ``--model none`` predicts e
 energy from the dataset's per-segment means instead. The summary names the predictor and the
 model used. Exit status: 0 when every request was delivered, 1 when
 some failed (the summary says why), 2 on bad input (one line on stderr).
+
+:func:`register` also adds the simulation's benchmarks, ``epds bench``
+(:mod:`epds.simulation.delivery_bench`) and ``epds bench-day`` (:mod:`epds.simulation.day_bench`).
 """
 
 from __future__ import annotations
@@ -26,25 +29,37 @@ import sys
 from pathlib import Path
 
 from epds.composition.approaches import APPROACHES, approach, describe_approaches
-from epds.core.atomic import json_text
-from epds.core.commands import Parser, number, run_command, whole
+from epds.core.file_io import json_text
+from epds.core.commands import add_drones, add_json, add_network, add_seed, number, whole
 from epds.core.errors import ConfigError
-from epds.core.limits import MAX_DRONES, MAX_REQUESTS, MAX_RUN_S, MAX_SEED
+from epds.core.limits import MAX_DRONES, MAX_REQUESTS, MAX_RUN_S
 from epds.network import NETWORK_KINDS
+from epds.simulation import day_bench, delivery_bench
 from epds.simulation.results import TIMING_KEYS, prediction_warning
 
 EXIT_SOME_FAILED = 1
 NO_MODEL = "none"
 
 
-def register(subparsers) -> argparse.ArgumentParser:
-    """Add the ``simulate`` subcommand to an ``argparse`` subparsers object."""
+def register(subparsers) -> None:
+    """Add ``bench``, ``bench-day`` and ``simulate`` to an ``argparse`` subparsers object."""
+    bench = subparsers.add_parser("bench", help="delivery and planning times of EPDS against the baselines, "
+                                                "over seeds")
+    delivery_bench.add_arguments(bench)
+    bench.set_defaults(handler=delivery_bench.run)
+    day = subparsers.add_parser("bench-day", help="a simulated day of operation at city scale: wall time, memory, "
+                                                  "delivery time per approach, and how they grow")
+    day_bench.add_arguments(day)
+    day.set_defaults(handler=day_bench.run)
+    _add_simulate(subparsers)
+
+
+def _add_simulate(subparsers) -> None:
     p = subparsers.add_parser("simulate", help="simulate drone deliveries on a skyway network",
                               description=__doc__.splitlines()[0])
-    p.add_argument("--network", default="cbd7", help=NETWORK_KINDS)
-    p.add_argument("--drones", type=whole(1, MAX_DRONES), default=None,
-                   help=f"drones, one request each (paper: 10-50; at most {MAX_DRONES}; default: the config's "
-                        "[simulation] drones)")
+    add_network(p, NETWORK_KINDS)
+    add_drones(p, f"drones, one request each (paper: 10-50; at most {MAX_DRONES}; default: the config's "
+                  "[simulation] drones)", maximum=MAX_DRONES)
     p.add_argument("--requests", type=whole(1, MAX_REQUESTS), default=None,
                    help=f"requests served by the --drones in turn, each from where its drone's previous delivery "
                         f"ended (a day of operation; at most {MAX_REQUESTS}; default: the config's [simulation] "
@@ -55,8 +70,8 @@ def register(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--approach", choices=list(APPROACHES), default="epds", metavar="APPROACH",
                    help=describe_approaches())
     add_pace_options(p)
-    p.add_argument("--seed", type=whole(0, MAX_SEED), default=None,
-                   help="seed of the requests and of the replayed flights (default: the config's [simulation] seed)")
+    add_seed(p, "seed of the requests and of the replayed flights (default: the config's [simulation] seed)",
+             default=None)
     p.add_argument("--share", type=number(0.0, 0.95, exclusive_minimum=True), default=None,
                    help="share of a segment flown before its energy is predicted (paper: 0.2; default: the "
                         "config's [simulation] prediction_share)")
@@ -68,11 +83,9 @@ def register(subparsers) -> argparse.ArgumentParser:
                    help="reserve each pad for the predicted energy (point) or for the upper end of the "
                         "model's calibrated interval (upper; not with --model none)")
     p.add_argument("--config", type=Path, default=None, help="simulation TOML (default configs/simulation.toml)")
-    p.add_argument("--json", action="store_true",
-                   help="print one JSON object (the same bytes for the same seed, unless --timings)")
+    add_json(p, "print one JSON object (the same bytes for the same seed, unless --timings)")
     p.add_argument("--timings", action="store_true", help="include wall-clock timings in the JSON")
     p.set_defaults(handler=run)
-    return p
 
 
 def add_pace_options(p: argparse.ArgumentParser) -> None:
@@ -195,12 +208,3 @@ def format_summary(header: dict, summary: dict) -> list[str]:
         lines.append(f"failed: {reason:<24} {count}")
     return lines
 
-
-def main(argv: list[str] | None = None) -> int:
-    parser = Parser(prog="epds")
-    register(parser.add_subparsers(dest="command", required=True))
-    return run_command(parser, argv, lambda args: args.handler(args))
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -35,6 +35,7 @@ from epds import __version__
 from epds.core.atomic import write_json, write_with
 from epds.core.dataset_files import is_dataset, read_manifest
 from epds.core.figures import figure_suffix, save_figure, text_colour_on
+from epds.core.stats import half_width95
 from epds.ecp.baselines import fit_nominal_current
 from epds.ecp.checkpoint import train_checkpoint
 from epds.ecp.data import (Dataset, EcpConfig, Split, kfold_flights, load_dataset, load_logs,
@@ -65,8 +66,6 @@ def confidence_interval(values: Sequence[float], lowest: float | None = 0.0, hig
     ``highest`` 1: with few folds the t-interval is wider than the quantity's range and would
     otherwise print a negative bound.
     """
-    from scipy import stats
-
     v = np.asarray([x for x in values if x is not None and math.isfinite(x)], dtype=float)
     if len(v) == 0:
         return {"mean": None, "low": None, "high": None, "n": 0, "min": None, "max": None}
@@ -74,7 +73,7 @@ def confidence_interval(values: Sequence[float], lowest: float | None = 0.0, hig
     spread = {"min": float(v.min()), "max": float(v.max())}
     if len(v) < 2:
         return {"mean": mean, "low": None, "high": None, "n": 1, **spread}
-    half = float(stats.t.ppf(0.975, len(v) - 1) * v.std(ddof=1) / math.sqrt(len(v)))
+    half = half_width95(v.std(ddof=1), len(v))
     low = mean - half if lowest is None else max(mean - half, lowest)
     high = mean + half if highest is None else min(mean + half, highest)
     return {"mean": mean, "low": low, "high": high, "n": int(len(v)), **spread}

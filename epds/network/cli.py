@@ -4,9 +4,9 @@
 
     epds city --network city:500[:SEED] --out city.geojson [--config FILE] [--json]
 
-The file (:mod:`epds.city` states both formats) loads back as the same network with
-``--network file:city.geojson`` in every command that takes a network; a skyway file given as
-``--network`` is written again in the other format.
+The file (:mod:`epds.network.skyway_files` states both formats) loads back as the same network
+with ``--network file:city.geojson`` in every command that takes a network; a skyway file given
+as ``--network`` is written again in the other format.
 """
 
 from __future__ import annotations
@@ -16,30 +16,33 @@ import math
 import time
 from pathlib import Path
 
-from epds.core.atomic import check_writable, json_text
-from epds.core.commands import add_force
-from epds.network import SKYWAY_FILE_SUFFIXES
+from epds.core.atomic import check_writable
+from epds.core.file_io import json_text
+from epds.core.commands import add_force, add_json, add_network, add_out
+from epds.network.names import SKYWAY_FILE_SUFFIXES
 
 
 def register(subparsers) -> argparse.ArgumentParser:
     """Add the ``city`` subcommand to an ``argparse`` subparsers object."""
     p = subparsers.add_parser("city", help="write a generated city's skyway to a GeoJSON or CSV file",
                               description=__doc__.splitlines()[0])
-    p.add_argument("--network", default="city:500", help="city:N[:SEED], or a skyway file to convert")
-    p.add_argument("--out", type=Path, required=True,
-                   help=f"skyway file to write ({', '.join(SKYWAY_FILE_SUFFIXES)}; the suffix picks the format)")
+    add_network(p, "city:N[:SEED], or a skyway file to convert", default="city:500")
+    add_out(p, f"skyway file to write ({', '.join(SKYWAY_FILE_SUFFIXES)}; the suffix picks the format)",
+            required=True)
     p.add_argument("--config", type=Path, default=None,
                    help="simulation configuration whose [network] section names the city file and the "
                         "clearance (default: configs/simulation.toml)")
-    p.add_argument("--json", action="store_true", help="print what was written as one JSON object")
+    add_json(p, "print what was written as one JSON object")
     add_force(p)
     p.set_defaults(handler=run)
     return p
 
 
 def run(args: argparse.Namespace) -> int:
-    from epds.city import skyway_geometry, write_skyway
-    from epds.network import load_network_settings, network_file
+    from epds.network.build import skyway_geometry
+    from epds.network.names import network_file
+    from epds.network.settings import load_network_settings
+    from epds.network.skyway_files import write_skyway
 
     source = network_file(args.network)
     out = check_writable(args.out, SKYWAY_FILE_SUFFIXES, "skyway file", inputs=[] if source is None else [source])

@@ -7,7 +7,7 @@ real flights the replay does not model), EPDS's reduction against A* on each bac
 real-time factor of the physics runs and the prediction error of energy on arrival.
 
 ``skysim bench-operation [--scenario FILE] [--seeds N] [--json] [--quiet]`` (also
-``python -m skysim.operation.bench``, the same options); about 21 s a seed on a laptop core.
+``python -m skysim.operation.scenario_bench``, the same options); about 21 s a seed on a laptop core.
 """
 
 from __future__ import annotations
@@ -20,8 +20,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from epds.core.atomic import json_text
-from epds.core.commands import Parser, add_quiet, run_command, whole
+from epds.core.file_io import json_text
+from epds.core.commands import add_json, add_quiet, bench_main, whole
 from epds.core.paths import resolve
 
 DEFAULT_SCENARIO = Path("configs/scenarios/demo.toml")
@@ -105,12 +105,12 @@ def _one_decimal(value: float | None) -> str:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The options of ``skysim bench-operation`` and of ``python -m skysim.operation.bench``."""
+    """The options of ``skysim bench-operation`` and of ``python -m skysim.operation.scenario_bench``."""
     parser.add_argument("--scenario", type=Path, default=DEFAULT_SCENARIO,
                         help="scenario TOML whose requests are flown; its seed is replaced by each bench seed")
     parser.add_argument("--seeds", type=whole(1, MAX_SEEDS), default=8,
                         help=f"number of seeds (0 to N-1, each new requests, gusts and noise; at most {MAX_SEEDS})")
-    parser.add_argument("--json", action="store_true", help="print the numbers as one JSON object")
+    add_json(parser, "print the numbers as one JSON object")
     add_quiet(parser)
 
 
@@ -131,10 +131,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = Parser(prog="python -m skysim.operation.bench", description=__doc__.splitlines()[0])
-    add_arguments(parser)
-    parser.set_defaults(command="")
-    return run_command(parser, argv, run)
+    return bench_main("python -m skysim.operation.scenario_bench", __doc__, add_arguments, run, argv)
 
 
 if __name__ == "__main__":

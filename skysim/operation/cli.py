@@ -1,0 +1,97 @@
+"""The operation wing's commands: a delivery scenario flown in physics, and its benchmark over seeds."""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+from epds.core.file_io import json_text
+from epds.core.commands import add_force, add_json, add_out, add_quiet
+from epds.core.figures import add_format_option
+from epds.core.progress import ProgressBar
+from skysim.operation import approaches_help, scenario_bench
+from skysim.output.viewer import add_recording_options, recording_target
+
+
+def register(subparsers) -> None:
+    """Add ``run`` and ``bench-operation``, each with its handler, to ``subparsers``."""
+    run = subparsers.add_parser("run", help="fly a delivery scenario in physics with the scheduler and prediction")
+    run.add_argument("scenario", type=Path,
+                     help="scenario TOML file, or the name of a shipped scenario (demo), found from any folder")
+    run.add_argument("--approach", default=None,
+                     help=f"approach to fly: {approaches_help()}; the oracle regime needs the replay "
+                          "(epds simulate) (default: the scenario's first)")
+    run.add_argument("--compare", action="store_true", help="fly every approach the scenario lists")
+    add_recording_options(run, "the approach flown", note="with --compare one file per approach, "
+                          "NAME_<approach>.rrd, all one application in the viewer")
+    add_out(run, "output folder (default runs/<scenario name>)")
+    add_json(run, "print the summary JSON instead of the table")
+    run.add_argument("--timings", action="store_true",
+                     help="include wall-clock timings (planning, wall s, real-time factor) in summary.json, report.md "
+                          "and the table; without it the same seed writes the same bytes")
+    add_force(run)
+    add_quiet(run)
+    add_format_option(run)
+    run.set_defaults(handler=_run)
+
+    bench = subparsers.add_parser("bench-operation", help="delivery scenarios over seeds: physics against replay, "
+                                  "EPDS against A*, real-time factor (about 21 s a seed)")
+    scenario_bench.add_arguments(bench)
+    bench.set_defaults(handler=scenario_bench.run)
+
+
+def _run(args) -> int:
+    from skysim.operation.report import comparison_rows, format_table
+    from skysim.operation.run import prediction_warning, run_scenario
+    from skysim.operation.scenario import approaches_to_fly, load_scenario
+
+    start = time.perf_counter()
+    scenario = load_scenario(args.scenario)
+    approaches = approaches_to_fly(scenario, args.approach, args.compare)
+    out = args.out or Path("runs") / scenario.name
+    target = recording_target(args)
+
+    bars: list[ProgressBar] = []
+
+    def announce(name: str):
+        """Say which approach flies next, and give the bar that follows its requests."""
+        if bars:
+            bars[-1].close()
+        if not args.json:
+            print(f"flying {scenario.name} with {name} ...", flush=True)
+        bar = ProgressBar(scenario.drones, "requests done", enabled=not args.quiet,
+                          label=f"{name} ({len(bars) + 1}/{len(approaches)})")
+        bars.append(bar)
+        return lambda ended, now_s: bar.update(ended, note=f"{now_s:.0f} s simulated")
+
+    try:
+        run = run_scenario(scenario, approaches, out_dir=out, record=target, on_approach=announce,
+                           figure_format=args.figure_format, timings=args.timings)
+    finally:
+        if bars:
+            bars[-1].close()
+    for name, entry in run["approaches"].items():
+        warning = prediction_warning(entry["summary"])
+        if warning:
+            print(f"skysim run: warning: {name}: {warning}", file=sys.stderr)
+    if args.json:
+        print(json_text({"scenario": run["scenario"], "outputs": run["outputs"],
+                         "summaries": {k: v["summary"] for k, v in run["approaches"].items()}}, indent=1,
+                        sort_keys=False))
+        return 0
+    for line in format_table(comparison_rows(run)):
+        print(line)
+    for name, entry in run["approaches"].items():
+        for delivery in entry["deliveries"]:
+            if delivery["status"] != "delivered":
+                print(f"{name}: request {delivery['request']} failed ({delivery['reason']}): {delivery['message']}")
+    print(f"outputs in {out}: report.md, summary.json, plots, telemetry"
+          + (", recordings" if target.save else ""))
+    if target.url:
+        print(f"recordings streamed to the Rerun Viewer at {target.url}")
+    for key, path in run["outputs"].items():
+        if key.startswith("recording"):
+            print(f"  {path}")
+    print(f"wall time {time.perf_counter() - start:.1f} s")
+    return 0
