@@ -15,11 +15,11 @@ import sys
 from epds.core.commands import Parser, add_version, run_command
 
 COMMANDS = ("fly", "dataset", "demo", "run", "fit-battery", "replay-log", "validate", "plot-current",
-            "segment-energy", "endurance", "fidelity", "bench", "bench-operation")
+            "view-recording", "segment-energy", "endurance", "fidelity", "bench", "bench-operation")
 """The commands in the order ``skysim --help`` lists them."""
 
 
-def _parser() -> Parser:
+def build_parser() -> Parser:
     from skysim import __version__
     from skysim.campaign.cli import register as register_campaign
     from skysim.energy.cli import register as register_energy
@@ -36,7 +36,7 @@ def _parser() -> Parser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    return run_command(_parser(), argv, lambda args: args.handler(args))
+    return run_command(build_parser(), argv, lambda args: args.handler(args))
 
 
 if __name__ == "__main__":

@@ -72,10 +72,10 @@ def _r(rel: str) -> str:
 def numeric_options() -> list[tuple[str, str, str, object]]:
     """(program, command, option, type) of every option that takes a number."""
     from epds.cli import build_parser
-    from skysim.cli import _parser
+    from skysim.cli import build_parser as skysim_parser
 
     found = []
-    for program, parser in (("skysim", _parser()), ("epds", build_parser())):
+    for program, parser in (("skysim", skysim_parser()), ("epds", build_parser())):
         for action in parser._actions:
             if isinstance(action, argparse._SubParsersAction):
                 for command, sub in action.choices.items():

@@ -157,6 +157,36 @@ def option_declarations(root: Path = ROOT) -> dict[str, list[str]]:
     return found
 
 
+def _spec_dicts(tree: ast.AST) -> list[tuple[int, set[str]]]:
+    """Dict literals whose values are mostly ``Field(...)`` calls: a configuration's checks."""
+    found = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Dict) and node.keys and all(
+                isinstance(k, ast.Constant) and isinstance(k.value, str) for k in node.keys):
+            calls = sum(isinstance(v, ast.Call) and getattr(v.func, "id", getattr(v.func, "attr", "")) == "Field"
+                        for v in node.values)
+            if calls and calls >= len(node.values) / 2:
+                found.append((node.lineno, {k.value for k in node.keys}))
+    return found
+
+
+def configurations_declared_twice(root: Path = ROOT) -> list[str]:
+    """Spec dicts whose names a class of the same file declares again as its fields (half the
+    names or more, two at least): a configuration written twice."""
+    found = []
+    for path in source_files(root):
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        classes = [(node.name, {s.target.id for s in node.body
+                                if isinstance(s, ast.AnnAssign) and isinstance(s.target, ast.Name)})
+                   for node in ast.walk(tree) if isinstance(node, ast.ClassDef)]
+        for line, keys in _spec_dicts(tree):
+            for name, fields in classes:
+                shared = keys & fields
+                if len(shared) >= 2 and len(shared) >= len(keys) / 2:
+                    found.append(f"{path.relative_to(root).as_posix()}:{line} ~ {name} ({len(shared)} names)")
+    return found
+
+
 def main(root: Path = ROOT) -> None:
     graph = import_graph(root)
     print(f"{len(source_files(root))} files, "
@@ -175,6 +205,10 @@ def main(root: Path = ROOT) -> None:
     print(f"folders importing each other: {len(arrows)}")
     for a, b in arrows:
         print(f"  {a} <-> {b}")
+    twice = configurations_declared_twice(root)
+    print(f"configurations declared twice (a spec dict and a class with its names): {len(twice)}")
+    for place in twice:
+        print(f"  {place}")
     print("shared option declarations:")
     for option, places in option_declarations(root).items():
         print(f"  {option:10s} {len(places):3d}  {' '.join(sorted({p.split(':')[0] for p in places}))}")

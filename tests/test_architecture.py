@@ -10,7 +10,7 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-from structure_scan import back_arrows, circles, import_graph
+from structure_scan import back_arrows, circles, configurations_declared_twice, import_graph
 
 ROOT = Path(__file__).resolve().parents[1]
 SCHEDULER = ("epds.simulation", "epds.composition")
@@ -103,3 +103,21 @@ def test_the_checker_sees_a_circle_it_is_given(tmp_path):
     assert circles(graph) == [["epds.a", "epds.b"]]
     assert back_arrows(graph) == [("epds.a", "epds.b"), ("epds.x", "epds.y")]
     assert len(import_graph(ROOT)) > 100
+
+
+def test_no_configuration_is_declared_twice():
+    """A configuration's fields are named once: the dataclass's ``setting`` fields carry their
+    checks (``epds.core.config``), never a spec dict beside a class with the same names."""
+    assert configurations_declared_twice(ROOT) == []
+
+
+def test_the_checker_sees_a_configuration_declared_twice(tmp_path):
+    package = tmp_path / "epds"
+    package.mkdir()
+    (package / "__init__.py").write_text("")
+    (package / "twice.py").write_text(
+        "_SPEC = {'speed': Field(float), 'mass': Field(float), 'name': Field(str)}\n"
+        "class Settings:\n    speed: float\n    mass: float\n")
+    (package / "once.py").write_text(
+        "class Settings:\n    speed: float = setting(float)\n    mass: float = setting(float)\n")
+    assert configurations_declared_twice(tmp_path) == ["epds/twice.py:1 ~ Settings (2 names)"]

@@ -21,7 +21,7 @@ from epds.composition import ALIASES, PLANNERS, Regime
 from epds.core.commands import package_version
 from epds.core.events import Outcome
 from epds.core.progress import ProgressBar
-from skysim.cli import _parser as skysim_parser, main as skysim_main
+from skysim.cli import build_parser as skysim_parser, main as skysim_main
 
 ROOT = Path(__file__).resolve().parents[1]
 SKYSIM = [sys.executable, "-m", "skysim.cli"]

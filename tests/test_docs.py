@@ -105,3 +105,111 @@ def test_the_command_table_names_every_command(capsys):
     for tool in MAINS:
         for command in _subcommands(tool, capsys):
             assert f"| `{tool} {command}" in table, f"docs/commands.md lacks {tool} {command}"
+
+
+def _readme_commands() -> list[str]:
+    """Every command of the README's shell blocks, one per ``&&``, comments dropped."""
+    readme = (ROOT / "README.md").read_text()
+    commands = []
+    for block in re.findall(r"```sh\n(.*?)```", readme, flags=re.S):
+        for line in block.splitlines():
+            commands += [part.strip() for part in line.split("#")[0].split("&&") if part.strip()]
+    return commands
+
+
+def test_every_command_of_the_readme_is_run_here_or_by_the_wheel_check(tmp_path, monkeypatch, capsys):
+    """What the README tells a user to type works: ``make`` targets resolve (``make test`` is
+    this suite; the demo's recipe is what the wheel check flies), the install lines are the
+    ones ``.ci/wheel-check`` runs on a fresh venv (torch pinned as pyproject pins it), and the
+    ``skysim`` line runs here, from a folder outside the checkout."""
+    import shutil
+    import subprocess
+
+    commands = _readme_commands()
+    wheel_check = (ROOT / ".ci" / "wheel-check").read_text()
+    pyproject = (ROOT / "pyproject.toml").read_text()
+    ran = []
+    for command in commands:
+        words = command.split()
+        if words[0] == "make":
+            if shutil.which("make"):
+                dry = subprocess.run(["make", "-n", *words[1:]], cwd=ROOT, capture_output=True, text=True)
+                assert dry.returncode == 0, f"{command}: {dry.stderr}"
+            assert re.search(rf"^{re.escape(words[1])}:", (ROOT / "Makefile").read_text(), flags=re.M)
+        elif words[0].startswith("python3") and words[1:3] == ["-m", "venv"]:
+            assert '-m venv "$work/venv"' in wheel_check
+        elif words[0] in (".", "source", "cd"):
+            continue
+        elif words[:2] == ["pip", "install"] and words[2].startswith("torch=="):
+            assert f'"{words[2]}"' in pyproject, f"the README installs {words[2]}, pyproject pins another"
+            assert "download.pytorch.org/whl/cpu" in words[-1]
+        elif words[:2] == ["pip", "install"]:
+            assert words[2:] == ["."] and "pip wheel . --no-deps" in wheel_check and 'pip install --quiet "$wheel"' in wheel_check
+        elif words[0] in MAINS:
+            monkeypatch.chdir(tmp_path)
+            assert _exit_status(words[0], words[1:]) == 0, command
+            assert "delivered" in capsys.readouterr().out
+            ran.append(command)
+        else:
+            raise AssertionError(f"the README's command {command!r} is checked nowhere; add it here")
+    assert ran == ["skysim run demo"] and "skysim\" run demo" in wheel_check
+
+
+def _named_in_code(text: str) -> set[str]:
+    spans = re.findall(r"`([^`\n]+)`", re.sub(r"```.*?```", "", text, flags=re.S))
+    return {name.rstrip(".") for span in spans
+            for name in re.findall(r"\b(?:epds|skysim)\.[A-Za-z_][\w.]*", span)}
+
+
+def _resolves(dotted: str) -> bool:
+    """A dotted name is a module, or an attribute reached from the longest module it starts with."""
+    import importlib
+
+    parts = dotted.split(".")
+    for cut in range(len(parts), 0, -1):
+        try:
+            found = importlib.import_module(".".join(parts[:cut]))
+        except ImportError:
+            continue
+        for attribute in parts[cut:]:
+            if not hasattr(found, attribute):
+                return False
+            found = getattr(found, attribute)
+        return True
+    return False
+
+
+def test_every_module_and_name_the_pages_give_exists():
+    """A module moved or a name renamed leaves no page pointing at what is gone."""
+    named = set().union(*(_named_in_code(page.read_text()) for page in [*PAGES, ROOT / "ARCHITECTURE.md"]))
+    assert len(named) > 40
+    assert sorted(n for n in named if not _resolves(n)) == []
+
+
+def _architecture_tree() -> set[str]:
+    """The paths the tree of ARCHITECTURE.md names: folders at the margin, entries indented under them."""
+    block = (ROOT / "ARCHITECTURE.md").read_text().split("## The tree", 1)[1].split("```")[1]
+    named, parents = set(), {}
+    for line in block.splitlines():
+        match = re.match(r"( *)(\S+)", line)
+        if not match or not re.fullmatch(r"[\w/.]+", match.group(2)) or not match.group(2).endswith(("/", ".py")):
+            continue
+        depth, name = len(match.group(1)), match.group(2)
+        if depth % 2 or (depth and depth - 2 not in parents):
+            continue
+        path = (parents[depth - 2] if depth else "") + name
+        named.add(path.rstrip("/"))
+        if name.endswith("/"):
+            parents[depth] = path
+    return named
+
+
+def test_the_architecture_tree_names_every_package_and_only_what_exists():
+    named = _architecture_tree()
+    assert {"epds/core/config.py", "epds/network", "skysim/flight", "epds/experiments/report"} <= named
+    assert sorted(p for p in named if not (ROOT / p).exists()) == []
+    packages = {p.parent.relative_to(ROOT).as_posix() for top in ("epds", "skysim")
+                for p in (ROOT / top).rglob("__init__.py") if "_shipped" not in p.parts}
+    assert sorted(packages - named - {"epds", "skysim"}) == []
+    core = {p.relative_to(ROOT).as_posix() for p in (ROOT / "epds" / "core").glob("*.py") if p.name != "__init__.py"}
+    assert sorted(core - named) == []

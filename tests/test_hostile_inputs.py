@@ -44,9 +44,9 @@ def check(case: Case, root: Path, capsys) -> None:
 
 def test_every_numeric_option_is_checked_at_the_boundary():
     from epds.cli import build_parser
-    from skysim.cli import _parser
+    from skysim.cli import build_parser as skysim_parser
 
-    raw = [(sub.prog, option.dest) for parser in (_parser(), build_parser()) for action in parser._actions
+    raw = [(sub.prog, option.dest) for parser in (skysim_parser(), build_parser()) for action in parser._actions
            if hasattr(action, "choices") and isinstance(action.choices, dict)
            for sub in action.choices.values() for option in sub._actions if option.type in (int, float)]
     assert raw == [], "numeric options must use epds.core.commands.number/whole"

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from epds.core.config import Field, check_value, read_json_object
+from epds.core.config import check_value, read_json_object, setting, spec_of
 from epds.core.errors import ConfigError
 from epds.core.paths import shipped
 from epds.core.units import COULOMB_PER_MAH
@@ -48,32 +48,10 @@ INVERSION_ROUNDS = 25
 _RECURRENCE_CHUNK = 1024
 """Samples per running product in :func:`_first_order`: short enough that the product cannot underflow."""
 
-_REQUIRED_FIELDS = ("source", "capacity_mah", "r0_ohm", "r1_ohm", "tau1_s", "ocv_soc", "ocv_volts", "v_full",
-                    "capacity_rel_std", "r0_rel_std", "adc_step_v", "sensor_noise_std_v")
-_OPTIONAL_FIELDS = ("r2_ohm", "tau2_s", "r0_low_soc_gain", "r0_low_soc_scale", "cycle_capacity_fade",
-                    "cycle_resistance_growth", "fleet_cycles_max")
 _METADATA_FIELDS = ("fit", "sources")
 """Keys a parameter file may carry for provenance; the loader reads none of their content."""
 
 _SPREAD_LIMIT = 1.0 / SPREAD_CLIP_SIGMA
-_NUMBERS = {
-    "capacity_mah": Field(float, minimum=0.0, exclusive_minimum=True, unit="mAh"),
-    "r0_ohm": Field(float, minimum=0.0, unit="ohm"),
-    "r1_ohm": Field(float, minimum=0.0, unit="ohm"),
-    "tau1_s": Field(float, minimum=0.0, exclusive_minimum=True, unit="s"),
-    "v_full": Field(float, minimum=0.0, exclusive_minimum=True, unit="V"),
-    "capacity_rel_std": Field(float, minimum=0.0, maximum=_SPREAD_LIMIT, exclusive_maximum=True),
-    "r0_rel_std": Field(float, minimum=0.0, maximum=_SPREAD_LIMIT, exclusive_maximum=True),
-    "adc_step_v": Field(float, minimum=0.0, exclusive_minimum=True, unit="V"),
-    "sensor_noise_std_v": Field(float, minimum=0.0, unit="V"),
-    "r2_ohm": Field(float, minimum=0.0, unit="ohm"),
-    "tau2_s": Field(float, minimum=0.0, exclusive_minimum=True, unit="s"),
-    "r0_low_soc_gain": Field(float, minimum=0.0),
-    "r0_low_soc_scale": Field(float, minimum=0.0, exclusive_minimum=True, unit="(state of charge)"),
-    "cycle_capacity_fade": Field(float, minimum=0.0, maximum=0.01, unit="(fraction of capacity per cycle)"),
-    "cycle_resistance_growth": Field(float, minimum=0.0, maximum=0.05, unit="(fraction of R0 per cycle)"),
-    "fleet_cycles_max": Field(float, minimum=0.0, maximum=MAX_FLEET_CYCLES, unit="cycles"),
-}
 
 
 DEFAULT_CELL_PARAMS = ("data", "battery", "cf21_default.json")
@@ -86,12 +64,13 @@ def check_cell_values(values: dict[str, Any], where: str) -> None:
     def fail(name: str, problem: str, fix: str) -> None:
         raise ConfigError(f"{where}: field '{name}' {problem}; {fix}")
 
-    allowed = set(_REQUIRED_FIELDS) | set(_OPTIONAL_FIELDS) | set(_METADATA_FIELDS)
+    spec = spec_of(CellParams)
+    allowed = set(spec) | set(_METADATA_FIELDS)
     for name in values:
         if name not in allowed:
             fail(name, "is not a cell parameter", f"remove it or use one of {sorted(allowed)}")
-    for name in _REQUIRED_FIELDS:
-        if name not in values or values[name] is None:
+    for name, field in spec.items():
+        if field.required and values.get(name) is None:
             fail(name, "is missing", "add it (see data/battery/cf21_default.json for an example)")
     if not isinstance(values["source"], str) or not values["source"].strip():
         fail("source", "must be a non-empty string", "say where the numbers come from")
@@ -99,9 +78,9 @@ def check_cell_values(values: dict[str, Any], where: str) -> None:
     if has_r2 != has_tau2:
         missing = "tau2_s" if has_r2 else "r2_ohm"
         fail(missing, "is missing while its partner of the second RC pair is set", "give both r2_ohm and tau2_s or neither")
-    for name, spec in _NUMBERS.items():
-        if values.get(name) is not None:
-            check_value(values[name], spec, f"{where}: field '{name}'")
+    for name, field in spec.items():
+        if field.kind is float and values.get(name) is not None:
+            check_value(values[name], field, f"{where}: field '{name}'")
     for name in ("ocv_soc", "ocv_volts"):
         seq = values[name]
         if not isinstance(seq, (list, tuple)) or len(seq) < 2 or not all(
@@ -127,27 +106,31 @@ def check_cell_values(values: dict[str, Any], where: str) -> None:
 
 @dataclass(frozen=True)
 class CellParams:
-    """Parameters of one cell type; per-drone variation is drawn around them by the simulator."""
+    """Parameters of one cell type; per-drone variation is drawn around them by the simulator.
+    :func:`check_cell_values` checks them, the numbers against their settings."""
 
-    source: str
-    capacity_mah: float
-    r0_ohm: float
-    r1_ohm: float
-    tau1_s: float
-    ocv_soc: tuple[float, ...]
-    ocv_volts: tuple[float, ...]
-    v_full: float
-    capacity_rel_std: float
-    r0_rel_std: float
-    adc_step_v: float
-    sensor_noise_std_v: float
-    r2_ohm: float | None = None
-    tau2_s: float | None = None
-    r0_low_soc_gain: float = 0.0
-    r0_low_soc_scale: float = 0.1
-    cycle_capacity_fade: float = 0.0
-    cycle_resistance_growth: float = 0.0
-    fleet_cycles_max: float = 0.0
+    source: str = setting(str)
+    capacity_mah: float = setting(float, minimum=0.0, exclusive_minimum=True, unit="mAh")
+    r0_ohm: float = setting(float, minimum=0.0, unit="ohm")
+    r1_ohm: float = setting(float, minimum=0.0, unit="ohm")
+    tau1_s: float = setting(float, minimum=0.0, exclusive_minimum=True, unit="s")
+    ocv_soc: tuple[float, ...] = setting(list)
+    ocv_volts: tuple[float, ...] = setting(list)
+    v_full: float = setting(float, minimum=0.0, exclusive_minimum=True, unit="V")
+    capacity_rel_std: float = setting(float, minimum=0.0, maximum=_SPREAD_LIMIT, exclusive_maximum=True)
+    r0_rel_std: float = setting(float, minimum=0.0, maximum=_SPREAD_LIMIT, exclusive_maximum=True)
+    adc_step_v: float = setting(float, minimum=0.0, exclusive_minimum=True, unit="V")
+    sensor_noise_std_v: float = setting(float, minimum=0.0, unit="V")
+    r2_ohm: float | None = setting(float, default=None, minimum=0.0, unit="ohm")
+    tau2_s: float | None = setting(float, default=None, minimum=0.0, exclusive_minimum=True, unit="s")
+    r0_low_soc_gain: float = setting(float, default=0.0, minimum=0.0)
+    r0_low_soc_scale: float = setting(float, default=0.1, minimum=0.0, exclusive_minimum=True,
+                                      unit="(state of charge)")
+    cycle_capacity_fade: float = setting(float, default=0.0, minimum=0.0, maximum=0.01,
+                                         unit="(fraction of capacity per cycle)")
+    cycle_resistance_growth: float = setting(float, default=0.0, minimum=0.0, maximum=0.05,
+                                             unit="(fraction of R0 per cycle)")
+    fleet_cycles_max: float = setting(float, default=0.0, minimum=0.0, maximum=MAX_FLEET_CYCLES, unit="cycles")
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "ocv_soc", tuple(float(x) for x in self.ocv_soc))

@@ -196,10 +196,7 @@ def add_json(parser: argparse.ArgumentParser, help: str = "print the result as o
 
 def add_out(parser: argparse.ArgumentParser, help: str, default=None, required: bool = False) -> None:
     """``--out``: where the command writes (a folder or a file, as its help says)."""
-    if required:
-        parser.add_argument("--out", type=Path, required=True, help=help)
-    else:
-        parser.add_argument("--out", type=Path, default=default, help=help)
+    parser.add_argument("--out", type=Path, required=required, default=None if required else default, help=help)
 
 
 def bench_main(prog: str, doc: str, add_arguments: Callable[[argparse.ArgumentParser], None],

@@ -43,6 +43,23 @@ def add_format_option(parser) -> None:
                         help=FORMAT_HELP)
 
 
+def figure_path(path: str | Path, fmt: str | None = None) -> Path:
+    """Where a one-file figure goes (``--out`` with ``--format``): ``path`` itself without a
+    format, its suffix naming the file type; with one, ``path`` with that format's suffix added
+    where it has none, and ConfigError where the two name different types."""
+    path = Path(path)
+    if fmt is None:
+        return path
+    suffix = figure_suffix(fmt)
+    given = path.suffix.lower()
+    if given not in FORMATS:
+        return path.with_name(path.name + suffix)
+    if given != suffix:
+        raise ConfigError(f"--out {path} names a {given.lstrip('.')} file but --format is {suffix.lstrip('.')}; "
+                          f"give an --out ending in {suffix}, or leave --format out")
+    return path
+
+
 def check_figure_path(path: str | Path, inputs: Iterable[str | Path] = ()) -> Path:
     """``path`` if a figure can be written there (a known suffix, none of the command's
     ``inputs``: :func:`epds.core.atomic.check_writable`), else ConfigError: checked before the

@@ -28,7 +28,9 @@ _VERDICTS = {
 """Relation -> where the measured interval lies against the other -> verdict (else not settled)."""
 
 
-def _finite(value) -> bool:
+def finite(value) -> bool:
+    """Whether a value is a measured number (not None, NaN or infinite): what a claim or a table
+    cell can hold."""
     return isinstance(value, (int, float)) and math.isfinite(value)
 
 
@@ -61,7 +63,7 @@ class Estimate:
 
     @property
     def is_exact(self) -> bool:
-        return _finite(self.mean) and self.low == self.high == self.mean
+        return finite(self.mean) and self.low == self.high == self.mean
 
     def _number(self, value: float) -> str:
         return f"{value:.{self.digits}f}{f' {self.unit}' if self.unit else ''}"
@@ -69,11 +71,11 @@ class Estimate:
     @property
     def value(self) -> str:
         """The mean and, unless exact, its interval."""
-        if not _finite(self.mean):
+        if not finite(self.mean):
             return "not measured"
         if self.is_exact:
             return self._number(self.mean)
-        if not (_finite(self.low) and _finite(self.high)):
+        if not (finite(self.low) and finite(self.high)):
             return f"{self._number(self.mean)} (no interval)"
         return f"{self._number(self.mean)} (95 %: {self.low:.{self.digits}f} to {self._number(self.high)})"
 
@@ -92,7 +94,7 @@ def difference(label: str, minuend: Estimate, subtrahend: Estimate) -> Estimate:
 
 def _position(measured: Estimate, against: Estimate) -> str:
     bounds = (measured.low, measured.high, against.low, against.high)
-    if not all(_finite(b) for b in bounds):
+    if not all(finite(b) for b in bounds):
         return "unknown"
     if measured.low > against.high:
         return "above"

@@ -168,17 +168,15 @@ def load_config(path: str | Path | None = None, *, quick: bool = False) -> Exper
         if name not in raw:
             raise ConfigError(f"{where}: missing section [{name}]")
         values = check_section(raw[name], spec, f"{where} [{name}]")
+        optional = {k: Field(f.kind, f.minimum, f.maximum, f.choices, False, None, f.exclusive_minimum)
+                    for k, f in spec.items()}
         if quick and name in overrides:
             replacement = overrides[name]
             if not isinstance(replacement, dict):
                 raise ConfigError(f"{where}: [quick.{name}] must be a table of fields")
-            optional = {k: Field(f.kind, f.minimum, f.maximum, f.choices, False, None, f.exclusive_minimum)
-                        for k, f in spec.items()}
             checked = check_section(replacement, optional, f"{where} [quick.{name}]")
             values.update({k: v for k, v in checked.items() if k in replacement})
         elif name in overrides:
-            optional = {k: Field(f.kind, f.minimum, f.maximum, f.choices, False, None, f.exclusive_minimum)
-                        for k, f in spec.items()}
             check_section(overrides[name], optional, f"{where} [quick.{name}]")
         sections[name] = values
     for (section, name), element in _LISTS.items():

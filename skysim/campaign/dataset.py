@@ -32,7 +32,7 @@ from epds.core.atomic import atomic_path, write_json
 from epds.core.file_io import digest_of, sha256_file
 from epds.core.dataset_files import FLIGHTS, MANIFEST, TELEMETRY, read_manifest, verified, verified_dataset
 from epds.core.engines import ProcessEngine, RayEngine, check_engine
-from epds.core.config import Field, check_section, check_value, read_json_object, read_toml
+from epds.core.config import Field, check_value, field_values, read_json_object, read_toml, setting, spec_of
 from epds.core.errors import ConfigError
 from epds.core.interrupts import keeping
 from epds.core.layout import CityLayout, load_layout
@@ -62,34 +62,21 @@ airspace); ``flight_s`` and ``energy_mah`` leave out ``hold_s``, the time spent 
 lane outside the destination's airspace."""
 
 
-def _campaign_spec() -> dict[str, Field]:
-    """The campaign fields; the cruise speed defaults to the flight plan's and keeps its limits."""
-    return {
-        "seed": Field(int, minimum=0),
-        "layout": Field(str),
-        "drones": Field(int, minimum=1, maximum=100),
-        "flights": Field(int, minimum=1, maximum=100_000),
-        "winds": Field(list),
-        "intermediate_stops": Field(list),
-        "speed_mps": load_plan_settings().speed_field(required=False),
-        "payload_g": Field(float, minimum=0.0),
-        "start_nodes": Field(list),
-        "initial_voltage_v": Field(float, minimum=3.0, maximum=4.2),
-    }
-
-
 @dataclass(frozen=True)
 class CampaignConfig:
-    seed: int
-    layout: str
-    drones: int
-    flights: int
-    winds: tuple[str, ...]
-    intermediate_stops: tuple[int, ...]
-    speed_mps: float
-    payload_g: float
-    start_nodes: tuple[str, ...]
-    initial_voltage_v: float
+    """A validated campaign file."""
+
+    seed: int = setting(int, minimum=0)
+    layout: str = setting(str)
+    drones: int = setting(int, minimum=1, maximum=100)
+    flights: int = setting(int, minimum=1, maximum=100_000)
+    winds: tuple[str, ...] = setting(list)
+    intermediate_stops: tuple[int, ...] = setting(list)
+    speed_mps: float = setting(float)
+    """Within the flight plan's cruise limits, default its speed (:func:`_campaign_spec`)."""
+    payload_g: float = setting(float, minimum=0.0)
+    start_nodes: tuple[str, ...] = setting(list)
+    initial_voltage_v: float = setting(float, minimum=3.0, maximum=4.2)
 
     def to_dict(self) -> dict:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
@@ -109,11 +96,18 @@ def resolve_layout(name_or_path: str) -> Path:
     return shipped("assets", "cities", f"{name_or_path}.toml")
 
 
+def _campaign_spec() -> dict[str, Field]:
+    """The campaign's checks, the cruise speed's those of the flight plan (its default and limits)."""
+    spec = spec_of(CampaignConfig)
+    spec["speed_mps"] = load_plan_settings().speed_field(required=False)
+    return spec
+
+
 def load_campaign(path: str | Path) -> CampaignConfig:
     """Read and validate a campaign file; every field is checked, errors name the field."""
     path = Path(path)
     where = str(path)
-    values = check_section(read_toml(path), _campaign_spec(), where)
+    values = field_values(CampaignConfig, read_toml(path), where, _campaign_spec())
     winds = tuple(check_value(w, Field(str), f"{where}: winds[{i}]")
                   for i, w in enumerate(values["winds"]))
     stops = tuple(check_value(s, Field(int, minimum=0, maximum=10),

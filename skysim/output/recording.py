@@ -237,17 +237,22 @@ def _stream_live(url: str, app_id: str, recording_id: str, blueprint: rrb.Bluepr
               f"it is in {saved}", file=sys.stderr, flush=True)
 
 
-def read_recording_summary(path: str | Path) -> dict:
-    """What a recording holds, read back with Rerun's own reader.
+@dataclass(frozen=True)
+class RecordingChunks:
+    """A recording file as Rerun's reader gives it back: its first recording store's chunks and
+    its blueprint's chunks (empty without one)."""
 
-    Returns ``application_id``, ``recording_id``, ``recording_name``, ``entities`` (sorted
-    paths without the leading slash, Rerun's internal ``__`` entities left out), ``timelines``,
-    ``rows`` (rows on a timeline per entity; 0 for static-only entities), ``static_entities``,
-    ``view_coordinates`` (entity -> axes as letters, ``"RFU"`` for RIGHT_HAND_Z_UP), ``up_axis``
-    (of the root: ``"+Z"``), ``annotations`` (entity -> ``{class id: (label, RGB)}``),
-    ``has_blueprint``, ``eye`` (the 3D view's default camera: ``position``, ``look_target``,
-    ``eye_up``; empty without one) and ``views`` (the blueprint's ``(kind, name, origin)``).
-    """
+    path: Path
+    application_id: str
+    recording_id: str
+    chunks: list
+    blueprint_chunks: list
+    has_blueprint: bool
+
+
+def read_recording_chunks(path: str | Path) -> RecordingChunks:
+    """The chunks of the ``.rrd`` at ``path``, read with ``rerun.chunk.RrdReader``; ConfigError
+    when the file is missing or is no Rerun recording."""
     from rerun.chunk import RrdReader
 
     path = Path(path)
@@ -265,17 +270,36 @@ def read_recording_summary(path: str | Path) -> dict:
         raise
     except Exception as exc:
         raise ConfigError(f"{path} is not a readable Rerun recording: {exc}") from exc
+    return RecordingChunks(path, recordings[0].application_id, recordings[0].recording_id, chunks,
+                           blueprint_chunks, bool(blueprints))
 
+
+def read_recording_summary(path: str | Path) -> dict:
+    """What a recording holds, read back with Rerun's own reader (:func:`summarize_recording`)."""
+    return summarize_recording(read_recording_chunks(path))
+
+
+def summarize_recording(recording: RecordingChunks) -> dict:
+    """What a recording's chunks hold.
+
+    Returns ``application_id``, ``recording_id``, ``recording_name``, ``entities`` (sorted
+    paths without the leading slash, Rerun's internal ``__`` entities left out), ``timelines``,
+    ``rows`` (rows on a timeline per entity; 0 for static-only entities), ``static_entities``,
+    ``view_coordinates`` (entity -> axes as letters, ``"RFU"`` for RIGHT_HAND_Z_UP), ``up_axis``
+    (of the root: ``"+Z"``), ``annotations`` (entity -> ``{class id: (label, RGB)}``),
+    ``has_blueprint``, ``eye`` (the 3D view's default camera: ``position``, ``look_target``,
+    ``eye_up``; empty without one) and ``views`` (the blueprint's ``(kind, name, origin)``).
+    """
     rows: dict[str, int] = {}
     static: set[str] = set()
     timelines: set[str] = set()
     axes: dict[str, str] = {}
     annotations: dict[str, dict[int, tuple[str, tuple[int, int, int]]]] = {}
     name = None
-    for chunk in chunks:
+    for chunk in recording.chunks:
         entity = chunk.entity_path.lstrip("/")
-        columns = _last_values(chunk, ("ViewCoordinates:xyz", "AnnotationContext:context",
-                                       "RecordingInfo:name"))
+        columns = last_values(chunk, ("ViewCoordinates:xyz", "AnnotationContext:context",
+                                      "RecordingInfo:name"))
         if "RecordingInfo:name" in columns:
             name = columns["RecordingInfo:name"][0]
         if entity.startswith("__"):
@@ -285,7 +309,7 @@ def read_recording_summary(path: str | Path) -> dict:
         if "AnnotationContext:context" in columns:
             annotations[entity or "/"] = {
                 item["class_id"]: (item["class_description"]["info"]["label"],
-                                   _rgb(item["class_description"]["info"]["color"]))
+                                   unpack_rgb(item["class_description"]["info"]["color"]))
                 for item in columns["AnnotationContext:context"][0]
             }
         rows.setdefault(entity, 0)
@@ -296,8 +320,8 @@ def read_recording_summary(path: str | Path) -> dict:
             timelines.update(chunk.timeline_names)
     rows.pop("", None)
     return {
-        "application_id": recordings[0].application_id,
-        "recording_id": recordings[0].recording_id,
+        "application_id": recording.application_id,
+        "recording_id": recording.recording_id,
         "recording_name": name,
         "entities": sorted(rows),
         "timelines": sorted(timelines),
@@ -306,9 +330,9 @@ def read_recording_summary(path: str | Path) -> dict:
         "view_coordinates": axes,
         "up_axis": _up_axis(axes.get("/")),
         "annotations": annotations,
-        "has_blueprint": bool(blueprints),
-        "eye": _eye(blueprint_chunks),
-        "views": _views(blueprint_chunks),
+        "has_blueprint": recording.has_blueprint,
+        "eye": _eye(recording.blueprint_chunks),
+        "views": _views(recording.blueprint_chunks),
     }
 
 
@@ -316,7 +340,7 @@ _VIEW_DIRECTIONS = {1: "U", 2: "D", 3: "R", 4: "L", 5: "F", 6: "B"}
 """Rerun's ViewDir codes as the letters of its coordinate names (RFU = x right, y forward, z up)."""
 
 
-def _last_values(chunk, names: Sequence[str]) -> dict[str, list]:
+def last_values(chunk, names: Sequence[str]) -> dict[str, list]:
     """The last row's value of each of ``names`` the chunk has (read column by column, since
     some of Rerun's own columns do not convert to Python)."""
     batch = chunk.to_record_batch()
@@ -329,7 +353,8 @@ def _last_values(chunk, names: Sequence[str]) -> dict[str, list]:
     return found
 
 
-def _rgb(packed: int) -> tuple[int, int, int]:
+def unpack_rgb(packed: int) -> tuple[int, int, int]:
+    """RGB of a colour as Rerun stores it (one 0xRRGGBBAA integer)."""
     return (packed >> 24) & 255, (packed >> 16) & 255, (packed >> 8) & 255
 
 
@@ -348,7 +373,7 @@ def _views(blueprint_chunks) -> list[tuple[str, str, str]]:
     fields = ("ViewBlueprint:class_identifier", "ViewBlueprint:display_name", "ViewBlueprint:space_origin")
     views = []
     for chunk in blueprint_chunks:
-        found = _last_values(chunk, fields)
+        found = last_values(chunk, fields)
         if fields[0] in found:
             views.append(tuple(found.get(field, [""])[0] for field in fields))
     return sorted(views)
@@ -359,7 +384,7 @@ def _eye(blueprint_chunks) -> dict[str, list[float]]:
     for chunk in blueprint_chunks:
         if chunk.entity_path.endswith("/EyeControls3D"):
             for field in ("position", "look_target", "eye_up"):
-                value = _last_values(chunk, (f"EyeControls3D:{field}",)).get(f"EyeControls3D:{field}")
+                value = last_values(chunk, (f"EyeControls3D:{field}",)).get(f"EyeControls3D:{field}")
                 if value:
                     eye[field] = [float(v) for v in value[0]]
     return eye

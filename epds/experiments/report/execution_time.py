@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from epds.experiments.claims import Claim, Estimate, difference
-from epds.experiments.report.markdown import column_cell, find_row, finite, stats_cell, table
+from epds.experiments.claims import Claim, Estimate, difference, finite
+from epds.experiments.report.markdown import column_cell, find_row, stats_cell, table
 from epds.experiments.report.section import LABELS, against_paper, figure_lines, gain_claims, mean_reduction, reasons
 
 TITLE = "3. Average execution time against the number of drones"

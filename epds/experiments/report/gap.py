@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import math
 
-from epds.experiments.claims import Claim, Estimate
-from epds.experiments.report.markdown import column_cell, find_row, finite, mean_cell, table
+from epds.experiments.claims import Claim, Estimate, finite
+from epds.experiments.report.markdown import column_cell, find_row, mean_cell, table
 from epds.experiments.report.section import against_paper, figure_lines, reasons
 
 TITLE = "9. Gap to the optimum"

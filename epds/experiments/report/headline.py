@@ -5,7 +5,8 @@
 
 from __future__ import annotations
 
-from epds.experiments.report.markdown import finite, stats_cell, table
+from epds.experiments.claims import finite
+from epds.experiments.report.markdown import stats_cell, table
 
 VERDICTS_EXPLAINED = (
     "Each section judges the paper's claims on such intervals: a claim **holds** where the 95 % interval of "

@@ -6,8 +6,8 @@ import math
 import statistics
 from collections.abc import Sequence
 
-from epds.experiments.claims import FAILS, Claim, Estimate
-from epds.experiments.report.markdown import column_cell, find_row, finite, grid_table, seconds
+from epds.experiments.claims import FAILS, Claim, Estimate, finite
+from epds.experiments.report.markdown import column_cell, find_row, grid_table, seconds
 from epds.experiments.report.section import against_paper, figure_lines, mean_of, reasons
 
 TITLE = "5. Input and prediction length against average delivery time"

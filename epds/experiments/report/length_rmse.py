@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import statistics
 
-from epds.experiments.claims import Claim, Estimate
-from epds.experiments.report.markdown import column_cell, find_row, finite, grid_table, seconds
+from epds.experiments.claims import Claim, Estimate, finite
+from epds.experiments.report.markdown import column_cell, find_row, grid_table, seconds
 from epds.experiments.report.section import against_paper, figure_lines, reasons
 
 TITLE = "2. RMSE over input and prediction lengths"

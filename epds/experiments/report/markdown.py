@@ -2,13 +2,9 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
 
-
-def finite(value) -> bool:
-    """Whether a cell holds a measured number (not None, NaN or infinite)."""
-    return value is not None and isinstance(value, (int, float)) and math.isfinite(value)
+from epds.experiments.claims import finite
 
 
 def mean_cell(mean, half, digits: int = 1, unit: str = "") -> str:

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import statistics
 
-from epds.experiments.claims import HOLDS, Claim, Estimate
-from epds.experiments.report.markdown import column_cell, find_row, finite, table
+from epds.experiments.claims import HOLDS, Claim, Estimate, finite
+from epds.experiments.report.markdown import column_cell, find_row, table
 from epds.experiments.report.section import (LABELS, against_paper, figure_lines, gain_claims, mean_reduction, reasons,
                                              reduction_estimate)
 

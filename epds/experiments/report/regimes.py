@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import math
 
-from epds.experiments.claims import Claim, Estimate
+from epds.experiments.claims import Claim, Estimate, finite
 from epds.experiments.delivery import REGIME_ORDER, REGIME_VARIANTS
-from epds.experiments.report.markdown import column_cell, find_row, finite, percent, stats_cell, table
+from epds.experiments.report.markdown import column_cell, find_row, percent, stats_cell, table
 from epds.experiments.report.section import ZERO_PCT, against_paper, figure_lines, gain_claims, mean_of, reasons
 
 TITLE = "8. Information regimes: when a waiting drone learns of its pad"

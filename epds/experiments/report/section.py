@@ -6,8 +6,7 @@ import math
 import statistics
 from collections.abc import Sequence
 
-from epds.experiments.claims import Claim, Estimate
-from epds.experiments.report.markdown import finite
+from epds.experiments.claims import Claim, Estimate, finite
 
 LABELS = {"epds": "EPDS", "epds[segment-mean]": "EPDS (segment means)", "epds[recorded]": "EPDS (recorded, ideal)",
           "astar": "A*", "dijkstra": "Dijkstra", "bellman-ford": "Bellman-Ford"}
