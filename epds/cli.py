@@ -11,7 +11,7 @@ import argparse
 import sys
 
 from epds import __version__
-from epds.core.commands import Parser, add_version, run_command
+from epds.core.commands import program, run_program
 from epds.ecp.cli import register as register_ecp
 from epds.experiments.cli import register as register_experiments
 from epds.gym.cli import register as register_gym
@@ -26,19 +26,13 @@ COMMANDS = ("train", "evaluate", "predict", "fluctuation", "ecp-report", "transf
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = Parser(
-        prog="epds", description="Energy-predictive drone delivery planning: energy prediction models and reports.")
-    add_version(parser, __version__)
-    sub = parser.add_subparsers(dest="command", required=True)
-    for register in (register_ecp, register_simulation, register_optimum, register_gym, register_experiments,
-                     register_network, register_planning):
-        register(sub)
-    sub.arrange(COMMANDS)
-    return parser
+    return program("epds", "Energy-predictive drone delivery planning: energy prediction models and reports.",
+                   __version__, (register_ecp, register_simulation, register_optimum, register_gym,
+                                 register_experiments, register_network, register_planning), COMMANDS)
 
 
 def main(argv: list[str] | None = None) -> int:
-    return run_command(build_parser(), argv, lambda args: args.handler(args))
+    return run_program(build_parser(), argv)
 
 
 if __name__ == "__main__":

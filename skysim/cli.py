@@ -10,33 +10,29 @@ in its own ``cli.py`` (``register(subparsers)``).
 
 from __future__ import annotations
 
+import argparse
 import sys
 
-from epds.core.commands import Parser, add_version, run_command
+from epds.core.commands import program, run_program
 
 COMMANDS = ("fly", "dataset", "demo", "run", "fit-battery", "replay-log", "validate", "plot-current",
             "view-recording", "segment-energy", "endurance", "fidelity", "bench", "bench-operation")
 """The commands in the order ``skysim --help`` lists them."""
 
 
-def build_parser() -> Parser:
+def build_parser() -> argparse.ArgumentParser:
     from skysim import __version__
     from skysim.campaign.cli import register as register_campaign
     from skysim.energy.cli import register as register_energy
     from skysim.operation.cli import register as register_operation
     from skysim.output.cli import register as register_output
 
-    parser = Parser(prog="skysim", description=__doc__.splitlines()[0])
-    add_version(parser, __version__)
-    sub = parser.add_subparsers(dest="command", required=True)
-    for register in (register_campaign, register_energy, register_output, register_operation):
-        register(sub)
-    sub.arrange(COMMANDS)
-    return parser
+    return program("skysim", __doc__.splitlines()[0], __version__,
+                   (register_campaign, register_energy, register_output, register_operation), COMMANDS)
 
 
 def main(argv: list[str] | None = None) -> int:
-    return run_command(build_parser(), argv, lambda args: args.handler(args))
+    return run_program(build_parser(), argv)
 
 
 if __name__ == "__main__":

@@ -161,10 +161,10 @@ def _named_in_code(text: str) -> set[str]:
             for name in re.findall(r"\b(?:epds|skysim)\.[A-Za-z_][\w.]*", span)}
 
 
-def _resolves(dotted: str) -> bool:
-    """A dotted name is a module, or an attribute reached from the longest module it starts with."""
-    import importlib
+_RESOLVE = """
+import importlib, sys
 
+def resolves(dotted):
     parts = dotted.split(".")
     for cut in range(len(parts), 0, -1):
         try:
@@ -178,12 +178,24 @@ def _resolves(dotted: str) -> bool:
         return True
     return False
 
+print("\\n".join(name for name in sys.argv[1:] if not resolves(name)))
+"""
+"""A dotted name is a module, or an attribute reached from the longest module it starts with;
+checked in a process of its own, since importing a module may register things (the gym's
+physics backend) that other tests must not see."""
+
 
 def test_every_module_and_name_the_pages_give_exists():
     """A module moved or a name renamed leaves no page pointing at what is gone."""
+    import subprocess
+    import sys
+
     named = set().union(*(_named_in_code(page.read_text()) for page in [*PAGES, ROOT / "ARCHITECTURE.md"]))
     assert len(named) > 40
-    assert sorted(n for n in named if not _resolves(n)) == []
+    gone = "epds.definitions.NoSuchName"
+    done = subprocess.run([sys.executable, "-c", _RESOLVE, *sorted(named), gone], cwd=ROOT, capture_output=True,
+                          text=True, check=True)
+    assert done.stdout.split() == [gone]
 
 
 def _architecture_tree() -> set[str]:

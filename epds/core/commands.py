@@ -19,7 +19,7 @@ import os
 import re
 import signal
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from epds.core.errors import SkywayError
@@ -118,6 +118,24 @@ def add_version(parser: argparse.ArgumentParser, fallback: str) -> None:
     """``--version``: print the program's name and version, and exit 0."""
     parser.add_argument("--version", action="version", version=f"%(prog)s {package_version(fallback)}",
                         help="print the version and exit")
+
+
+def program(prog: str, description: str, version: str,
+            registers: Sequence[Callable[[argparse._SubParsersAction], None]], order: tuple[str, ...]) -> Parser:
+    """A program assembled from packages' commands: each ``register(subparsers)`` adds its own
+    (parser and ``handler``), listed in ``order`` (the program's ``COMMANDS``)."""
+    parser = Parser(prog=prog, description=description)
+    add_version(parser, version)
+    sub = parser.add_subparsers(dest="command", required=True)
+    for register in registers:
+        register(sub)
+    sub.arrange(order)
+    return parser
+
+
+def run_program(parser: argparse.ArgumentParser, argv: list[str] | None) -> int:
+    """Run the subcommand ``argv`` names through its ``handler``, guarded (:func:`run_command`)."""
+    return run_command(parser, argv, lambda args: args.handler(args))
 
 
 def number(minimum: float | None = None, maximum: float | None = None, *, unit: str = "",
