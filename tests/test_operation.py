@@ -109,10 +109,7 @@ def test_a_small_scenario_runs_end_to_end_with_every_output(tmp_path, capsys):
     assert recording["recording_id"] != astar["recording_id"] and recording["up_axis"] == "+Z"
 
 
-def test_pads_never_hold_two_drones_and_flying_drones_keep_apart(busy_run):
-    scenario, flown = busy_run
-    result = flown.result
-    assert result.summary["delivered"] == scenario.drones
+def _assert_no_pad_held_twice(result) -> None:
     stays: dict[tuple[str, int], list[tuple[float, float]]] = {}
     for outcome in result.outcomes:
         for leg in outcome.legs:
@@ -121,6 +118,13 @@ def test_pads_never_hold_two_drones_and_flying_drones_keep_apart(busy_run):
         intervals.sort()
         for (_, end), (start, _) in zip(intervals, intervals[1:]):
             assert start >= end - 1e-9, f"pad {pad} held by two drones at {start:.1f} s"
+
+
+def test_pads_never_hold_two_drones_and_flying_drones_keep_apart(busy_run):
+    scenario, flown = busy_run
+    result = flown.result
+    assert result.summary["delivered"] == scenario.drones
+    _assert_no_pad_held_twice(result)
 
     table = flown.telemetry
     times = table["time_ms"]
@@ -249,3 +253,17 @@ def test_a_named_model_that_cannot_be_loaded_is_refused_whatever_the_approaches(
     path = scenario_file(tmp_path, model=str(tmp_path / "empty_model"), approaches=("astar",))
     with pytest.raises(ConfigError, match=r"\[scenario\] model: .*model.json is missing"):
         load_scenario(path)
+
+
+def test_a_pad_discipline_flies_in_physics_and_reorders_the_pads():
+    """``shortest-stay`` runs on the physics backend as on the replay: every drone delivers, no
+    pad holds two drones, and at least one node serves a later request before an earlier one."""
+    scenario = dataclasses.replace(load_scenario(DEMO), model="")
+    result = fly_approach(scenario, "astar/landing-report/shortest-stay").result
+    assert result.summary["delivered"] == scenario.drones
+    _assert_no_pad_held_twice(result)
+    by_node: dict[str, list] = {}
+    for grant in result.grants:
+        by_node.setdefault(grant.node, []).append(grant)
+    assert any(later.priority_s < earlier.priority_s
+               for grants in by_node.values() for earlier, later in zip(grants, grants[1:]))

@@ -1,6 +1,7 @@
 """Composing drone services (the paper's section "EPDS Composite Service Optimization").
 
-- :mod:`~epds.composition.approaches`: the approaches (a planner and an information regime);
+- :mod:`~epds.composition.approaches`: the approaches (a planner, an information regime and a
+  pad discipline);
 - :mod:`~epds.composition.initial`: the initial FCFS composition (Algorithm 2, lines 1-9);
 - :mod:`~epds.composition.control_center`: pad reservations and take-off times as the
   schedule executes (Algorithm 2, lines 10-16);
@@ -10,13 +11,16 @@
 from epds.composition.approaches import (
     ALIASES,
     APPROACHES,
+    EVERY_APPROACH,
     PLANNERS,
+    PRIORITY_APPROACHES,
     REASON_CRASH,
     REASON_INVALID,
     REASON_NO_DRONE,
     REASON_PAYLOAD,
     REASON_UNREACHABLE,
     Approach,
+    Discipline,
     Regime,
     approach,
     regime,
@@ -42,7 +46,8 @@ from epds.composition.predictors import (
 )
 
 __all__ = [
-    "ALIASES", "APPROACHES", "PLANNERS", "Approach", "REASON_CRASH", "REASON_INVALID", "REASON_NO_DRONE",
+    "ALIASES", "APPROACHES", "EVERY_APPROACH", "PLANNERS", "PRIORITY_APPROACHES", "Approach", "Discipline",
+    "REASON_CRASH", "REASON_INVALID", "REASON_NO_DRONE",
     "REASON_PAYLOAD", "REASON_UNREACHABLE", "Changes",
     "ControlCenter", "EcpSegmentPredictor", "Failure", "Grant", "InitialComposition", "RecordedEnergyPredictor",
     "Regime", "SegmentInfo", "SegmentMeanPredictor", "SegmentPredictor", "approach", "classify", "compose", "fcfs_key",

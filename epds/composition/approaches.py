@@ -1,4 +1,4 @@
-"""The approaches a delivery can be scheduled with: a planner and an information regime.
+"""The approaches a delivery can be scheduled with: a planner, an information regime and a pad discipline.
 
 The planner chooses each request's path (:mod:`epds.planning`). The *regime* says when the
 control center learns how long a drone will hold the pad it flies to, which is what a drone
@@ -13,16 +13,24 @@ waiting for that pad is timed by:
 - ``oracle``: exactly, when the plan is made (every flight's duration and energy known in
   advance): the bound no predictor can beat.
 
-An approach is named ``planner/regime`` (``astar/pad-free``, ``epds/oracle``). The paper's
-names stay as aliases: ``epds`` is the EPDS heuristic with prediction; ``astar``,
+The *discipline* says which of the requests pending at a node the control center grants
+first (:class:`Discipline`): arrival order (``fcfs``, the paper's and every name's without a
+third part), the shortest expected stay (``shortest-stay``), or the shortest stay within a
+bound on each request's wait (``bounded-wait``).
+
+An approach is named ``planner/regime`` (``astar/pad-free``, ``epds/oracle``), FCFS, or
+``planner/regime/discipline`` (``astar/oracle/shortest-stay``). The paper's names stay as
+aliases: ``epds`` is the EPDS heuristic with prediction; ``astar``,
 ``dijkstra``, ``bellman-ford`` and ``brute-force`` are those planners with the landing report,
 the no-prediction rule of the paper's baselines (a reactive scheduler that learns of a stay
 when the drone lands, not when the pad empties).
 
 >>> approach("astar")
-Approach(planner='astar', regime=<Regime.LANDING_REPORT: 'landing-report'>)
+Approach(planner='astar', regime=<Regime.LANDING_REPORT: 'landing-report'>, discipline=<Discipline.FCFS: 'fcfs'>)
 >>> approach("epds/pad-free").regime.predictive
 False
+>>> str(approach("astar/oracle/bounded-wait").discipline)
+'bounded-wait'
 """
 
 from __future__ import annotations
@@ -35,7 +43,14 @@ from epds.core.events import Outcome
 from epds.planning import PLANNER_MODULES
 
 
-class Regime(str, Enum):
+class _Word(str, Enum):
+    """An axis of an approach, written as the word of its name."""
+
+    def __str__(self) -> str:
+        return self.value
+
+
+class Regime(_Word):
     """When a drone's stay on its next pad becomes known to the control center."""
 
     PAD_FREE = "pad-free"
@@ -43,19 +58,31 @@ class Regime(str, Enum):
     PREDICTED = "predicted"
     ORACLE = "oracle"
 
-    def __str__(self) -> str:
-        return self.value
-
     @property
     def predictive(self) -> bool:
         """The energy prediction runs during the flights."""
         return self is Regime.PREDICTED
 
 
+class Discipline(_Word):
+    """The order in which a node's pending requests are granted its pads
+    (:class:`~epds.composition.control_center.ControlCenter` applies it)."""
+
+    FCFS = "fcfs"
+    SHORTEST_STAY = "shortest-stay"
+    BOUNDED_WAIT = "bounded-wait"
+
+    @property
+    def by_stay(self) -> bool:
+        """The discipline orders requests by their expected stay, so it needs one with each."""
+        return self is not Discipline.FCFS
+
+
 @dataclass(frozen=True)
 class Approach:
     planner: str
     regime: Regime
+    discipline: Discipline = Discipline.FCFS
 
 
 PLANNERS = tuple(PLANNER_MODULES)
@@ -71,13 +98,23 @@ APPROACHES: dict[str, Approach] = {
     **ALIASES,
     **{f"{planner}/{regime}": Approach(planner, regime) for planner in PLANNERS for regime in Regime},
 }
-"""Every approach by name: the aliases and each planner with each regime."""
+"""Every FCFS approach by name: the aliases and each planner with each regime."""
+
+PRIORITY_APPROACHES: dict[str, Approach] = {
+    f"{planner}/{regime}/{discipline}": Approach(planner, regime, discipline)
+    for planner in PLANNERS for regime in Regime for discipline in Discipline if discipline is not Discipline.FCFS
+}
+"""Each planner with each regime and a discipline other than FCFS (``planner/regime/discipline``)."""
+
+EVERY_APPROACH: dict[str, Approach] = {**APPROACHES, **PRIORITY_APPROACHES}
+"""Every approach by name, whatever its discipline."""
 
 
 def describe_approaches() -> str:
-    """Every approach name in a few words, for a command line's help."""
-    return (f"an alias ({', '.join(ALIASES)}) or PLANNER/REGIME, a planner of {', '.join(PLANNERS)} with a regime "
-            f"of {', '.join(str(r) for r in Regime)}")
+    """Every approach name in a few words, for a command line's help and a bad name's error."""
+    return (f"an alias ({', '.join(ALIASES)}), planner/regime or planner/regime/discipline, with a planner of "
+            f"{', '.join(PLANNERS)}, a regime of {', '.join(str(r) for r in Regime)} and a discipline of "
+            f"{', '.join(str(d) for d in Discipline if d is not Discipline.FCFS)} ({Discipline.FCFS} without one)")
 
 
 REASON_UNREACHABLE = "unreachable within battery range"
@@ -92,11 +129,9 @@ REASON_NO_DRONE = "its drone was lost"
 
 def approach(name: str) -> Approach:
     try:
-        return APPROACHES[name]
+        return EVERY_APPROACH[name]
     except KeyError:
-        raise ConfigError(f"approach '{name}' is unknown; choose an alias ({', '.join(ALIASES)}) or "
-                          f"planner/regime with a planner of {', '.join(PLANNERS)} and a regime of "
-                          f"{', '.join(str(r) for r in Regime)}") from None
+        raise ConfigError(f"approach '{name}' is unknown; choose {describe_approaches()}") from None
 
 
 def regime(name: str) -> Regime:

@@ -1,11 +1,11 @@
 """The control center: pad reservations and take-off times as the schedule executes.
 
 A drone asks for a pad at its next node when it is ready to leave its source, or when it
-lands at a station (its priority is that arrival time: FCFS). Requests for one node are
-granted strictly in priority order, each at take-off = the node's available time - flight
-time (Algorithm 2, line 9), but never before the drone is ready. A pad's availability is
-known only as far as the stays of the drones holding it are known, and when a stay becomes
-known is the approach's information regime (:class:`~epds.composition.approaches.Regime`):
+lands at a station (its priority is that arrival time: FCFS). Each grant is at take-off =
+the node's available time - flight time (Algorithm 2, line 9), but never before the drone is
+ready. A pad's availability is known only as far as the stays of the drones holding it are
+known, and when a stay becomes known is the approach's information regime
+(:class:`~epds.composition.approaches.Regime`):
 
 - ``pad-free``: when the occupant's charge has ended and it has left the pad;
 - ``landing-report``: when the occupant lands and reports its battery;
@@ -15,6 +15,31 @@ known is the approach's information regime (:class:`~epds.composition.approaches
   ahead of time;
 - ``oracle``: when the occupant's own request is granted: its flight time and recharge are
   given with the request (``stay_s``), exactly.
+
+Which pending request is granted first is the approach's discipline
+(:class:`~epds.composition.approaches.Discipline`):
+
+- ``fcfs``: strictly in priority order, as soon as the node's availability is known;
+- ``shortest-stay``: a request's *due* time is the take-off FCFS would give it were it first
+  in line, ``max(ready, free - flight)`` for the pad free first; the grant is held until the
+  earliest due time among the pending requests (:attr:`Changes.wakes` asks the scheduler to
+  come back then), so that requests asked meanwhile compete. Then, among the pending
+  requests that would land on the pad the soonest, the shortest expected stay goes first
+  (ties in priority order). The expected stay is what the regime tells: the true stay under
+  ``oracle`` (``stay_s``), else the plan's estimate (``planned_stay_s``, the backend's charger
+  on the segment's planned energy, given by the scheduler with the request). So the hold
+  never idles a pad: the next stay on it starts at the earliest landing any pending request
+  could make, no later than FCFS's first in line would land, and the request served takes
+  off exactly when FCFS would send it were it first in line;
+- ``bounded-wait``: shortest-stay, but a request is overtaken only while every pending
+  request still takes off by its deadline, ``ready + factor x W``. ``W``, its FCFS estimate,
+  is the ground wait FCFS would give it from what the center knows when it asks (or, while
+  every pad is held for a stay of unknown end, as soon as one becomes known): the requests
+  pending before it in priority order granted first, each for its expected stay, then it,
+  at ``max(now, ready, free - flight)``; the check serves the rest the same way after the
+  candidate. Where no candidate passes, the first in priority order is granted. With every
+  flight and stay known exactly (``oracle`` on the replay) no request takes off after its
+  deadline; under the other regimes the bound holds against the center's estimates.
 
 Fallbacks (paper, before "Experimental Setup"): a drone arriving before its pad is free
 hovers and pays the energy; a stay that runs late pushes back the stays after it on the pad
@@ -32,7 +57,7 @@ import math
 import time
 from dataclasses import dataclass, field, replace
 
-from epds.composition.approaches import Regime
+from epds.composition.approaches import Discipline, Regime
 from epds.definitions import PRED_RECHARGING, RECHARGING, Interval, Node
 from epds.network import SkywayNetwork
 
@@ -40,6 +65,8 @@ PRUNE_ABOVE = 8
 """A pad's timeline longer than this has its ended stays archived (:meth:`ControlCenter._prune`)."""
 PRUNE_MARGIN_S = 1.0
 """Only stays that ended at least this long ago are archived: far beyond any rounding of times."""
+SAME_TIME_S = 1e-9
+"""Times closer than this are one instant (the rounding of sums of seconds)."""
 
 
 @dataclass(frozen=True)
@@ -64,6 +91,8 @@ class _Request:
     rank: int
     flight_s: float
     stay_s: float | None = None
+    expected_stay_s: float | None = None
+    """The stay a stay-ordered discipline goes by: ``stay_s`` where the regime gives it, else the plan's."""
 
     @property
     def order(self) -> tuple[float, int, int]:
@@ -79,23 +108,37 @@ class _Booking:
 
 @dataclass
 class Changes:
-    """Take-off times set or moved (drone -> time) and the nodes whose timelines changed."""
+    """Take-off times set or moved (drone -> time), the nodes whose timelines changed, and when
+    the center holds a grant back (drone whose request falls due -> time): the scheduler then
+    calls :meth:`ControlCenter.wake`."""
 
     takeoffs: dict[int, float] = field(default_factory=dict)
     nodes: set[str] = field(default_factory=set)
+    wakes: dict[int, float] = field(default_factory=dict)
 
     def merge(self, other: Changes) -> Changes:
         self.takeoffs.update(other.takeoffs)
         self.nodes |= other.nodes
+        self.wakes.update(other.wakes)
         return self
 
 
 class ControlCenter:
     """Pad reservations and take-off times as flights start, are predicted and land."""
 
-    def __init__(self, network: SkywayNetwork, regime: Regime = Regime.LANDING_REPORT):
+    def __init__(self, network: SkywayNetwork, regime: Regime = Regime.LANDING_REPORT,
+                 discipline: Discipline = Discipline.FCFS, wait_factor: float | None = None):
+        if discipline is Discipline.BOUNDED_WAIT and wait_factor is None:
+            raise ValueError("the bounded-wait discipline needs its wait_factor "
+                             "(configs/simulation.toml's bounded_wait_factor)")
         self.network = network
         self.regime = regime
+        self.discipline = discipline
+        self.wait_factor = wait_factor
+        self._wakes: dict[str, float] = {}
+        """Per node, the earliest time a held grant asked to be looked at again."""
+        self.deadlines: dict[tuple[int, str], float] = {}
+        """``bounded-wait``: (drone, node) -> the latest take-off no other request may push it past."""
         self.nodes: dict[str, Node] = {n: Node(n, network.pad_count(n), network.neighbours(n))
                                        for n in network.nodes}
         self.pending: dict[str, list[_Request]] = {}
@@ -106,19 +149,34 @@ class ControlCenter:
         """Stays over and done with, taken off the live timelines (:meth:`_prune`)."""
 
     def request(self, drone: int, node: str, *, ready_s: float, priority_s: float, rank: int, flight_s: float,
-                now_s: float, stay_s: float | None = None) -> Changes:
+                now_s: float, stay_s: float | None = None, planned_stay_s: float | None = None) -> Changes:
         """Ask for a pad at ``node`` for a drone ready to leave at ``ready_s``.
 
         ``stay_s``, the stay the drone will make there, is known with the request only to the
-        ``oracle`` regime (``flight_s`` is then the flight's true duration).
+        ``oracle`` regime (``flight_s`` is then the flight's true duration); ``planned_stay_s``,
+        the plan's estimate of it, is what a stay-ordered discipline goes by otherwise.
         """
         if (stay_s is not None) != (self.regime is Regime.ORACLE):
             raise ValueError(f"a stay is given with a request in the oracle regime only, not in {self.regime}")
+        expected = stay_s if stay_s is not None else planned_stay_s
+        if self.discipline.by_stay and expected is None:
+            raise ValueError(f"the {self.discipline} discipline needs each request's planned stay (planned_stay_s)")
         started = time.perf_counter()
         queue = self.pending.setdefault(node, [])
-        queue.append(_Request(drone, node, ready_s, priority_s, rank, flight_s, stay_s))
+        queue.append(_Request(drone, node, ready_s, priority_s, rank, flight_s, stay_s, expected))
         queue.sort(key=lambda r: r.order)
         changes = self._serve(node, now_s)
+        self.cpu_s += time.perf_counter() - started
+        return changes
+
+    def wake(self, now_s: float) -> Changes:
+        """Grant what was held back at the nodes whose earliest due time has come."""
+        started = time.perf_counter()
+        changes = Changes()
+        for node, due in list(self._wakes.items()):
+            if due <= now_s + SAME_TIME_S:
+                del self._wakes[node]
+                changes.merge(self._serve(node, now_s))
         self.cpu_s += time.perf_counter() - started
         return changes
 
@@ -220,17 +278,17 @@ class ControlCenter:
         self.nodes[node] = replace(state, status=tuple(timelines))
 
     def _serve(self, node: str, now_s: float) -> Changes:
-        """Grant the pending requests for ``node`` in FCFS order while its availability is known,
-        each on the pad that is free first after all its reservations (no drone is slipped into
-        a gap before an earlier grant)."""
+        """Grant the pending requests for ``node`` in the discipline's order while its availability
+        is known, each on the pad that is free first after all its reservations (no drone is
+        slipped into a gap before an earlier grant)."""
         changes = Changes()
         queue = self.pending.get(node, [])
         while queue:
-            slot = self._slot(node, queue[0], now_s)
-            if slot is None:
+            chosen = self._next(node, queue, now_s, changes)
+            if chosen is None:
                 break
-            free_pad, takeoff = slot
-            request = queue.pop(0)
+            position, (free_pad, takeoff) = chosen
+            request = queue.pop(position)
             landing = takeoff + request.flight_s
             end = None if request.stay_s is None else landing + request.stay_s
             self.nodes[node], pad = self.nodes[node].reserve(request.drone, landing, end, PRED_RECHARGING,
@@ -240,6 +298,64 @@ class ControlCenter:
             changes.takeoffs[request.drone] = takeoff
             changes.nodes.add(node)
         return changes
+
+    def _next(self, node: str, queue: list[_Request], now_s: float,
+              changes: Changes) -> tuple[int, tuple[int, float]] | None:
+        """The queue position granted next and its (pad, take-off); None while none is."""
+        if not self.discipline.by_stay:
+            slot = self._slot(node, queue[0], now_s)
+            return None if slot is None else (0, slot)
+        first = self.nodes[node].first_free_pad()
+        if first is None:
+            return None
+        free = first[1]
+        if self.discipline is Discipline.BOUNDED_WAIT:
+            self._set_deadlines(node, queue, now_s)
+        due = [max(r.ready_s, free - r.flight_s) for r in queue]
+        earliest = min(range(len(queue)), key=due.__getitem__)
+        if due[earliest] > now_s + SAME_TIME_S:
+            if self._wakes.get(node, math.inf) > due[earliest] + SAME_TIME_S:
+                self._wakes[node] = due[earliest]
+                changes.wakes[queue[earliest].drone] = due[earliest]
+            return None
+        landings = [max(now_s, d) + r.flight_s for d, r in zip(due, queue)]
+        soonest = min(landings)
+        candidates = sorted((p for p in range(len(queue)) if landings[p] <= soonest + SAME_TIME_S),
+                            key=lambda p: (queue[p].expected_stay_s, queue[p].order))
+        if self.discipline is Discipline.BOUNDED_WAIT:
+            candidates = [p for p in candidates if self._keeps_deadlines(node, queue, p, now_s)] or [0]
+        return candidates[0], self._slot(node, queue[candidates[0]], now_s)
+
+    def _fcfs_takeoffs(self, node: str, requests: list[_Request], now_s: float) -> list[float]:
+        """The take-offs FCFS would give ``requests`` granted one after the other from now, each
+        for its expected stay; only as far as the node's availability stays known."""
+        state = self.nodes[node]
+        takeoffs = []
+        for request in requests:
+            first = state.first_free_pad()
+            if first is None:
+                break
+            pad, free = first
+            takeoff = self._takeoff_s(request, free, now_s)
+            landing = takeoff + request.flight_s
+            state, _ = state.reserve(request.drone, landing, landing + request.expected_stay_s, PRED_RECHARGING,
+                                     pad=pad, fresh=True)
+            takeoffs.append(takeoff)
+        return takeoffs
+
+    def _set_deadlines(self, node: str, queue: list[_Request], now_s: float) -> None:
+        """Each request's deadline, once: ready + factor x its FCFS estimate of the wait."""
+        if all((r.drone, node) in self.deadlines for r in queue):
+            return
+        for request, takeoff in zip(queue, self._fcfs_takeoffs(node, queue, now_s)):
+            self.deadlines.setdefault((request.drone, node),
+                                      request.ready_s + self.wait_factor * (takeoff - request.ready_s))
+
+    def _keeps_deadlines(self, node: str, queue: list[_Request], position: int, now_s: float) -> bool:
+        """Granting ``queue[position]`` first, then the rest FCFS, every deadline is kept."""
+        rest = queue[:position] + queue[position + 1:]
+        takeoffs = self._fcfs_takeoffs(node, [queue[position], *rest], now_s)[1:]
+        return all(t <= self.deadlines.get((r.drone, node), math.inf) + SAME_TIME_S for r, t in zip(rest, takeoffs))
 
     def _slot(self, node: str, request: _Request, now_s: float) -> tuple[int, float] | None:
         """(pad, take-off) granted to the first request for ``node``: the pad free first after

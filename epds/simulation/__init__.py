@@ -99,7 +99,7 @@ def simulate(network: SkywayNetwork, requests: Sequence[ER], *, approach_name: s
         predictor = SegmentMeanPredictor()
     initial = initial_composition(requests, network, planner_name, speed=settings.speed_mps, drone=settings.drone,
                                   recharge_at_destination=settings.recharge_at_destination)
-    run = Scheduler(network, settings, regime, backend, predictor, initial)
+    run = Scheduler(network, settings, regime, backend, predictor, initial, discipline=chosen.discipline)
     run.run()
     return collect(run, requests, approach_name, started)
 

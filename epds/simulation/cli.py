@@ -28,7 +28,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from epds.composition.approaches import APPROACHES, approach, describe_approaches
+from epds.composition.approaches import EVERY_APPROACH, approach, describe_approaches
 from epds.core.file_io import json_text
 from epds.core.commands import add_drones, add_json, add_network, add_seed, number, whole
 from epds.core.errors import ConfigError
@@ -67,7 +67,7 @@ def _add_simulate(subparsers) -> None:
     p.add_argument("--release-interval-s", type=number(0.0, MAX_RUN_S, unit="s"), default=None,
                    help="mean gap between request releases, s (exponential gaps; 0 releases all at once; "
                         "default: the config's [simulation] release_interval_s)")
-    p.add_argument("--approach", choices=list(APPROACHES), default="epds", metavar="APPROACH",
+    p.add_argument("--approach", choices=list(EVERY_APPROACH), default="epds", metavar="APPROACH",
                    help=describe_approaches())
     add_pace_options(p)
     add_seed(p, "seed of the requests and of the replayed flights (default: the config's [simulation] seed)",
@@ -159,7 +159,7 @@ def chosen_model(given: Path | None, approach_name: str) -> tuple[Path | None, s
         return None, None
     if given is not None:
         return given, str(given)
-    if approach_name in APPROACHES and approach(approach_name).regime.predictive:
+    if approach_name in EVERY_APPROACH and approach(approach_name).regime.predictive:
         return shipped(DEFAULT_MODEL), DEFAULT_MODEL
     return None, None
 

@@ -32,6 +32,7 @@ from epds.composition import (
     REASON_UNREACHABLE,
     Changes,
     ControlCenter,
+    Discipline,
     InitialComposition,
     Regime,
     SegmentInfo,
@@ -55,6 +56,8 @@ class Timer(Enum):
     TAKEOFF = "takeoff"
     PREDICT = "predict"
     EMPTY = "empty"
+    GRANT = "grant"
+    """A grant the control center held back falls due (its discipline orders by stay)."""
 
 
 @dataclass
@@ -143,11 +146,12 @@ class Predictions:
 
 class Scheduler:
     """One simulation: the event queue and the handler of each kind of event. ``center``
-    replaces the control center of the regime (a schedule to replay, :mod:`epds.optimum.check`)."""
+    replaces the control center of the regime and ``discipline`` (a schedule to replay,
+    :mod:`epds.optimum.check`)."""
 
     def __init__(self, network: SkywayNetwork, settings: SimulationSettings, regime: Regime,
                  backend: FlightBackend, predictor: SegmentPredictor | None, initial: InitialComposition,
-                 center: ControlCenter | None = None):
+                 center: ControlCenter | None = None, discipline: Discipline = Discipline.FCFS):
         if regime is Regime.ORACLE and not callable(getattr(backend, "foresee", None)):
             raise ConfigError(f"the oracle regime needs a backend that knows its flights before they are flown "
                               f"(the replay); the {backend.name} backend does not: choose another regime")
@@ -158,7 +162,8 @@ class Scheduler:
         self.regime = regime
         self.predictor = predictor if regime.predictive else None
         self.predictions = Predictions(self.predictor, settings.prediction_share)
-        self.center = center if center is not None else ControlCenter(network, regime)
+        self.center = center if center is not None else ControlCenter(network, regime, discipline,
+                                                                      settings.bounded_wait_factor)
         self.initial = initial
         self.queue: list[tuple[float, int, Timer, int, int]] = []
         self.order = itertools.count()
@@ -170,7 +175,7 @@ class Scheduler:
         self.successor: dict[int, int] = {}
         """The request each request's drone serves next (drones that serve several in turn)."""
         self._timers = {Timer.RELEASE: self.on_release, Timer.TAKEOFF: self.on_takeoff,
-                        Timer.PREDICT: self.on_predict, Timer.EMPTY: self.on_empty}
+                        Timer.PREDICT: self.on_predict, Timer.EMPTY: self.on_empty, Timer.GRANT: self.on_grant}
         self._flights = {EventKind.ARRIVED: self.on_arrived, EventKind.LANDED: self.on_landed,
                          EventKind.CRASHED: self.on_crashed, EventKind.CHARGED: self.on_charged}
 
@@ -251,6 +256,8 @@ class Scheduler:
             drone.takeoff_s = takeoff
             drone.takeoff_planned = True
             self.push(takeoff, Timer.TAKEOFF, drone_id, drone.token)
+        for drone_id, due in changes.wakes.items():
+            self.push(due, Timer.GRANT, drone_id)
         for node in sorted(changes.nodes):
             self.land_hovering(node, now_s)
 
@@ -260,12 +267,15 @@ class Scheduler:
         u, v = drone.segment
         drone.ready_s = ready_s
         drone.takeoff_planned = False
-        flight, stay = self.network.flight_s(u, v, self.speed), None
+        flight, stay, planned = self.network.flight_s(u, v, self.speed), None, None
         if self.regime is Regime.ORACLE:
             flight, energy = self.backend.foresee(drone.id, u, v, drone.request.payload_g)
             stay = self.backend.recharge_s(drone.id, energy) if self.recharges(drone) else 0.0
+        elif self.center.discipline.by_stay:
+            energy = self.network.energy_mah(u, v, self.speed, drone.request.payload_g)
+            planned = self.backend.recharge_s(drone.id, energy) if self.recharges(drone) else 0.0
         changes = self.center.request(drone.id, v, ready_s=ready_s, priority_s=now_s, rank=drone.rank,
-                                      flight_s=flight, now_s=now_s, stay_s=stay)
+                                      flight_s=flight, now_s=now_s, stay_s=stay, planned_stay_s=planned)
         self.apply(changes, now_s)
 
     def on_release(self, drone: DroneState, now_s: float, token: int) -> None:
@@ -334,6 +344,10 @@ class Scheduler:
                   f"pad {v}/{pad} reserved for the predicted recharging {interval.start_s:.1f}-{interval.end_s:.1f} s",
                   v, pad)
         self.apply(changes, now_s)
+
+    def on_grant(self, drone: DroneState, now_s: float, token: int) -> None:
+        """A held grant falls due: the control center grants what it now can, whoever asked."""
+        self.apply(self.center.wake(now_s), now_s)
 
     def on_empty(self, drone: DroneState, now_s: float, token: int) -> None:
         """A hovering drone's battery is spent: it is given up."""

@@ -85,6 +85,9 @@ class SimulationSettings:
     payload_min_g: float = setting(float, minimum=0.0)
     payload_max_g: float = setting(float, minimum=0.0)
     recharge_at_destination: bool = setting(bool)
+    bounded_wait_factor: float = setting(float, minimum=1.0, maximum=100.0)
+    """The ``bounded-wait`` discipline's bound on a wait, over its FCFS estimate
+    (:class:`~epds.composition.control_center.ControlCenter`)."""
     dataset: str = setting(str)
     drone: DroneSpec
     network: NetworkSettings

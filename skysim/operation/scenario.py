@@ -16,7 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from epds.composition import APPROACHES, Regime, approach
+from epds.composition.approaches import EVERY_APPROACH, Regime, approach, describe_approaches
 from epds.core.charging import load_charging
 from epds.core.config import Field, check_section, check_sections, field_values, read_section, read_toml, setting, spec_of
 from epds.core.errors import ConfigError, RouteError
@@ -177,10 +177,11 @@ def _check_release_span(count: int, interval_s: float, where: str) -> None:
 
 def _approaches(value: list, where: str) -> tuple[str, ...]:
     if not value or not all(isinstance(v, str) for v in value):
-        raise ConfigError(f"{where} [scenario] approaches: give a non-empty list of names from {sorted(APPROACHES)}")
-    unknown = [v for v in value if v not in APPROACHES]
+        raise ConfigError(f"{where} [scenario] approaches: give a non-empty list of approach names: "
+                          f"{describe_approaches()}")
+    unknown = [v for v in value if v not in EVERY_APPROACH]
     if unknown:
-        raise ConfigError(f"{where} [scenario] approaches: {unknown} unknown; choose from {sorted(APPROACHES)}")
+        raise ConfigError(f"{where} [scenario] approaches: {unknown} unknown; name {describe_approaches()}")
     if len(set(value)) != len(value):
         raise ConfigError(f"{where} [scenario] approaches: {value} names an approach twice")
     foreseen = [v for v in value if approach(v).regime is Regime.ORACLE]
@@ -225,6 +226,6 @@ def approaches_to_fly(scenario: Scenario, approach: str | None, compare: bool) -
         raise ConfigError("give --compare (every approach of the scenario) or --approach NAME, not both")
     if compare:
         return list(scenario.approaches)
-    if approach is not None and approach not in APPROACHES:
-        raise ConfigError(f"approach '{approach}' is unknown; choose one of {sorted(APPROACHES)}")
+    if approach is not None and approach not in EVERY_APPROACH:
+        raise ConfigError(f"approach '{approach}' is unknown; name {describe_approaches()}")
     return [approach or scenario.approaches[0]]

@@ -1,0 +1,160 @@
+"""A* in time over the pads' reservation timelines: the path and the waits that land soonest.
+
+The other planners cost a path as if every pad were free (or as ``wait_at(node, arrival)``
+says, which cannot know how long the drone will stay). This one reads the stations as the
+control center holds them at planning time (``nodes``: :class:`epds.definitions.Node`, one
+timeline of reserved ``[start, end)`` intervals per pad, ``end`` None while a stay's end is
+unknown, which holds the pad from its start on) and lands only in a gap of a pad long enough
+for the whole stay.
+
+In the manner of safe-interval path planning, a state is a node, a pad of it and the free
+interval of that pad the drone lands in (named by the landing time); its key is the time the
+drone is ready to leave the node. The successors of a state, one per usable segment, take
+off, fly, and land at the earliest time a pad is free for the whole stay
+(:meth:`Node.earliest_slot`, the control center's own rule), the lowest-numbered pad of a tie:
+
+- at an intermediate node the stay is the recharge of the segment flown there,
+  ``energy / recharge_rate`` (:meth:`Problem.recharge_s`); the drone is ready when it ends;
+- at the destination the delivery ends at landing, but the pad must also be free for the
+  stay the scheduler makes there: the recharge when ``recharge_at_destination`` is set (as
+  in ``configs/simulation.toml``), none otherwise.
+
+A drone waits on the ground before it takes off, never in the air and never on a pad (the
+control center's rule: a recharged drone that must wait leaves its pad), so waiting is free
+and unbounded. Hence arriving later can never make the drone leave a node earlier (FIFO:
+the starts a later arrival may land at are a subset of an earlier one's, and a drone leaves
+a station full whichever way it came), so the earliest state at a node dominates every later
+one there, whatever its pad, and only it is kept. With FIFO costs a best-first search on the
+earliest ready time is exact, and the straight-line time of :mod:`epds.planning.astar` stays
+consistent (a segment's cost, waits included, is at least its flight time, which is at least
+its straight-line time), so the search is :func:`epds.planning.astar.search` itself: with no
+reservations it returns A*'s path and time, to the bit. ``wait_at``, if given, delays each
+arrival before the pads are searched, as in the other planners (it must be FIFO too, as
+their rule says).
+
+Not yet here: the drone's own reservations are read as anyone's (replanning a drone that
+holds a pad must pass its stations without them).
+
+>>> from epds.definitions import Node
+>>> from epds.simulation import load_settings, load_network
+>>> net = load_network("cbd7", load_settings())
+>>> rate = net.drone.recharge_rate_mah_per_s
+>>> plan(net, "N1", "N6", speed=0.06, recharge_rate=rate, payload_g=0).path
+('N1', 'N2', 'N5', 'N6')
+>>> held = Node("N2", net.pad_count("N2"))
+>>> for pad in range(held.pad_count):
+...     held, _ = held.reserve(100 + pad, 0.0, None, pad=pad)
+>>> plan(net, "N1", "N6", speed=0.06, recharge_rate=rate, payload_g=0, nodes={"N2": held}).path
+('N1', 'N4', 'N5', 'N6')
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+from epds.core.errors import ConfigError
+from epds.definitions import Node, ReservationError
+from epds.network import SkywayNetwork
+from epds.planning import PlanResult, Problem, WaitFunction, evaluate_path
+from epds.planning.astar import search, straight_line_time
+
+
+@dataclass(frozen=True)
+class Stop:
+    """Where and when the plan lands at one node: ``pad`` is held over
+    ``[landing_s, landing_s + stay_s)`` (simulation times, as in the timelines); ``wait_s`` is
+    the time spent on the ground before the take-off to it."""
+
+    node: str
+    pad: int
+    landing_s: float
+    stay_s: float
+    wait_s: float
+
+
+@dataclass(frozen=True)
+class PadAwarePlan(PlanResult):
+    """A :class:`PlanResult` with the pad and landing chosen at every node after the source."""
+
+    stops: tuple[Stop, ...] = ()
+
+
+class PadProblem(Problem):
+    """One request's search over the stations' timelines; labels are seconds since departure."""
+
+    def __init__(self, network: SkywayNetwork, src: str, dst: str, *, speed: float, recharge_rate: float,
+                 payload_g: float, capacity_mah: float | None, wait_at: WaitFunction | None, depart_s: float,
+                 nodes: Mapping[str, Node], recharge_at_destination: bool):
+        super().__init__(network, src, dst, speed=speed, recharge_rate=recharge_rate, payload_g=payload_g,
+                         capacity_mah=capacity_mah, wait_at=wait_at)
+        if not math.isfinite(depart_s):
+            raise ConfigError(f"departure time {depart_s!r} s is not a time; give a finite simulation time")
+        self.depart_s = depart_s
+        self.nodes = nodes
+        self.idle = network.memo(("idle stations",),
+                                 lambda: {n: Node(n, network.pad_count(n)) for n in network.nodes})
+        """Every node with nothing reserved, for the nodes ``nodes`` leaves out."""
+        self.recharge_at_destination = recharge_at_destination
+
+    def successors(self, u: str, elapsed_s: float) -> list[tuple[str, float]]:
+        """(v, time ready to leave v, or the landing time at the destination) for the usable
+        segments on which some pad of v ever has room for the stay."""
+        self.expanded += 1
+        found = []
+        for v, flight, recharge in self.costs[u]:
+            stop = self.stop(v, elapsed_s + flight, recharge)
+            if stop is not None:
+                found.append((v, self.ready_s(stop, elapsed_s + flight)))
+        return found
+
+    def stop(self, v: str, arrival_s: float, recharge_s: float) -> Stop | None:
+        """The earliest landing at ``v`` for a drone that could arrive ``arrival_s`` after
+        departure, on the pad free first for its whole stay; None if none ever is."""
+        wait = 0.0 if self.wait_at is None else max(self.wait_at(v, arrival_s), 0.0)
+        earliest = self.depart_s + (arrival_s + wait)
+        stay = recharge_s if v != self.dst or self.recharge_at_destination else 0.0
+        try:
+            pad, landing = self.nodes.get(v, self.idle[v]).earliest_slot(earliest, stay)
+        except ReservationError:
+            return None
+        return Stop(v, pad, landing, stay, wait + (landing - earliest))
+
+    def ready_s(self, stop: Stop, arrival_s: float) -> float:
+        """Seconds since departure until the drone may leave ``stop`` (its landing at the
+        destination): arrival, waiting, then the recharge, none at the destination."""
+        landed = arrival_s + stop.wait_s
+        return landed if stop.node == self.dst else landed + stop.stay_s
+
+    def walk(self, path: list[str]) -> list[Stop]:
+        """The stops along ``path`` as the search chose them, replayed from the departure."""
+        stops, elapsed = [], 0.0
+        for u, v in zip(path, path[1:]):
+            flight, recharge = next((f, r) for w, f, r in self.costs[u] if w == v)
+            stop = self.stop(v, elapsed + flight, recharge)
+            stops.append(stop)
+            elapsed = self.ready_s(stop, elapsed + flight)
+        return stops
+
+    def result(self, path: list[str] | tuple[str, ...], compute_s: float, algorithm: str) -> PadAwarePlan:
+        stops = self.walk(list(path))
+        waits = {stop.node: stop.wait_s for stop in stops}
+        plain = evaluate_path(self.network, path, speed=self.speed, recharge_rate=self.recharge_rate,
+                              payload_g=self.payload_g, wait_at=lambda node, _arrival: waits[node],
+                              compute_s=compute_s, expanded=self.expanded, algorithm=algorithm)
+        return PadAwarePlan(**vars(plain), stops=tuple(stops))
+
+
+def plan(network: SkywayNetwork, src: str, dst: str, *, speed: float, recharge_rate: float, payload_g: float,
+         capacity_mah: float | None = None, wait_at: WaitFunction | None = None, depart_s: float = 0.0,
+         nodes: Mapping[str, Node] | None = None, recharge_at_destination: bool = True) -> PadAwarePlan:
+    """The path, pads and waits that deliver soonest after ``depart_s`` around the reservations
+    in ``nodes`` (the control center's stations; a node left out has every pad free). Exact:
+    FIFO waits and an admissible, consistent heuristic."""
+    started = time.perf_counter()
+    problem = PadProblem(network, src, dst, speed=speed, recharge_rate=recharge_rate, payload_g=payload_g,
+                         capacity_mah=capacity_mah, wait_at=wait_at, depart_s=depart_s, nodes=nodes or {},
+                         recharge_at_destination=recharge_at_destination)
+    return search(problem, straight_line_time(network, dst, speed), "pad-aware", started)
