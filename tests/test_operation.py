@@ -19,6 +19,7 @@ from skysim.cli import main
 from skysim.operation.run import fly_approach, recording_path, scenario_requests, scenario_settings
 from skysim.operation.scenario import load_scenario
 from skysim.output.recording import read_recording_summary
+from pad_checks import assert_no_pad_held_twice
 
 DEMO = Path(__file__).resolve().parents[1] / "configs" / "scenarios" / "demo.toml"
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -109,22 +110,11 @@ def test_a_small_scenario_runs_end_to_end_with_every_output(tmp_path, capsys):
     assert recording["recording_id"] != astar["recording_id"] and recording["up_axis"] == "+Z"
 
 
-def _assert_no_pad_held_twice(result) -> None:
-    stays: dict[tuple[str, int], list[tuple[float, float]]] = {}
-    for outcome in result.outcomes:
-        for leg in outcome.legs:
-            stays.setdefault((leg.dst, leg.pad), []).append((leg.landing_s, leg.leave_s))
-    for pad, intervals in stays.items():
-        intervals.sort()
-        for (_, end), (start, _) in zip(intervals, intervals[1:]):
-            assert start >= end - 1e-9, f"pad {pad} held by two drones at {start:.1f} s"
-
-
 def test_pads_never_hold_two_drones_and_flying_drones_keep_apart(busy_run):
     scenario, flown = busy_run
     result = flown.result
     assert result.summary["delivered"] == scenario.drones
-    _assert_no_pad_held_twice(result)
+    assert_no_pad_held_twice(result)
 
     table = flown.telemetry
     times = table["time_ms"]
@@ -261,7 +251,7 @@ def test_a_pad_discipline_flies_in_physics_and_reorders_the_pads():
     scenario = dataclasses.replace(load_scenario(DEMO), model="")
     result = fly_approach(scenario, "astar/landing-report/shortest-stay").result
     assert result.summary["delivered"] == scenario.drones
-    _assert_no_pad_held_twice(result)
+    assert_no_pad_held_twice(result)
     by_node: dict[str, list] = {}
     for grant in result.grants:
         by_node.setdefault(grant.node, []).append(grant)

@@ -33,7 +33,9 @@ from epds.composition.initial import (
     compose,
     fcfs_key,
     initial_composition,
+    plan_one,
     plan_requests,
+    replan,
 )
 from epds.composition.predictors import (
     EcpSegmentPredictor,
@@ -51,5 +53,5 @@ __all__ = [
     "REASON_PAYLOAD", "REASON_UNREACHABLE", "Changes",
     "ControlCenter", "EcpSegmentPredictor", "Failure", "Grant", "InitialComposition", "RecordedEnergyPredictor",
     "Regime", "SegmentInfo", "SegmentMeanPredictor", "SegmentPredictor", "approach", "classify", "compose", "fcfs_key",
-    "initial_composition", "load_ecp_predictor", "plan_requests", "regime", "usable_energy",
+    "initial_composition", "load_ecp_predictor", "plan_one", "plan_requests", "regime", "replan", "usable_energy",
 ]

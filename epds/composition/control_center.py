@@ -41,6 +41,11 @@ Which pending request is granted first is the approach's discipline
   flight and stay known exactly (``oracle`` on the replay) no request takes off after its
   deadline; under the other regimes the bound holds against the center's estimates.
 
+A request may carry the (pad, landing) a pad-aware plan chose there (``slot``,
+:mod:`epds.planning.pad_aware`): it is granted at once when its expected stay fits on that
+pad before a stay already reserved, a gap the disciplines above never fill (they grant only
+after every reservation), so no other grant moves; else it joins the queue like any other.
+
 Fallbacks (paper, before "Experimental Setup"): a drone arriving before its pad is free
 hovers and pays the energy; a stay that runs late pushes back the stays after it on the pad
 (grounded drones take off later, airborne ones hover); a failed prediction (``None``, an
@@ -58,7 +63,7 @@ import time
 from dataclasses import dataclass, field, replace
 
 from epds.composition.approaches import Discipline, Regime
-from epds.definitions import PRED_RECHARGING, RECHARGING, Interval, Node
+from epds.definitions import PRED_RECHARGING, RECHARGING, Interval, Node, ReservationError
 from epds.network import SkywayNetwork
 
 PRUNE_ABOVE = 8
@@ -147,27 +152,60 @@ class ControlCenter:
         self.cpu_s = 0.0
         self.archive: dict[str, list[list[Interval]]] = {}
         """Stays over and done with, taken off the live timelines (:meth:`_prune`)."""
+        self.gaps = 0
+        """Grants made into a gap a pad-aware plan found (:meth:`_grant_gap`)."""
 
     def request(self, drone: int, node: str, *, ready_s: float, priority_s: float, rank: int, flight_s: float,
-                now_s: float, stay_s: float | None = None, planned_stay_s: float | None = None) -> Changes:
+                now_s: float, stay_s: float | None = None, planned_stay_s: float | None = None,
+                slot: tuple[int, float] | None = None) -> Changes:
         """Ask for a pad at ``node`` for a drone ready to leave at ``ready_s``.
 
         ``stay_s``, the stay the drone will make there, is known with the request only to the
         ``oracle`` regime (``flight_s`` is then the flight's true duration); ``planned_stay_s``,
         the plan's estimate of it, is what a stay-ordered discipline goes by otherwise.
+        ``slot``, (pad, landing) a pad-aware plan chose, is granted at once where it is still
+        a gap (:meth:`_grant_gap`); else the request waits its turn like any other.
         """
         if (stay_s is not None) != (self.regime is Regime.ORACLE):
             raise ValueError(f"a stay is given with a request in the oracle regime only, not in {self.regime}")
         expected = stay_s if stay_s is not None else planned_stay_s
-        if self.discipline.by_stay and expected is None:
-            raise ValueError(f"the {self.discipline} discipline needs each request's planned stay (planned_stay_s)")
+        if (self.discipline.by_stay or slot is not None) and expected is None:
+            raise ValueError(f"the {self.discipline} discipline and a planned slot need the request's planned stay "
+                             "(planned_stay_s)")
         started = time.perf_counter()
-        queue = self.pending.setdefault(node, [])
-        queue.append(_Request(drone, node, ready_s, priority_s, rank, flight_s, stay_s, expected))
-        queue.sort(key=lambda r: r.order)
-        changes = self._serve(node, now_s)
+        request = _Request(drone, node, ready_s, priority_s, rank, flight_s, stay_s, expected)
+        changes = None if slot is None else self._grant_gap(request, *slot, now_s)
+        if changes is None:
+            queue = self.pending.setdefault(node, [])
+            queue.append(request)
+            queue.sort(key=lambda r: r.order)
+            changes = self._serve(node, now_s)
         self.cpu_s += time.perf_counter() - started
         return changes
+
+    def _grant_gap(self, request: _Request, pad: int, landing_s: float, now_s: float) -> Changes | None:
+        """Grant ``pad`` from ``landing_s`` (or the drone's earliest landing, if later) when the
+        whole expected stay fits there before a stay already reserved on the pad: a gap the
+        FCFS rule, which grants only after every reservation, leaves unused, so no grant made
+        or to come is delayed by it. None otherwise (the slot is taken, or it lies after the
+        pad's last stay, where the node's own rule decides). The stay is reserved with its
+        expected end, which the landing then corrects (pushing the stays after it back if it
+        runs late); ``pad-free`` learns a stay's end only when the pad is free again, so it
+        cannot hold a stay in a gap and grants none."""
+        if self.regime is Regime.PAD_FREE:
+            return None
+        takeoff = self._takeoff_s(request, landing_s, now_s)
+        landing = takeoff + request.flight_s
+        try:
+            state, _ = self.nodes[request.node].reserve(request.drone, landing, landing + request.expected_stay_s,
+                                                        PRED_RECHARGING, pad=pad)
+        except ReservationError:
+            return None
+        if state.status[pad][-1].drone == request.drone:
+            return None
+        self.nodes[request.node] = state
+        self.gaps += 1
+        return self._book(request, pad, takeoff, now_s, Changes())
 
     def wake(self, now_s: float) -> Changes:
         """Grant what was held back at the nodes whose earliest due time has come."""
@@ -293,10 +331,15 @@ class ControlCenter:
             end = None if request.stay_s is None else landing + request.stay_s
             self.nodes[node], pad = self.nodes[node].reserve(request.drone, landing, end, PRED_RECHARGING,
                                                              pad=free_pad)
-            self.bookings[request.drone] = _Booking(request, takeoff)
-            self.grants.append(Grant(node, request.drone, request.priority_s, request.rank, now_s, pad, takeoff))
-            changes.takeoffs[request.drone] = takeoff
-            changes.nodes.add(node)
+            self._book(request, pad, takeoff, now_s, changes)
+        return changes
+
+    def _book(self, request: _Request, pad: int, takeoff_s: float, now_s: float, changes: Changes) -> Changes:
+        """The grant of a pad already reserved: its booking, its log entry, its take-off."""
+        self.bookings[request.drone] = _Booking(request, takeoff_s)
+        self.grants.append(Grant(request.node, request.drone, request.priority_s, request.rank, now_s, pad, takeoff_s))
+        changes.takeoffs[request.drone] = takeoff_s
+        changes.nodes.add(request.node)
         return changes
 
     def _next(self, node: str, queue: list[_Request], now_s: float,

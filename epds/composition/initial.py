@@ -4,20 +4,23 @@ first served (the drone that reaches a station first has priority: the estimated
 the first node of the path, then the request id); then, one composition after the other,
 each segment takes off at the next node's available time minus its flight time, and
 reserves a pad there for the recharge its estimated energy needs. This plan uses estimates
-only; its times are the pending plan that execution updates."""
+only; its times are the pending plan that execution updates. A planner that reads the pads'
+timelines (:data:`~epds.planning.TIMELINE_PLANNERS`) finds A*'s path here, nothing being
+reserved yet; the scheduler plans its requests again (:func:`replan`) when each drone is
+ready to leave."""
 
 from __future__ import annotations
 
 import itertools
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from epds.composition.approaches import REASON_INVALID, REASON_PAYLOAD, REASON_UNREACHABLE
 from epds.core.errors import RouteError, SkywayError
 from epds.definitions import ECS, EPDS, ER, PRED_RECHARGING, RSC, DroneSpec, Node, PayloadError, detect_congestion
 from epds.network import SkywayNetwork
-from epds.planning import NoFeasiblePath, PlanResult, planner
+from epds.planning import TIMELINE_PLANNERS, NoFeasiblePath, Planner, PlanResult, planner
 
 @dataclass(frozen=True)
 class Failure:
@@ -38,6 +41,9 @@ class InitialComposition:
     congestion: tuple[RSC, ...]
     planning_s: float
     scheduling_s: float
+    planner_name: str | None = None
+    """The planner that made ``plans``, when the scheduler is to plan again with it
+    (:data:`epds.planning.TIMELINE_PLANNERS`)."""
 
     def rank(self) -> dict[int, int]:
         """Request id -> FCFS position."""
@@ -60,12 +66,30 @@ def plan_requests(requests: Sequence[ER], network: SkywayNetwork, planner_name: 
     failures: list[Failure] = []
     for request in requests:
         try:
-            plans[request.id] = plan(network, request.source, request.destination, speed=speed,
-                                     recharge_rate=drone.recharge_rate_mah_per_s, payload_g=request.payload_g,
-                                     capacity_mah=drone.capacity_mah)
+            plans[request.id] = plan_one(plan, request, network, speed=speed, drone=drone)
         except (RouteError, PayloadError) as error:
             failures.append(Failure(request, classify(error), str(error)))
     return plans, failures
+
+
+def plan_one(plan: Planner, request: ER, network: SkywayNetwork, *, speed: float, drone: DroneSpec,
+             **timelines) -> PlanResult:
+    """One request's path from ``plan`` for ``drone``; ``timelines`` (``depart_s``, ``nodes``,
+    ``recharge_at_destination``) go to a planner that reads them."""
+    return plan(network, request.source, request.destination, speed=speed, recharge_rate=drone.recharge_rate_mah_per_s,
+                payload_g=request.payload_g, capacity_mah=drone.capacity_mah, **timelines)
+
+
+def replan(request: ER, network: SkywayNetwork, planner_name: str, *, speed: float, drone: DroneSpec,
+           depart_s: float, nodes: Mapping[str, Node], recharge_at_destination: bool) -> PlanResult | None:
+    """The request planned again when its drone is ready to leave at ``depart_s``, over the
+    control center's timelines ``nodes``; None when no path lands anywhere the timelines tell
+    (every pad of a node held for a stay of unknown end): the request then keeps its path."""
+    try:
+        return plan_one(planner(planner_name), request, network, speed=speed, drone=drone, depart_s=depart_s,
+                        nodes=nodes, recharge_at_destination=recharge_at_destination)
+    except NoFeasiblePath:
+        return None
 
 
 def fcfs_key(request: ER, plan: PlanResult, network: SkywayNetwork, speed: float) -> tuple[float, int]:
@@ -77,8 +101,9 @@ def initial_composition(requests: Sequence[ER], network: SkywayNetwork, planner_
                         drone: DroneSpec, recharge_at_destination: bool = True) -> InitialComposition:
     """Algorithm 2, lines 1-9, with estimated energies: paths, FCFS order, take-off times."""
     plans, failures = plan_requests(requests, network, planner_name, speed=speed, drone=drone)
-    return compose(requests, network, plans, failures, speed=speed, drone=drone,
-                   recharge_at_destination=recharge_at_destination)
+    initial = compose(requests, network, plans, failures, speed=speed, drone=drone,
+                      recharge_at_destination=recharge_at_destination)
+    return replace(initial, planner_name=planner_name) if planner_name in TIMELINE_PLANNERS else initial
 
 
 def compose(requests: Sequence[ER], network: SkywayNetwork, plans: Mapping[int, PlanResult],

@@ -15,8 +15,9 @@ A segment is usable only if its energy with the payload fits in a full battery
 
 Families: :mod:`~epds.planning.dijkstra`, :mod:`~epds.planning.bellman_ford`,
 :mod:`~epds.planning.astar` (straight-line flight-time heuristic),
-:mod:`~epds.planning.epds_heuristic` (the paper's eq. 1) and
-:mod:`~epds.planning.brute_force` (every simple path). :func:`planner` finds one by name.
+:mod:`~epds.planning.epds_heuristic` (the paper's eq. 1),
+:mod:`~epds.planning.brute_force` (every simple path) and :mod:`~epds.planning.pad_aware`
+(A* in time over the pads' reservation timelines). :func:`planner` finds one by name.
 """
 
 from __future__ import annotations
@@ -40,7 +41,13 @@ PLANNER_MODULES = {
     "bellman-ford": "bellman_ford",
     "brute-force": "brute_force",
     "epds": "epds_heuristic",
+    "pad-aware": "pad_aware",
 }
+
+TIMELINE_PLANNERS = frozenset({"pad-aware"})
+"""Planners that read the control center's timelines (``nodes`` at ``depart_s``) and choose the
+pads and landings too: the delivery simulation plans their requests again when the drone is
+ready to leave, over the timelines of that moment, and grants the gaps they found."""
 
 
 class NoFeasiblePath(RouteError):

@@ -11,7 +11,10 @@ A prediction is due after ``prediction_share`` of a segment, or as soon as the p
 input window is full if that comes later (``window_samples`` telemetry samples): a prediction
 made then is *late*; one whose segment lands first is *missed*; one the predictor cannot make
 is *failed*. The ``oracle`` regime asks the backend for each flight before it is flown
-(``foresee``), which only a replay can answer.
+(``foresee``), which only a replay can answer. A planner of timelines
+(:data:`~epds.planning.TIMELINE_PLANNERS`) plans each request again when its drone is ready to
+leave (:meth:`Scheduler.plan_again`), over the control center's timelines of that moment, and
+asks at each node for the pad and landing the plan chose there.
 """
 
 from __future__ import annotations
@@ -37,6 +40,7 @@ from epds.composition import (
     Regime,
     SegmentInfo,
     SegmentPredictor,
+    replan,
     usable_energy,
 )
 from epds.core.errors import ConfigError
@@ -84,6 +88,8 @@ class DroneState:
     prediction_pending: bool = False
     predicted_mah: float | None = None
     legs: list[LegRecord] = field(default_factory=list)
+    stops: dict[str, tuple[int, float]] = field(default_factory=dict)
+    """Node -> (pad, landing) a pad-aware plan chose there, asked for with the request."""
     done: bool = False
     status: str = ""
     reason: str | None = None
@@ -174,6 +180,8 @@ class Scheduler:
         self.reservations: list[Reservation] = []
         self.successor: dict[int, int] = {}
         """The request each request's drone serves next (drones that serve several in turn)."""
+        self.replans = 0
+        """Requests planned again over the timelines when their drone was ready (a pad-aware planner)."""
         self._timers = {Timer.RELEASE: self.on_release, Timer.TAKEOFF: self.on_takeoff,
                         Timer.PREDICT: self.on_predict, Timer.EMPTY: self.on_empty, Timer.GRANT: self.on_grant}
         self._flights = {EventKind.ARRIVED: self.on_arrived, EventKind.LANDED: self.on_landed,
@@ -268,21 +276,37 @@ class Scheduler:
         drone.ready_s = ready_s
         drone.takeoff_planned = False
         flight, stay, planned = self.network.flight_s(u, v, self.speed), None, None
+        slot = drone.stops.get(v)
         if self.regime is Regime.ORACLE:
             flight, energy = self.backend.foresee(drone.id, u, v, drone.request.payload_g)
             stay = self.backend.recharge_s(drone.id, energy) if self.recharges(drone) else 0.0
-        elif self.center.discipline.by_stay:
+        elif self.center.discipline.by_stay or slot is not None:
             energy = self.network.energy_mah(u, v, self.speed, drone.request.payload_g)
             planned = self.backend.recharge_s(drone.id, energy) if self.recharges(drone) else 0.0
         changes = self.center.request(drone.id, v, ready_s=ready_s, priority_s=now_s, rank=drone.rank,
-                                      flight_s=flight, now_s=now_s, stay_s=stay, planned_stay_s=planned)
+                                      flight_s=flight, now_s=now_s, stay_s=stay, planned_stay_s=planned, slot=slot)
         self.apply(changes, now_s)
 
     def on_release(self, drone: DroneState, now_s: float, token: int) -> None:
         if drone.done:
             return
+        if self.initial.planner_name is not None:
+            self.plan_again(drone, now_s)
         self.request_next(drone, now_s, now_s)
         drone.ready_s = drone.request.release_s
+
+    def plan_again(self, drone: DroneState, now_s: float) -> None:
+        """The drone is ready to leave: its request's path, pads and landings from the
+        timelines the control center holds now (a planner of timelines); it keeps its path
+        where no path lands anywhere they tell."""
+        plan = replan(drone.request, self.network, self.initial.planner_name, speed=self.speed,
+                      drone=self.settings.drone, depart_s=now_s, nodes=self.center.nodes,
+                      recharge_at_destination=self.settings.recharge_at_destination)
+        if plan is None:
+            return
+        self.replans += 1
+        drone.path = plan.path
+        drone.stops = {stop.node: (stop.pad, stop.landing_s) for stop in plan.stops}
 
     def on_takeoff(self, drone: DroneState, now_s: float, token: int) -> None:
         if token != drone.token or drone.done:

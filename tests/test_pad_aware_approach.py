@@ -1,0 +1,103 @@
+"""The pad-aware planner as an approach on the replay: A* where nothing contends, no hover
+where every stay is known, never two drones on a pad, and a detour where it is faster."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import pytest
+
+from epds.composition import ALIASES, APPROACHES, PLANNERS, Discipline, Regime, approach
+from epds.definitions import ER
+from epds.simulation import dispatch_requests, load_run, load_settings, run_requests, simulate
+from pad_checks import assert_no_pad_held_twice
+
+
+@pytest.fixture(scope="module")
+def cbd7():
+    return load_run("cbd7", load_settings())
+
+
+def flown(result):
+    """What a run did, request by request: everything but its wall time."""
+    return result.outcomes, result.grants
+
+
+@pytest.mark.parametrize("regime", list(Regime))
+def test_with_no_contention_pad_aware_flies_exactly_as_astar(cbd7, regime):
+    settings, network = cbd7
+    apart = replace(settings, release_interval_s=5000.0)
+    for seed in range(3):
+        requests = dispatch_requests(network, 6, seed=seed, payload_min_g=settings.payload_min_g,
+                                     payload_max_g=settings.payload_max_g, release_interval_s=apart.release_interval_s)
+        alone = [requests[0]]
+        for batch in (requests, alone):
+            astar = simulate(network, batch, approach_name=f"astar/{regime}", settings=replace(apart, seed=seed))
+            aware = simulate(network, batch, approach_name=f"pad-aware/{regime}", settings=replace(apart, seed=seed))
+            assert flown(aware) == flown(astar)
+
+
+@pytest.mark.parametrize("drones", [10, 30, 50])
+def test_with_every_stay_known_no_drone_hovers_and_no_pad_holds_two(cbd7, drones):
+    settings, network = cbd7
+    for seed in range(10):
+        seeded = replace(settings, seed=seed)
+        result = simulate(network, run_requests(network, seeded, drones), approach_name="pad-aware/oracle",
+                          settings=seeded)
+        assert result.summary["delivered"] == drones
+        assert all(o.hover_s == 0.0 for o in result.outcomes)
+        assert_no_pad_held_twice(result)
+
+
+@pytest.mark.parametrize("regime", [Regime.LANDING_REPORT, Regime.PREDICTED, Regime.PAD_FREE])
+def test_no_pad_holds_two_drones_under_the_other_regimes(cbd7, regime):
+    settings, network = cbd7
+    for seed in range(3):
+        seeded = replace(settings, seed=seed)
+        result = simulate(network, run_requests(network, seeded, 30), approach_name=f"pad-aware/{regime}",
+                          settings=seeded)
+        assert result.summary["delivered"] == 30
+        assert_no_pad_held_twice(result)
+
+
+@pytest.mark.parametrize("regime", [Regime.ORACLE, Regime.LANDING_REPORT])
+def test_a_drone_detours_around_a_station_whose_pads_are_taken(cbd7, regime):
+    """Two deliveries to N2 take both its pads just before N1 -> N6 is released: A* waits for
+    them on its path through N2, the pad-aware plan goes by N4 and never waits."""
+    settings, network = cbd7
+    requests = [ER(0, "N3", "N2", 0.0), ER(1, "N4", "N2", 0.0), ER(2, "N1", "N6", 0.0, release_s=1.0)]
+    astar = simulate(network, requests, approach_name=f"astar/{regime}", settings=settings).outcomes[2]
+    aware = simulate(network, requests, approach_name=f"pad-aware/{regime}", settings=settings).outcomes[2]
+    assert astar.path == ("N1", "N2", "N5", "N6") and astar.ground_wait_s > 0
+    assert aware.path == ("N1", "N4", "N5", "N6")
+    assert aware.ground_wait_s == 0.0 and aware.hover_s == 0.0
+    assert aware.delivery_s == pytest.approx(aware.flight_s + aware.charging_s, abs=1e-9)
+    assert aware.delivery_s < astar.delivery_s
+
+
+@pytest.mark.parametrize("regime", [Regime.ORACLE, Regime.LANDING_REPORT])
+def test_a_short_stay_lands_in_the_gap_before_a_later_reservation(cbd7, regime):
+    """N1 -> N6 reserves N6's one pad at 279.9 s once it lands at N5 (145.7 s), ready after its
+    recharge there. N5 -> N6, released at 150 s, lands at 165.7 s and stays 107.1 s, clear of
+    it: A* queues it after the reservation, the pad-aware plan flies it into the gap, and the
+    first delivery is flown exactly as before."""
+    settings, network = cbd7
+    requests = [ER(0, "N1", "N6", 0.0), ER(1, "N5", "N6", 0.0, release_s=150.0)]
+    astar = simulate(network, requests, approach_name=f"astar/{regime}", settings=settings).outcomes
+    aware = simulate(network, requests, approach_name=f"pad-aware/{regime}", settings=settings).outcomes
+    assert aware[0] == astar[0]
+    assert astar[1].legs[0].landing_s == pytest.approx(astar[0].legs[-1].leave_s, abs=1e-9)
+    short, later = aware[1].legs[0], aware[0].legs[-1]
+    assert (short.dst, short.pad) == (later.dst, later.pad)
+    assert aware[1].ground_wait_s == 0.0 and aware[1].hover_s == 0.0
+    assert short.landing_s == pytest.approx(150.0 + short.flight_s, abs=1e-9)
+    assert short.leave_s <= later.landing_s
+
+
+def test_the_existing_names_keep_their_meaning():
+    assert PLANNERS == ("astar", "dijkstra", "bellman-ford", "brute-force", "epds", "pad-aware")
+    assert approach("epds").planner == "epds" and approach("epds").regime is Regime.PREDICTED
+    for name in ("astar", "dijkstra", "bellman-ford", "brute-force", "pad-aware"):
+        assert ALIASES[name] == approach(f"{name}/landing-report")
+    assert approach("pad-aware/oracle/shortest-stay").discipline is Discipline.SHORTEST_STAY
+    assert all(APPROACHES[f"{p}/{r}"].planner == p for p in PLANNERS for r in Regime)
