@@ -134,6 +134,20 @@ def approach(name: str) -> Approach:
         raise ConfigError(f"approach '{name}' is unknown; choose {describe_approaches()}") from None
 
 
+def approach_names(text: str) -> tuple[str, ...]:
+    """Comma-separated approach names (an option's value), each known and given once.
+
+    >>> approach_names("astar/oracle, epds")
+    ('astar/oracle', 'epds')
+    """
+    names = tuple(name.strip() for name in text.split(","))
+    for name in names:
+        approach(name)
+    if len(set(names)) != len(names):
+        raise ConfigError(f"{text!r} names an approach twice; give each once")
+    return names
+
+
 def regime(name: str) -> Regime:
     try:
         return Regime(name)

@@ -171,14 +171,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from epds.composition.approaches import EVERY_APPROACH, describe_approaches
+    from epds.composition.approaches import approach_names
     from epds.core.progress import ProgressBar
 
-    approaches = [a.strip() for a in args.approaches.split(",") if a.strip()]
-    unknown = [a for a in approaches if a not in EVERY_APPROACH]
-    if not approaches or unknown:
-        raise ConfigError(f"--approaches {args.approaches!r}: unknown {unknown or 'none given'}; name "
-                          f"{describe_approaches()}")
+    try:
+        approaches = list(approach_names(args.approaches))
+    except ConfigError as exc:
+        raise ConfigError(f"--approaches {args.approaches!r}: {exc}") from exc
     from epds.network import parse_network_name
 
     parse_network_name(args.network)

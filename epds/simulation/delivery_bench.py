@@ -5,13 +5,17 @@
   interval (Student t), and EPDS's reduction, paired by seed. EPDS runs with the dataset's
   per-segment means as predictions, with the recorded energies (a perfect predictor), and
   with a trained model when ``--model`` names one.
+- ``--approaches`` adds a row per named approach (``astar/oracle/shortest-stay``,
+  ``epds/predicted/bounded-wait``...) beside those, on the same networks, drone counts and seeds,
+  with its reduction against A* and against EPDS, paired by seed.
 - *Planning time* (paths plus the initial FCFS time plan) of every planner for 50 drones on
   cbd36, and for 1,000 drones on a 200-node random network.
 
 - With ``--model``: EPDS reserving each pad for the model's predicted energy or for the upper
   end of its calibrated interval, 30 drones on cbd7 (``--reservation-only`` runs just that).
 
-``epds bench [--dataset DIR] [--seeds N] [--model MODEL] [--reservation-only] [--json] [--quiet]``
+``epds bench [--dataset DIR] [--seeds N] [--approaches NAME[,NAME...]] [--model MODEL] [--reservation-only]
+[--json] [--quiet]``
 (also ``python -m epds.simulation.delivery_bench``, the same options); :func:`run_bench` is what a ``make bench``
 target calls. With one seed there is no interval: the tables leave it out and the JSON has null.
 """
@@ -39,7 +43,11 @@ Tick = Callable[[], None] | None
 """Told of each simulation run, for a progress bar."""
 
 MAX_SEEDS = 1000
+NETWORKS = ("cbd7", "cbd36")
+DRONES = (10, 30, 50)
 BASELINES = ("astar", "dijkstra")
+ADDED_REFERENCES = ("astar", "epds")
+"""What an approach named by ``--approaches`` is compared against, paired by seed."""
 PLANNERS = ("epds", "astar", "dijkstra", "bellman-ford", "brute-force")
 SCALE_PLANNERS = ("epds", "astar", "dijkstra", "bellman-ford")
 
@@ -76,21 +84,23 @@ def _run(network, settings: SimulationSettings, drones: int, seed: int, approach
                     settings=run_settings, backend=backend, predictor=chosen).summary
 
 
-def delivery_comparison(settings: SimulationSettings, dataset: str | Path | None, *, networks=("cbd7", "cbd36"),
-                        drones=(10, 30, 50), seeds: int = 10, model: SegmentPredictor | None = None,
-                        tick: Tick = None) -> list[dict]:
+def delivery_comparison(settings: SimulationSettings, dataset: str | Path | None, *, networks=NETWORKS,
+                        drones=DRONES, seeds: int = 10, model: SegmentPredictor | None = None,
+                        approaches: Sequence[str] = (), tick: Tick = None) -> list[dict]:
     """One row per (network, drones, variant): delivery time and its parts over the seeds.
 
     Variants: EPDS predicting from the dataset's per-segment means (``epds``), from the
     recorded energies themselves (``epds[recorded]``, the best any predictor could do), from a
     trained model when one is given (``epds[model]``), the no-prediction baselines (the
     landing report), and A* with the pad-free rule and with the oracle. Each EPDS variant's
-    reduction against A* and Dijkstra is paired by seed. The pads run at the settings'
-    recharge per stop on each network (:func:`epds.simulation.load_run`).
+    reduction against A* and Dijkstra is paired by seed; each of ``approaches`` (a predicting
+    one from the per-segment means, as ``epds``) gets a row after those, with its reduction
+    against A* and EPDS. The pads run at the settings' recharge per stop on each network
+    (:func:`epds.simulation.load_run`).
     """
     from epds.simulation import load_run
 
-    variants = _variants(model is not None)
+    variants = _variants(model is not None, approaches)
     rows = []
     for name in networks:
         net_settings, network = load_run(name, settings, dataset)
@@ -106,22 +116,34 @@ def delivery_comparison(settings: SimulationSettings, dataset: str | Path | None
                 row["hovers"] = statistics.fmean(s["hovers"] for s in summaries)
                 row["delivered"] = sum(s["delivered"] for s in summaries)
                 row["requests"] = sum(s["requests"] for s in summaries)
-                if label.startswith("epds"):
-                    for baseline in BASELINES:
-                        reductions = [100.0 * (1.0 - e["average_delivery_s"] / b["average_delivery_s"])
-                                      for e, b in zip(summaries, runs[baseline], strict=True)]
-                        row[f"reduction_vs_{baseline}_pct"], row[f"reduction_vs_{baseline}_pct_ci95"] = \
-                            interval95(reductions)
+                if label in approaches:
+                    references = ADDED_REFERENCES
+                else:
+                    references = BASELINES if label.startswith("epds") else ()
+                for reference in references:
+                    row[f"reduction_vs_{reference}_pct"], row[f"reduction_vs_{reference}_pct_ci95"] = \
+                        interval95(_reductions(summaries, runs[reference]))
                 rows.append(row)
     return rows
 
 
-def _variants(with_model: bool) -> list[tuple[str, str, str]]:
+def _reductions(summaries: list[dict], references: list[dict]) -> list[float]:
+    """Per seed, the percentage by which each run's average delivery time is below its reference's.
+
+    >>> _reductions([{"average_delivery_s": 90.0}], [{"average_delivery_s": 120.0}])
+    [25.0]
+    """
+    return [100.0 * (1.0 - run["average_delivery_s"] / reference["average_delivery_s"])
+            for run, reference in zip(summaries, references, strict=True)]
+
+
+def _variants(with_model: bool, approaches: Sequence[str] = ()) -> list[tuple[str, str, str]]:
     """(label, approach, predictor) of each variant the delivery comparison runs."""
     variants = [("epds", "epds", "segment-mean"), ("epds[recorded]", "epds", "recorded")]
     if with_model:
         variants.append(("epds[model]", "epds", "model"))
-    return variants + [(name, name, "segment-mean") for name in (*BASELINES, "astar/pad-free", "astar/oracle")]
+    named = (*BASELINES, "astar/pad-free", "astar/oracle", *approaches)
+    return variants + [(name, name, "segment-mean") for name in named]
 
 
 def _ticked(tick: Tick, value):
@@ -218,9 +240,9 @@ def planning_times(settings: SimulationSettings, dataset: str | Path | None, net
     return rows
 
 
-def bench_runs(seeds: int, *, with_model: bool) -> int:
+def bench_runs(seeds: int, *, with_model: bool, approaches: Sequence[str] = ()) -> int:
     """How many simulations :func:`run_bench` runs (the total of its progress bar)."""
-    delivery = len(("cbd7", "cbd36")) * len((10, 30, 50)) * len(_variants(with_model)) * seeds
+    delivery = len(NETWORKS) * len(DRONES) * len(_variants(with_model, approaches)) * seeds
     reservation = 2 * seeds if with_model else 0
     return delivery + reservation + len(PLANNERS) * seeds + len(SCALE_PLANNERS) * _scale_seeds(seeds)
 
@@ -231,7 +253,7 @@ def _scale_seeds(seeds: int) -> int:
 
 def run_bench(dataset: str | Path | None = None, seeds: int = 10, out: Callable[[str], None] = print,
               settings: SimulationSettings | None = None, model: str | Path | None = None,
-              tick: Tick = None) -> dict:
+              tick: Tick = None, approaches: Sequence[str] = ()) -> dict:
     """Run every benchmark, print a table of each, and return the numbers."""
     from epds.composition import load_ecp_predictor
     from epds.simulation import load_settings
@@ -243,7 +265,8 @@ def run_bench(dataset: str | Path | None = None, seeds: int = 10, out: Callable[
     out(f"dataset {source}; speed {settings.speed_mps} m/s, {pace}, "
         f"prediction after {100 * settings.prediction_share:g} % of a segment; {seeds} seeds")
     predictor = load_ecp_predictor(model) if model is not None else None
-    delivery = delivery_comparison(settings, dataset, seeds=seeds, model=predictor, tick=tick)
+    delivery = delivery_comparison(settings, dataset, seeds=seeds, model=predictor, approaches=approaches,
+                                   tick=tick)
     for line in delivery_lines(delivery, seeds):
         out(line)
     reservation = []
@@ -263,20 +286,32 @@ def run_bench(dataset: str | Path | None = None, seeds: int = 10, out: Callable[
 
 
 def delivery_lines(rows: list[dict], seeds: int) -> list[str]:
-    """The delivery-time table of :func:`delivery_comparison`."""
+    """The delivery-time table of :func:`delivery_comparison`; a column of the reduction against
+    EPDS only when an added approach has one (``--approaches``)."""
     spread = "mean +- 95 % interval over seeds" if seeds > 1 else "one seed: no interval"
-    lines = ["", f"average delivery time, s ({spread}); gain = EPDS's reduction against A*",
-             f"{'network':<8}{'drones':>7}  {'variant':<15}{'delivery':>18}{'ground wait':>14}{'hover':>8}"
-             f"{'flight':>9}{'charging':>10}{'makespan':>10}{'gain %':>16}"]
+    against_epds = any("reduction_vs_epds_pct" in row for row in rows)
+    width = max([15, *(len(row["variant"]) + 1 for row in rows)])
+    title = f"average delivery time, s ({spread}); gain = EPDS's reduction against A*"
+    if against_epds:
+        title += "; an added approach's gain is its own, vs EPDS its reduction against EPDS"
+    lines = ["", title,
+             f"{'network':<8}{'drones':>7}  {'variant':<{width}}{'delivery':>18}{'ground wait':>14}{'hover':>8}"
+             f"{'flight':>9}{'charging':>10}{'makespan':>10}{'gain %':>16}" + (f"{'vs EPDS %':>16}" * against_epds)]
     for row in rows:
-        gain = "" if "reduction_vs_astar_pct" not in row else \
-            _pm(row["reduction_vs_astar_pct"], row["reduction_vs_astar_pct_ci95"], 6, 1, 4)
-        lines.append(f"{row['network']:<8}{row['drones']:>7}  {row['variant']:<15}"
-                     f"{_pm(row['average_delivery_s'], row['average_delivery_s_ci95'], 9, 1, 5)}"
-                     f"{row['average_ground_wait_s']:>14.1f}{row['average_hover_s']:>8.2f}"
-                     f"{row['average_flight_s']:>9.1f}{row['average_charging_s']:>10.1f}{row['makespan_s']:>10.1f}"
-                     f"{gain:>16}")
+        line = (f"{row['network']:<8}{row['drones']:>7}  {row['variant']:<{width}}"
+                f"{_pm(row['average_delivery_s'], row['average_delivery_s_ci95'], 9, 1, 5)}"
+                f"{row['average_ground_wait_s']:>14.1f}{row['average_hover_s']:>8.2f}"
+                f"{row['average_flight_s']:>9.1f}{row['average_charging_s']:>10.1f}{row['makespan_s']:>10.1f}"
+                f"{_reduction_cell(row, 'astar')}")
+        lines.append(line + _reduction_cell(row, "epds") if against_epds else line)
     return lines
+
+
+def _reduction_cell(row: dict, reference: str) -> str:
+    """A row's reduction against ``reference`` with its interval, blank where it has none."""
+    key = f"reduction_vs_{reference}_pct"
+    cell = _pm(row[key], row[key + "_ci95"], 6, 1, 4) if key in row else ""
+    return f"{cell:>16}"
 
 
 def planning_lines(title: str, rows: list[dict]) -> list[str]:
@@ -294,13 +329,32 @@ def planning_lines(title: str, rows: list[dict]) -> list[str]:
     return lines
 
 
+def added_approaches(text: str) -> tuple[str, ...]:
+    """``--approaches``: known approach names, each once, none already a row of the comparison."""
+    from epds.composition.approaches import approach_names
+
+    try:
+        names = approach_names(text)
+    except SkywayError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    present = {label for label, _, _ in _variants(with_model=False)}
+    if taken := [name for name in names if name in present]:
+        raise argparse.ArgumentTypeError(f"{', '.join(taken)} already has a row of the comparison; name others")
+    return names
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``epds bench`` and of ``python -m epds.simulation.delivery_bench``."""
+    from epds.composition.approaches import describe_approaches
+
     parser.add_argument("--dataset", type=Path, default=None,
                         help="dataset folder the replay serves (default: the simulation config's, "
                              "data/sample_dataset)")
     parser.add_argument("--seeds", type=whole(1, MAX_SEEDS), default=10,
                         help=f"seeds per configuration (0 to N-1, each new requests and flights; at most {MAX_SEEDS})")
+    parser.add_argument("--approaches", type=added_approaches, default=(), metavar="NAME[,NAME...]",
+                        help="comma-separated approaches to add a delivery row each for, with its reduction "
+                             f"against A* and EPDS (default: none); each {describe_approaches()}")
     parser.add_argument("--model", type=Path, default=None,
                         help="trained energy model folder to add an EPDS variant with (default: none)")
     parser.add_argument("--reservation-only", action="store_true",
@@ -317,7 +371,11 @@ def run(args: argparse.Namespace) -> int:
 
     if args.reservation_only and args.model is None:
         raise SkywayError("--reservation-only compares two uses of a trained model; give --model")
-    total = 2 * args.seeds if args.reservation_only else bench_runs(args.seeds, with_model=args.model is not None)
+    if args.reservation_only and args.approaches:
+        raise SkywayError("--approaches adds rows to the delivery comparison, which --reservation-only skips; "
+                          "drop one of them")
+    total = 2 * args.seeds if args.reservation_only else \
+        bench_runs(args.seeds, with_model=args.model is not None, approaches=args.approaches)
     with ProgressBar(total, "simulations", enabled=not args.quiet) as bar:
         def out(line: str) -> None:
             if not args.json:
@@ -329,7 +387,8 @@ def run(args: argparse.Namespace) -> int:
             print_reservation(rows, out)
             result = {"reservation": rows}
         else:
-            result = run_bench(args.dataset, args.seeds, out=out, model=args.model, tick=bar.advance)
+            result = run_bench(args.dataset, args.seeds, out=out, model=args.model, tick=bar.advance,
+                               approaches=args.approaches)
     if args.json:
         print(json_text(result, indent=1, sort_keys=False))
     return 0
