@@ -94,9 +94,6 @@ class PadProblem(Problem):
             raise ConfigError(f"departure time {depart_s!r} s is not a time; give a finite simulation time")
         self.depart_s = depart_s
         self.nodes = nodes
-        self.idle = network.memo(("idle stations",),
-                                 lambda: {n: Node(n, network.pad_count(n)) for n in network.nodes})
-        """Every node with nothing reserved, for the nodes ``nodes`` leaves out."""
         self.recharge_at_destination = recharge_at_destination
 
     def successors(self, u: str, elapsed_s: float) -> list[tuple[str, float]]:
@@ -112,12 +109,17 @@ class PadProblem(Problem):
 
     def stop(self, v: str, arrival_s: float, recharge_s: float) -> Stop | None:
         """The earliest landing at ``v`` for a drone that could arrive ``arrival_s`` after
-        departure, on the pad free first for its whole stay; None if none ever is."""
+        departure, on the pad free first for its whole stay; None if none ever is. A node the
+        timelines leave out has nothing reserved: its first pad at once, as its
+        :meth:`Node.earliest_slot` would say."""
         wait = 0.0 if self.wait_at is None else max(self.wait_at(v, arrival_s), 0.0)
         earliest = self.depart_s + (arrival_s + wait)
         stay = recharge_s if v != self.dst or self.recharge_at_destination else 0.0
+        station = self.nodes.get(v)
+        if station is None:
+            return Stop(v, 0, earliest, stay, wait)
         try:
-            pad, landing = self.nodes.get(v, self.idle[v]).earliest_slot(earliest, stay)
+            pad, landing = station.earliest_slot(earliest, stay)
         except ReservationError:
             return None
         return Stop(v, pad, landing, stay, wait + (landing - earliest))
