@@ -239,29 +239,44 @@ class Node:
         time_s, pad = min(known)
         return pad, time_s
 
-    def earliest_slot(self, after_s: float, duration_s: float) -> tuple[int, float]:
+    def earliest_slot(self, after_s: float, duration_s: float, also: Node | None = None) -> tuple[int, float]:
         """(pad, start) of the earliest stay of ``duration_s`` starting at or after ``after_s``.
 
         Gaps between reservations are used when the stay fits; an interval of unknown end
-        blocks the rest of its pad.
+        blocks the rest of its pad. ``also``: a second set of timelines of the same pads
+        (stays promised but not yet reserved, :mod:`epds.planning.pad_promised`) the stay
+        must fit around too.
         """
         best: tuple[float, int] | None = None
-        for pad, timeline in enumerate(self.status):
-            start = after_s
-            for interval in timeline[_first_ending_after(timeline, after_s):]:
-                if interval.end_s is None:
-                    if start + duration_s > interval.start_s:
-                        start = math.inf
+        on_pad = self.earliest_on_pad
+        for pad in range(self.pad_count):
+            start = on_pad(pad, after_s, duration_s)
+            while also is not None and math.isfinite(start):
+                around = also.earliest_on_pad(pad, start, duration_s)
+                if around == start:
                     break
-                if start + duration_s <= interval.start_s and (duration_s > 0 or start < interval.start_s
-                                                                 or interval.end_s > interval.start_s):
-                    break
-                start = max(start, interval.end_s)
+                start = on_pad(pad, around, duration_s)
             if best is None or start < best[0]:
                 best = (start, pad)
         if best is None or math.isinf(best[0]):
             raise ReservationError(f"node {self.id}: every pad is held for an unknown time")
         return best[1], best[0]
+
+    def earliest_on_pad(self, pad: int, after_s: float, duration_s: float) -> float:
+        """The start of the earliest stay of ``duration_s`` on ``pad`` at or after ``after_s``
+        (infinite when a stay of unknown end blocks it): the rule of :meth:`earliest_slot`."""
+        timeline = self.status[pad]
+        start = after_s
+        for interval in timeline[_first_ending_after(timeline, after_s):]:
+            if interval.end_s is None:
+                if start + duration_s > interval.start_s:
+                    start = math.inf
+                break
+            if start + duration_s <= interval.start_s and (duration_s > 0 or start < interval.start_s
+                                                             or interval.end_s > interval.start_s):
+                break
+            start = max(start, interval.end_s)
+        return start
 
     def reserve(self, drone: int, start_s: float, end_s: float | None = None,
                 status: str = PRED_RECHARGING, pad: int | None = None, *, fresh: bool = False) -> tuple[Node, int]:

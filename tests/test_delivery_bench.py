@@ -86,3 +86,15 @@ def test_the_docstring_examples_run():
     for module in (approaches, delivery_bench):
         result = doctest.testmod(module, raise_on_error=False)
         assert result.attempted > 0 and result.failed == 0
+
+
+def test_a_faster_pace_shortens_every_stop_and_so_every_delivery():
+    """``--stop-recharge-s`` sets the pads' pace the comparison runs at: 50 s a stop recharges a
+    third as long as 150 s, so the same requests and flights are delivered sooner."""
+    settings = load_settings()
+    slow, fast = (delivery_comparison(settings.with_values(stop_recharge_s=pace), None, networks=("cbd7",),
+                                      drones=(4,), seeds=1) for pace in (150.0, 50.0))
+    for before, after in zip(slow, fast):
+        assert before["variant"] == after["variant"]
+        assert after["average_delivery_s"] < before["average_delivery_s"]
+        assert after["average_charging_s"] < before["average_charging_s"]

@@ -25,7 +25,7 @@ from epds.composition import (
     approach,
     initial_composition,
 )
-from epds.composition.approaches import describe_approaches
+from epds.composition.approaches import ONLINE_APPROACHES, describe_approaches
 from epds.core.errors import ConfigError
 from epds.replay import ReplayBackend
 from epds.simulation import DELIVERED, load_run, load_settings, run_requests
@@ -47,7 +47,7 @@ def test_planner_regime_discipline_names_parse_and_a_bad_discipline_is_refused_w
     assert approach("astar/oracle/shortest-stay") == Approach("astar", Regime.ORACLE, Discipline.SHORTEST_STAY)
     assert approach("epds/predicted/bounded-wait") == Approach("epds", Regime.PREDICTED, Discipline.BOUNDED_WAIT)
     assert len(PRIORITY_APPROACHES) == len(PLANNERS) * len(Regime) * (len(Discipline) - 1)
-    assert set(EVERY_APPROACH) == set(APPROACHES) | set(PRIORITY_APPROACHES)
+    assert set(EVERY_APPROACH) == set(APPROACHES) | set(PRIORITY_APPROACHES) | set(ONLINE_APPROACHES)
     assert "shortest-stay, bounded-wait" in describe_approaches()
     with pytest.raises(ConfigError, match="a discipline of shortest-stay, bounded-wait"):
         approach("astar/oracle/lifo")

@@ -97,6 +97,8 @@ networks = ["cbd7"]
 drones = [8]
 speed_mps = [0.06]
 stop_recharge_s = [50.0, 150.0]
+disciplines = ["shortest-stay"]
+new_planners = ["pad-aware"]
 
 [gap]
 networks = ["cbd7"]
@@ -104,6 +106,13 @@ drones = [4]
 work_limit = 2.0
 time_limit_s = 60.0
 workers = 1
+new_approaches = ["astar/oracle/shortest-stay", "pad-aware/oracle"]
+target_ratio = 1.03
+
+[load]
+networks = ["cbd7"]
+drones_per_pad = [0.5, 2.0]
+new_approaches = ["astar/oracle/shortest-stay", "pad-aware/oracle"]
 
 [quick.run]
 seeds = 3
@@ -128,6 +137,8 @@ DATA_FILES = {
                                 "late_predictions", "missed_predictions")),
     "gap": ("gap.csv", ("network", "drones", "approach", "ratio", "ratio_low", "ratio_high", "ratio_to_bound",
                         "optimal_share", "median_solve_s", "below_bound", "optimum_s", "lower_bound_s")),
+    "load": ("load.csv", ("network", "drones_per_pad", "drones", "variant", "delivery_s", "reduction_vs_astar_pct",
+                          "reduction_vs_astar_pct_low", "reduction_vs_epds_pct", "reduction_vs_epds_pct_high")),
 }
 TIMING_COLUMNS = ("execution_ms", "scheduling_ms", "prediction_ms", "total_ms", "median_solve_s")
 
@@ -209,8 +220,9 @@ def test_every_point_has_its_seeds_finite_values_and_intervals_around_means(tiny
     out, _ = tiny_run
     expected_points = {"rmse_table.csv": 3 + 3, "length_rmse.csv": 2 * 2, "execution_time.csv": 2 * 2 * 4,
                        "delivery_time.csv": 2 * 2 * 6, "length_delivery.csv": 2 * 2 * 3,
-                       "speed_recharge.csv": 2 * 2 * 3, "network_size.csv": 2 * 4, "regimes.csv": 2 * 8,
-                       "regime_effects.csv": 2, "gap.csv": 16}
+                       "speed_recharge.csv": 2 * 2 * 3, "network_size.csv": 2 * 4,
+                       "regimes.csv": 2 * (8 + 8 + 4), "regime_effects.csv": 2, "gap.csv": 16 + 2,
+                       "load.csv": 2 * 4}
     for name, count in expected_points.items():
         rows = _rows(out / name)
         assert len(rows) == count, name
@@ -230,7 +242,7 @@ def test_every_point_has_its_seeds_finite_values_and_intervals_around_means(tiny
         assert int(row["delivered"]) == int(row["requests"])
         if row["variant"] == "astar/landing-report":
             assert abs(_number(row["reduction_vs_astar/landing-report_pct"])) < 1e-9
-        predictive = row["variant"].endswith("/predicted")
+        predictive = row["variant"].split("/")[1] == "predicted"
         assert (int(row["predictions"]) > 0) == predictive, row["variant"]
     for row in _rows(out / "regime_effects.csv"):
         assert 0 <= int(row["worse_oracle_than_landing-report"]) <= int(row["runs_per_pair"])
@@ -598,3 +610,23 @@ def test_a_ray_unit_whose_worker_dies_is_run_again(tmp_path):
         assert runner.result(runner.submit({"key": "u"}, {})) == {"key": "u", "attempt": 2}
     finally:
         runner.close()
+
+
+def test_the_rows_beyond_the_paper_are_the_configured_ones(tiny_run, tiny_config):
+    out, _ = tiny_run
+    config = load_config(tiny_config)
+    gap_approaches = [r["approach"] for r in _rows(out / "gap.csv")]
+    assert gap_approaches[-2:] == config["gap"]["new_approaches"]
+    assert {r["variant"] for r in _rows(out / "regimes.csv")} >= {"astar/oracle/shortest-stay",
+                                                                  "epds/landing-report/shortest-stay",
+                                                                  "pad-aware/pad-free", "pad-aware/oracle"}
+    never_worse = _rows(out / "regimes_never_worse.csv")
+    assert [(r["planner"], r["discipline"]) for r in never_worse] == [
+        ("astar", "fcfs"), ("epds", "fcfs"), ("astar", "shortest-stay"), ("epds", "shortest-stay"),
+        ("pad-aware", "fcfs"), ("all", "fcfs"), ("all", "shortest-stay")]
+    assert [int(r["paired_runs"]) for r in never_worse] == [4, 4, 4, 4, 4, 12, 8]
+    load_rows = _rows(out / "load.csv")
+    assert {(r["drones_per_pad"], r["drones"]) for r in load_rows} == {("0.5", "5"), ("2.0", "20")}  # cbd7: 10 pads
+    assert {r["variant"] for r in load_rows} == {"astar", "epds", *config["load"]["new_approaches"]}
+    report = (out / "report.md").read_text()
+    assert report.count("(beyond the paper)") == 2 and "against the target 1.03" in report

@@ -84,7 +84,9 @@ def test_a_short_stay_lands_in_the_gap_before_a_later_reservation(cbd7, regime):
     settings, network = cbd7
     requests = [ER(0, "N1", "N6", 0.0), ER(1, "N5", "N6", 0.0, release_s=150.0)]
     astar = simulate(network, requests, approach_name=f"astar/{regime}", settings=settings).outcomes
-    aware = simulate(network, requests, approach_name=f"pad-aware/{regime}", settings=settings).outcomes
+    flown = simulate(network, requests, approach_name=f"pad-aware/{regime}", settings=settings)
+    aware = flown.outcomes
+    assert [(g.drone, g.node) for g in flown.grants if g.gap] == [(1, "N6")]
     assert aware[0] == astar[0]
     assert astar[1].legs[0].landing_s == pytest.approx(astar[0].legs[-1].leave_s, abs=1e-9)
     short, later = aware[1].legs[0], aware[0].legs[-1]
@@ -95,7 +97,7 @@ def test_a_short_stay_lands_in_the_gap_before_a_later_reservation(cbd7, regime):
 
 
 def test_the_existing_names_keep_their_meaning():
-    assert PLANNERS == ("astar", "dijkstra", "bellman-ford", "brute-force", "epds", "pad-aware")
+    assert PLANNERS[:6] == ("astar", "dijkstra", "bellman-ford", "brute-force", "epds", "pad-aware")
     assert approach("epds").planner == "epds" and approach("epds").regime is Regime.PREDICTED
     for name in ("astar", "dijkstra", "bellman-ford", "brute-force", "pad-aware"):
         assert ALIASES[name] == approach(f"{name}/landing-report")

@@ -126,7 +126,7 @@ def test_aliases_name_the_papers_approaches():
     assert approach("epds").regime is Regime.PREDICTED and approach("epds").planner == "epds"
     for name in ("astar", "dijkstra", "bellman-ford", "brute-force"):
         assert approach(name).regime is Regime.LANDING_REPORT and approach(name).planner == name
-    assert len(APPROACHES) == 6 + 6 * len(Regime)
+    assert len(APPROACHES) == 7 + 7 * len(Regime)
     with pytest.raises(ConfigError, match="planner/regime"):
         approach("astar/clairvoyant")
 

@@ -86,8 +86,10 @@ def check_invariants(result, requests, network, settings):
         for (_, e1, _), (s2, _, _) in itertools.pairwise(items):
             assert e1 <= s2 + 1e-9
     grants: dict[str, list] = {}
+    in_gaps = {(g.node, g.drone) for g in result.grants if g.gap}
     for grant in result.grants:
-        grants.setdefault(grant.node, []).append(grant)
+        if not grant.gap:
+            grants.setdefault(grant.node, []).append(grant)
     for items in grants.values():
         arrivals = [g.priority_s for g in items]
         assert arrivals == sorted(arrivals)
@@ -96,7 +98,8 @@ def check_invariants(result, requests, network, settings):
         for position, g in enumerate(items):
             granted_order[(node, g.drone)] = position
     for (node, pad), items in stays.items():
-        landings = sorted((round(start, 9), granted_order[(node, drone)]) for start, _, drone in items)
+        landings = sorted((round(start, 9), granted_order[(node, drone)]) for start, _, drone in items
+                          if (node, drone) not in in_gaps)
         assert [g for _, g in landings] == sorted(g for _, g in landings)
     for node in result.nodes.values():
         for timeline in node.status:

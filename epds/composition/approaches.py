@@ -19,7 +19,9 @@ third part), the shortest expected stay (``shortest-stay``), or the shortest sta
 bound on each request's wait (``bounded-wait``).
 
 An approach is named ``planner/regime`` (``astar/pad-free``, ``epds/oracle``), FCFS, or
-``planner/regime/discipline`` (``astar/oracle/shortest-stay``). The paper's names stay as
+``planner/regime/discipline`` (``astar/oracle/shortest-stay``); ``online/oracle`` and
+``online/landing-report`` are the online re-optimiser (:mod:`epds.optimum.online`: no planner
+of its own, the replay only). The paper's names stay as
 aliases: ``epds`` is the EPDS heuristic with prediction; ``astar``,
 ``dijkstra``, ``bellman-ford`` and ``brute-force`` are those planners with the landing report,
 the no-prediction rule of the paper's baselines (a reactive scheduler that learns of a stay
@@ -84,6 +86,15 @@ class Approach:
     regime: Regime
     discipline: Discipline = Discipline.FCFS
 
+    @property
+    def replay_only(self) -> bool:
+        """Only the replay backend can run it (:data:`REPLAY_ONLY`).
+
+        >>> approach("online/landing-report").replay_only, approach("astar").replay_only
+        (True, False)
+        """
+        return self.planner in REPLAY_ONLY
+
 
 PLANNERS = tuple(PLANNER_MODULES)
 """The planners an approach can use."""
@@ -106,7 +117,29 @@ PRIORITY_APPROACHES: dict[str, Approach] = {
 }
 """Each planner with each regime and a discipline other than FCFS (``planner/regime/discipline``)."""
 
-EVERY_APPROACH: dict[str, Approach] = {**APPROACHES, **PRIORITY_APPROACHES}
+ONLINE = "online"
+"""The planner part of the online re-optimiser's approaches: the CP-SAT schedule of
+:mod:`epds.optimum` re-solved at each event, paths and take-offs together."""
+
+ONLINE_REGIMES = (Regime.ORACLE, Regime.LANDING_REPORT)
+"""The regimes it runs under: stays known with the request, or when the drone lands."""
+
+ONLINE_APPROACHES: dict[str, Approach] = {f"{ONLINE}/{regime}": Approach(ONLINE, regime) for regime in ONLINE_REGIMES}
+"""The online re-optimiser by name (``online/oracle``, ``online/landing-report``)."""
+
+RUNNERS: dict[str, str] = {ONLINE: "epds.optimum.online:run_online"}
+"""Approaches not flown by a planner's composition, by planner part: the function that runs one
+(``module:function``, called as :func:`epds.simulation.simulate` is), imported by name as the
+module sits above the simulation (:mod:`epds.optimum` imports it)."""
+
+REPLAY_ONLY = frozenset(RUNNERS)
+"""Planner parts whose approaches need the replay's draws (the whole instance known to solve
+it): no other backend can run them."""
+REPLAY_ONLY_REASON = ("they solve over every flight's drawn time and energy, which no backend but the replay can "
+                      "tell before it flies; run them with `epds simulate`")
+"""Why, in the words of every refusal."""
+
+EVERY_APPROACH: dict[str, Approach] = {**APPROACHES, **PRIORITY_APPROACHES, **ONLINE_APPROACHES}
 """Every approach by name, whatever its discipline."""
 
 
@@ -114,7 +147,8 @@ def describe_approaches() -> str:
     """Every approach name in a few words, for a command line's help and a bad name's error."""
     return (f"an alias ({', '.join(ALIASES)}), planner/regime or planner/regime/discipline, with a planner of "
             f"{', '.join(PLANNERS)}, a regime of {', '.join(str(r) for r in Regime)} and a discipline of "
-            f"{', '.join(str(d) for d in Discipline if d is not Discipline.FCFS)} ({Discipline.FCFS} without one)")
+            f"{', '.join(str(d) for d in Discipline if d is not Discipline.FCFS)} ({Discipline.FCFS} without one), "
+            f"or the online re-optimiser ({', '.join(ONLINE_APPROACHES)}, replay only)")
 
 
 REASON_UNREACHABLE = "unreachable within battery range"

@@ -76,7 +76,9 @@ SAME_TIME_S = 1e-9
 
 @dataclass(frozen=True)
 class Grant:
-    """A pad granted at ``node``: the log that shows FCFS order."""
+    """A pad granted at ``node``: the log that shows FCFS order. ``gap``: granted into a gap a
+    pad-aware plan found before a later reservation (:meth:`ControlCenter._grant_gap`), which
+    delays no one and so stands outside the node's order."""
 
     node: str
     drone: int
@@ -85,6 +87,7 @@ class Grant:
     granted_s: float
     pad: int
     takeoff_s: float
+    gap: bool = False
 
 
 @dataclass
@@ -205,7 +208,7 @@ class ControlCenter:
             return None
         self.nodes[request.node] = state
         self.gaps += 1
-        return self._book(request, pad, takeoff, now_s, Changes())
+        return self._book(request, pad, takeoff, now_s, Changes(), gap=True)
 
     def wake(self, now_s: float) -> Changes:
         """Grant what was held back at the nodes whose earliest due time has come."""
@@ -334,10 +337,12 @@ class ControlCenter:
             self._book(request, pad, takeoff, now_s, changes)
         return changes
 
-    def _book(self, request: _Request, pad: int, takeoff_s: float, now_s: float, changes: Changes) -> Changes:
+    def _book(self, request: _Request, pad: int, takeoff_s: float, now_s: float, changes: Changes,
+              gap: bool = False) -> Changes:
         """The grant of a pad already reserved: its booking, its log entry, its take-off."""
         self.bookings[request.drone] = _Booking(request, takeoff_s)
-        self.grants.append(Grant(request.node, request.drone, request.priority_s, request.rank, now_s, pad, takeoff_s))
+        self.grants.append(Grant(request.node, request.drone, request.priority_s, request.rank, now_s, pad, takeoff_s,
+                                 gap))
         changes.takeoffs[request.drone] = takeoff_s
         changes.nodes.add(request.node)
         return changes

@@ -21,6 +21,7 @@ from epds.core.errors import RouteError, SkywayError
 from epds.definitions import ECS, EPDS, ER, PRED_RECHARGING, RSC, DroneSpec, Node, PayloadError, detect_congestion
 from epds.network import SkywayNetwork
 from epds.planning import TIMELINE_PLANNERS, NoFeasiblePath, Planner, PlanResult, planner
+from epds.planning.pad_promised import PromisedStays, promised_stays  # noqa: F401  (the scheduler's)
 
 @dataclass(frozen=True)
 class Failure:
@@ -81,13 +82,17 @@ def plan_one(plan: Planner, request: ER, network: SkywayNetwork, *, speed: float
 
 
 def replan(request: ER, network: SkywayNetwork, planner_name: str, *, speed: float, drone: DroneSpec,
-           depart_s: float, nodes: Mapping[str, Node], recharge_at_destination: bool) -> PlanResult | None:
+           depart_s: float, nodes: Mapping[str, Node], recharge_at_destination: bool,
+           promised: PromisedStays | None = None) -> PlanResult | None:
     """The request planned again when its drone is ready to leave at ``depart_s``, over the
-    control center's timelines ``nodes``; None when no path lands anywhere the timelines tell
-    (every pad of a node held for a stay of unknown end): the request then keeps its path."""
+    control center's timelines ``nodes`` (and ``promised``, for a planner that reads it:
+    :func:`epds.planning.pad_promised.promised_stays`); None when no path lands anywhere the
+    timelines tell (every pad of a node held for a stay of unknown end): the request then
+    keeps its path."""
+    extra = {} if promised is None else {"promised": promised}
     try:
         return plan_one(planner(planner_name), request, network, speed=speed, drone=drone, depart_s=depart_s,
-                        nodes=nodes, recharge_at_destination=recharge_at_destination)
+                        nodes=nodes, recharge_at_destination=recharge_at_destination, **extra)
     except NoFeasiblePath:
         return None
 

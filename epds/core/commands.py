@@ -24,7 +24,7 @@ from pathlib import Path
 
 from epds.core.errors import SkywayError
 from epds.core.interrupts import SIGNAL_EXIT_BASE, interruptible, interruption
-from epds.core.limits import MAX_SEED
+from epds.core.limits import MAX_RUN_S, MAX_SEED
 from epds.core.single_file import writing_as
 
 EXIT_INPUT_ERROR = 2
@@ -205,6 +205,15 @@ def add_drones(parser: argparse.ArgumentParser, help: str, default: int | None =
 def add_seed(parser: argparse.ArgumentParser, help: str, default: int | None = 0) -> None:
     """``--seed``: the seed of every random draw the command makes, 0 to ``MAX_SEED``."""
     parser.add_argument("--seed", type=whole(0, MAX_SEED), default=default, help=help)
+
+
+def add_stop_recharge(parser: argparse.ArgumentParser, default_text: str = "from the config, 150 s") -> None:
+    """``--stop-recharge-s``: the pads' pace, as the average recharge of a stop
+    (:func:`epds.simulation.with_stop_recharge` applies it)."""
+    parser.add_argument("--stop-recharge-s", type=number(1.0, MAX_RUN_S, unit="s"), default=None,
+                        help="set the pads' pace so that a stop recharges this long on average over the "
+                             "network's segments, in proportion to the energy it puts back (the paper's "
+                             f"recharging time: 50-150 s; default {default_text})")
 
 
 def add_json(parser: argparse.ArgumentParser, help: str = "print the result as one JSON object") -> None:

@@ -16,11 +16,17 @@ from epds.core.file_io import digest_of
 from epds.core.config import Field, check_section, check_value, read_toml
 from epds.core.errors import ConfigError
 from epds.core.limits import MAX_RUN_S
+from epds.composition.approaches import PLANNERS, Discipline, approach
 from epds.network import parse_network_name
 from epds.core.paths import resolve, shipped
 
 MODEL_NAMES = ("rnn-vbat", "bilstm-vbat", "bilstm-all", "bilstm-pca")
 """The paper's model table: model kind and feature selection."""
+BEYOND_FCFS = tuple(str(d) for d in Discipline if d is not Discipline.FCFS)
+"""The pad disciplines experiment 8 adds as rows beside the paper's first come, first served."""
+PAPER_APPROACHES = {"gap": ("astar", "dijkstra", "bellman-ford", "epds"), "load": ("astar", "epds")}
+"""The paper's planners each section already flies (under every regime in [gap], as the paper's
+aliases in [load]): a new approach is none of them."""
 
 _LENGTH = Field(int, minimum=2, maximum=1000)
 _EPOCHS = Field(int, minimum=1, maximum=1000)
@@ -91,6 +97,8 @@ _SPECS: dict[str, dict[str, Field]] = {
         "drones": Field(list),
         "speed_mps": Field(list),
         "stop_recharge_s": Field(list),
+        "disciplines": Field(list),
+        "new_planners": Field(list),
     },
     "gap": {
         "networks": Field(list),
@@ -98,6 +106,13 @@ _SPECS: dict[str, dict[str, Field]] = {
         "work_limit": Field(float, minimum=0.0, exclusive_minimum=True, maximum=86_400.0),
         "time_limit_s": Field(float, minimum=0.0, exclusive_minimum=True, maximum=86_400.0, unit="s"),
         "workers": Field(int, minimum=1, maximum=256),
+        "new_approaches": Field(list),
+        "target_ratio": Field(float, minimum=1.0),
+    },
+    "load": {
+        "networks": Field(list),
+        "drones_per_pad": Field(list),
+        "new_approaches": Field(list),
     },
 }
 
@@ -118,6 +133,12 @@ _LISTS: dict[tuple[str, str], Field] = {
     ("rmse_table", "models"): Field(str, choices=MODEL_NAMES),
     ("gap", "networks"): Field(str),
     ("gap", "drones"): Field(int, minimum=1, maximum=200),
+    ("gap", "new_approaches"): Field(str),
+    ("regimes", "disciplines"): Field(str, choices=BEYOND_FCFS),
+    ("regimes", "new_planners"): Field(str),
+    ("load", "networks"): Field(str),
+    ("load", "drones_per_pad"): Field(float, minimum=0.0, exclusive_minimum=True, maximum=100.0),
+    ("load", "new_approaches"): Field(str),
 }
 """Element specs of the list fields; every list must be non-empty and free of repeats."""
 
@@ -205,12 +226,34 @@ def _check_relations(sections: dict, where: str) -> None:
     for section, name in (("length_sweep", "network"), ("speed_recharge", "network"),
                           ("drones", "timing_network")):
         _check_network(sections[section][name], f"{where} [{section}] {name}")
-    for section in ("drones", "regimes", "gap"):
+    for section in ("drones", "regimes", "gap", "load"):
         for name in sections[section]["networks"]:
             _check_network(name, f"{where} [{section}] networks")
     if sections["drones"]["timing_network"] not in sections["drones"]["networks"]:
         raise ConfigError(f"{where} [drones] timing_network '{sections['drones']['timing_network']}' "
                           f"must be one of networks {sections['drones']['networks']}")
+
+
+    for section in ("gap", "load"):
+        _check_new_approaches(sections[section]["new_approaches"], PAPER_APPROACHES[section],
+                              f"{where} [{section}] new_approaches")
+    paper_planners = PAPER_APPROACHES["load"]
+    for name in sections["regimes"]["new_planners"]:
+        if name not in PLANNERS or name in paper_planners:
+            raise ConfigError(f"{where} [regimes] new_planners: '{name}' is not a new planner; choose among "
+                              f"{[p for p in PLANNERS if p not in paper_planners]}")
+
+
+def _check_new_approaches(names: list[str], paper: tuple[str, ...], where: str) -> None:
+    """Each name is an approach (:func:`epds.composition.approach`) the section does not fly already."""
+    for name in names:
+        try:
+            chosen = approach(name)
+        except ConfigError as exc:
+            raise ConfigError(f"{where}: {exc}") from None
+        if chosen.planner in paper and chosen.discipline is Discipline.FCFS:
+            raise ConfigError(f"{where}: '{name}' is one of the paper's rows already; name an approach beyond "
+                              "them (another planner, or a discipline as a third part)")
 
 
 def _check_network(name: str, where: str) -> None:

@@ -181,7 +181,7 @@ def speed_recharge_unit(unit: dict, context: dict) -> tuple[dict, dict]:
 
 def regimes_unit(unit: dict, context: dict) -> tuple[dict, dict]:
     p = unit["params"]
-    return compare(context, p["network"], p["drones"], unit["seed"], REGIME_VARIANTS,
+    return compare(context, p["network"], p["drones"], unit["seed"], regime_variants(context["config"]["regimes"]),
                    predictor=scheduler_predictor(context), speed_mps=p["speed_mps"],
                    stop_recharge_s=p["stop_recharge_s"])
 
@@ -310,6 +310,8 @@ def _mean(values: list[float | None]) -> float | None:
 
 REGIME_NAMES = ("network", "drones", "speed_mps", "stop_recharge_s")
 REGIME_BASELINES = ("astar/pad-free", "astar/landing-report")
+BEYOND_BASELINES = ("astar/landing-report", "epds/predicted")
+"""What each row beyond the paper is set against: A* with the landing report (the paper's A*) and EPDS."""
 REGIME_HEADLINE_PAIRS = (("epds/predicted", "astar/pad-free"), ("epds/predicted", "astar/landing-report"),
                          ("astar/predicted", "astar/landing-report"), ("epds/landing-report", "astar/landing-report"),
                          ("astar/oracle", "astar/landing-report"), ("astar/landing-report", "astar/pad-free"))
@@ -320,6 +322,63 @@ MORE_INFORMATION = (("pad-free", "landing-report"), ("landing-report", "oracle")
                     ("landing-report", "predicted"))
 """Pairs (less, more) of regimes, the second knowing each stay no later than the first
 (``predicted`` only when its prediction is right)."""
+
+
+def new_regime_variants(grid: dict) -> tuple[str, ...]:
+    """The rows beyond the paper's in experiment 8 (``[regimes] disciplines`` and ``new_planners``).
+
+    >>> new_regime_variants({"disciplines": ["shortest-stay"], "new_planners": ["pad-aware"]})[:2]
+    ('astar/pad-free/shortest-stay', 'astar/landing-report/shortest-stay')
+    """
+    return (tuple(f"{planner}/{regime}/{discipline}" for discipline in grid["disciplines"]
+                  for planner in REGIME_PLANNERS for regime in REGIME_ORDER)
+            + tuple(f"{planner}/{regime}" for planner in grid["new_planners"] for regime in REGIME_ORDER))
+
+
+def regime_variants(grid: dict) -> tuple[str, ...]:
+    """Every row of experiment 8: the paper's planners under every regime, then those beyond it."""
+    return REGIME_VARIANTS + new_regime_variants(grid)
+
+
+def regime_families(grid: dict) -> tuple[tuple[str, str], ...]:
+    """(planner, discipline) of every row family of experiment 8, the paper's first; a family's
+    rows are its planner under each regime with its discipline (``fcfs``: no third part)."""
+    return (tuple((planner, "fcfs") for planner in REGIME_PLANNERS)
+            + tuple((planner, discipline) for discipline in grid["disciplines"] for planner in REGIME_PLANNERS)
+            + tuple((planner, "fcfs") for planner in grid["new_planners"]))
+
+
+def family_variant(planner: str, regime: str, discipline: str) -> str:
+    """The approach name of a planner under a regime with a discipline (FCFS names no third part)."""
+    return f"{planner}/{regime}" if discipline == "fcfs" else f"{planner}/{regime}/{discipline}"
+
+
+NEVER_WORSE_TOLERANCE_S = 1e-6
+"""A run counts as an exception only when the oracle is later by more than float noise."""
+
+
+def never_worse(records: list[dict], families: Sequence[tuple[str, str]]) -> list[dict]:
+    """"Never worse with more information": per (planner, discipline), over every paired run of the
+    records (points x seeds), the oracle's average delivery time less the landing report's (s,
+    mean and 95 % interval over the runs; negative where the oracle is sooner), and the
+    exceptions, the runs where the oracle is later. Then one row per discipline over its planners
+    (``planner`` ``all``). Runs where either is missing are not paired."""
+    rows, by_discipline = [], {}
+    for planner, discipline in families:
+        oracle, report = (family_variant(planner, r, discipline) for r in ("oracle", "landing-report"))
+        differences = [value(r, oracle, "delivery_s") - value(r, report, "delivery_s") for r in records
+                       if "runs" in r["result"] and value(r, oracle, "delivery_s") is not None
+                       and value(r, report, "delivery_s") is not None]
+        by_discipline.setdefault(discipline, []).extend(differences)
+        rows.append(_never_worse_row(planner, discipline, differences))
+    return rows + [_never_worse_row("all", discipline, differences)
+                   for discipline, differences in by_discipline.items()]
+
+
+def _never_worse_row(planner: str, discipline: str, differences: list[float]) -> dict:
+    return {"planner": planner, "discipline": discipline, "paired_runs": len(differences),
+            **flatten("oracle_minus_landing_report_s", interval(differences)),
+            "exceptions": sum(d > NEVER_WORSE_TOLERANCE_S for d in differences)}
 
 
 def paired_reduction(cell: list[dict], ours: str, baseline: str) -> dict:

@@ -36,6 +36,12 @@ BOUND_TOLERANCE_S = 1e-6
 """A run counts as below the bound only when it is lower by more than float noise."""
 
 
+def gap_variants(grid: dict) -> tuple[str, ...]:
+    """Every row of experiment 9: each planner under each regime, then ``[gap] new_approaches``
+    (beyond the paper)."""
+    return GAP_VARIANTS + tuple(grid["new_approaches"])
+
+
 def gap_unit(unit: dict, context: dict) -> tuple[dict, dict]:
     """Every approach flown, then the optimum of the same instance solved."""
     from epds.optimum import OptimumError, ReplayMismatch, build_instance, load_optimum_config, replay, solve_optimum
@@ -43,7 +49,7 @@ def gap_unit(unit: dict, context: dict) -> tuple[dict, dict]:
     p, grid = unit["params"], context["config"]["gap"]
     prepared = delivery.point(context, p["network"], p["drones"], unit["seed"])
     net, run_settings, requests = prepared
-    result, timing = delivery.compare(context, p["network"], p["drones"], unit["seed"], GAP_VARIANTS,
+    result, timing = delivery.compare(context, p["network"], p["drones"], unit["seed"], gap_variants(grid),
                                       predictor=delivery.scheduler_predictor(context), prepared=prepared)
     solver = replace(load_optimum_config(), time_limit_s=float(grid["time_limit_s"]),
                      work_limit=float(grid["work_limit"]), workers=int(grid["workers"]))
@@ -71,8 +77,8 @@ def _optimum(record: dict) -> dict | None:
     return found if found.get("status") not in (None, "none") else None
 
 
-def gap_rows(records: list[dict]) -> list[dict]:
-    """Per point and approach: the ratio to the optimum found and to the proven bound (mean and
+def gap_rows(records: list[dict], variants: tuple[str, ...] = GAP_VARIANTS) -> list[dict]:
+    """Per point and approach of ``variants``: the ratio to the optimum found and to the proven bound (mean and
     95 % interval over seeds), how many seeds were solved to proven optimality, the median
     solve time, and how many runs fell below the bound (none may)."""
     rows = []
@@ -88,7 +94,7 @@ def gap_rows(records: list[dict]) -> list[dict]:
                   "median_solve_s": statistics.median(solve_times) if solve_times else math.nan}
         common.update(flatten("optimum_s", interval([o["average_delivery_s"] for o in solved if o])))
         common.update(flatten("lower_bound_s", interval([o["lower_bound_s"] for o in solved if o])))
-        for variant in GAP_VARIANTS:
+        for variant in variants:
             ratios, bound_ratios, below, unmatched = [], [], 0, 0
             for record, found in zip(cell, solved):
                 run = record["result"]["runs"].get(variant)
@@ -107,6 +113,19 @@ def gap_rows(records: list[dict]) -> list[dict]:
             row["unmatched_seeds"] = unmatched
             rows.append(row)
     return rows
+
+
+def best_of(rows: list[dict], approaches: tuple[str, ...]) -> dict[tuple, dict]:
+    """Per point, the row of ``approaches`` with the least mean ratio to the optimum (the first
+    of them on a tie; points where none has a finite ratio are left out)."""
+    best: dict[tuple, dict] = {}
+    for row in rows:
+        if row["approach"] not in approaches or not math.isfinite(row["ratio"]):
+            continue
+        key = tuple(row[n] for n in GAP_NAMES)
+        if key not in best or row["ratio"] < best[key]["ratio"]:
+            best[key] = row
+    return dict(sorted(best.items()))
 
 
 def closed_share(rows: list[dict], ours: str, baseline: str) -> dict[tuple, float]:

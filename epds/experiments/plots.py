@@ -399,3 +399,31 @@ def gap(rows: Sequence[dict], path: Path) -> Path:
     fig.suptitle(f"Gap to the optimum (CP-SAT, the same paths, flights and stays), {_over_seeds(rows)}",
                  fontsize=TITLE_PT + 2)
     return _save(fig, path)
+
+
+BASELINE_NAMES = {"astar": "A* (landing report)", "epds": "EPDS"}
+NEW_COLORS = ("tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "tab:gray", "tab:red", "tab:green")
+"""Colours of the approaches beyond the paper, in the order the configuration names them."""
+
+
+def load(rows: Sequence[dict], approaches: Sequence[str], baselines: Sequence[str], path: Path) -> Path:
+    """The load experiment (beyond the paper): each new approach's reduction of the average
+    delivery time against a baseline, %, against drones per pad, with its 95 % band; one panel
+    per network (columns) and baseline (lines of panels)."""
+    plt = _pyplot()
+    networks = sorted({r["network"] for r in rows}, key=lambda n: (n != "cbd7", n))
+    fig, axes = plt.subplots(len(baselines), len(networks), figsize=(5.6 * len(networks), 4.4 * len(baselines)),
+                             squeeze=False)
+    for line, baseline in enumerate(baselines):
+        for ax, network in zip(axes[line], networks):
+            for k, variant in enumerate(approaches):
+                xs, mean, low, high = _series(rows, "drones_per_pad", f"reduction_vs_{baseline}_pct",
+                                              variant=variant, network=network)
+                _line(ax, xs, mean, low, high, band=True, color=NEW_COLORS[k % len(NEW_COLORS)], label=variant)
+            ax.axhline(0.0, color="black", lw=0.8)
+            ax.set_xscale("log", base=2)
+            _finish(ax, "drones per pad", "reduction of the average delivery time (%)",
+                    f"{network}: against {BASELINE_NAMES.get(baseline, baseline)}", legend="best")
+    fig.suptitle(f"Beyond the paper: reduction against the paper's approaches vs load, {_over_seeds(rows)}",
+                 fontsize=TITLE_PT + 2)
+    return _save(fig, path)

@@ -31,7 +31,7 @@ from epds.core.figures import figure_suffix
 from epds.core.outputs import OutputFolder
 from epds.core.interrupts import keeping
 from epds.core.processes import die_with_parent, finish_child
-from epds.experiments import delivery, gap, plots, prediction, report
+from epds.experiments import delivery, gap, load, plots, prediction, report
 from epds.experiments.cache import clear_cache
 from epds.experiments.config import ExperimentsConfig, digest, load_config
 from epds.experiments.engines import check_engine, start_engine
@@ -413,29 +413,45 @@ def _network_size(out: Outputs, config: dict, records: list[dict], store: Store)
 
 
 def _regimes(out: Outputs, config: dict, records: list[dict], store: Store) -> dict:
-    names = delivery.REGIME_NAMES
-    rows = delivery.delivery_rows(records, names, delivery.REGIME_VARIANTS, delivery.REGIME_BASELINES)
+    names, grid = delivery.REGIME_NAMES, config["regimes"]
+    rows = delivery.delivery_rows(records, names, delivery.regime_variants(grid), delivery.REGIME_BASELINES)
+    paper_rows = [r for r in rows if r["variant"] in delivery.REGIME_VARIANTS]
     effects = delivery.regime_effects(records)
+    never_worse = delivery.never_worse(records, delivery.regime_families(grid))
     files = {**out.csv("regimes", rows), **out.csv("regime_effects", effects),
-             **out.figure("regimes", lambda path: plots.regimes(rows, path))}
-    grid = config["regimes"]
+             **out.csv("regimes_never_worse", never_worse),
+             **out.figure("regimes", lambda path: plots.regimes(paper_rows, path))}
+    beyond = {variant: {base: delivery.reduction_over_points(records, variant, base)
+                        for base in delivery.BEYOND_BASELINES}
+              for variant in delivery.new_regime_variants(grid)}
     corner = (min(grid["speed_mps"]), min(grid["stop_recharge_s"]))
     overall = {f"{ours} vs {base}": delivery.reduction_over_points(records, ours, base)
                for ours, base in delivery.REGIME_HEADLINE_PAIRS}
     at_corner = {f"{ours} vs {base}": delivery.reduction_over_points(
         records, ours, base, select=lambda p: (p[2], p[3]) == corner) for ours, base in delivery.REGIME_HEADLINE_PAIRS}
     return {"rows": rows, "effects": effects, "files": files, "overall": overall, "corner": corner,
-            "at_corner": at_corner}
+            "at_corner": at_corner, "never_worse": never_worse, "beyond": beyond}
 
 
 def _gap(out: Outputs, config: dict, records: list[dict], store: Store) -> dict:
-    rows = gap.gap_rows(records)
-    files = {**out.csv("gap", rows), **out.figure("gap", lambda path: plots.gap(rows, path))}
+    new = tuple(config["gap"]["new_approaches"])
+    rows = gap.gap_rows(records, gap.gap_variants(config["gap"]))
+    paper_rows = [r for r in rows if r["approach"] in gap.GAP_VARIANTS]
+    files = {**out.csv("gap", rows), **out.figure("gap", lambda path: plots.gap(paper_rows, path))}
     closed = {baseline: gap.closed_share(rows, "epds/predicted", baseline)
               for baseline in ("astar/pad-free", "astar/landing-report")}
     closer = {baseline: gap.paired_excess(records, "epds/predicted", baseline)
               for baseline in ("astar/pad-free", "astar/landing-report")}
-    return {"rows": rows, "files": files, "closed": closed, "closer": closer}
+    return {"rows": rows, "files": files, "closed": closed, "closer": closer, "new_approaches": new,
+            "best_new": gap.best_of(rows, new)}
+
+
+def _load(out: Outputs, config: dict, records: list[dict], store: Store) -> dict:
+    grid = config["load"]
+    rows = load.load_rows(records, grid)
+    files = {**out.csv("load", rows),
+             **out.figure("load", lambda path: plots.load(rows, grid["new_approaches"], load.LOAD_BASELINES, path))}
+    return {"rows": rows, "files": files, "spans": load.spans(rows, grid)}
 
 
 BUILDERS = {
@@ -448,4 +464,5 @@ BUILDERS = {
     "network_size": _network_size,
     "regimes": _regimes,
     "gap": _gap,
+    "load": _load,
 }

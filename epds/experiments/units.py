@@ -12,7 +12,9 @@ A unit is the smallest piece that is computed, saved and resumed on its own. Fam
 - ``regimes``: A* and the EPDS heuristic under every information regime at one network,
   number of drones, speed and recharging time;
 - ``gap``: every planner under every information regime, and the optimum of the same
-  instance (CP-SAT), at one network and number of drones.
+  instance (CP-SAT), at one network and number of drones;
+- ``load``: A*, EPDS and the approaches beyond the paper at one network and number of drones
+  per pad.
 
 :mod:`.worker` computes a unit; this module only names them, and imports nothing that
 computes one.
@@ -35,11 +37,12 @@ EXPERIMENTS: dict[str, tuple[str, ...]] = {
     "network_size": ("scheduler", "network_size"),
     "regimes": ("scheduler", "regimes"),
     "gap": ("scheduler", "gap"),
+    "load": ("scheduler", "load"),
 }
 """Experiment name (``--only``) -> the unit families its figures are made from, in the
-order of the paper's section "Results and Discussion"."""
+order of the paper's section "Results and Discussion", then ``load``, beyond the paper."""
 
-NEEDS_SCHEDULER_MODEL = frozenset({"drones", "speed_recharge", "network_size", "regimes", "gap"})
+NEEDS_SCHEDULER_MODEL = frozenset({"drones", "speed_recharge", "network_size", "regimes", "gap", "load"})
 SCHEDULER_KEY = "scheduler/model"
 
 
@@ -106,6 +109,10 @@ def plan_units(config: ExperimentsConfig, experiments: tuple[str, ...]) -> list[
         for network in config["gap"]["networks"]:
             for drones in sorted(config["gap"]["drones"], reverse=True):
                 units += [Unit("gap", (("network", network), ("drones", drones)), s) for s in seeds]
+    if "load" in families:
+        for network in config["load"]["networks"]:
+            for per_pad in sorted(config["load"]["drones_per_pad"], reverse=True):
+                units += [Unit("load", (("network", network), ("drones_per_pad", per_pad)), s) for s in seeds]
     if "network_size" in families:
         for nodes in sorted(config["network_size"]["nodes"], reverse=True):
             units += [Unit("network_size", (("nodes", nodes),), s) for s in seeds]

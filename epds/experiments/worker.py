@@ -9,7 +9,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
-from epds.experiments import delivery, gap, prediction
+from epds.experiments import delivery, gap, load, prediction
 from epds.experiments.store import Store
 from epds.experiments.units import Unit
 
@@ -22,6 +22,7 @@ WORK: dict[str, Callable[[dict, dict], tuple[dict, dict]]] = {
     "network_size": delivery.network_size_unit,
     "regimes": delivery.regimes_unit,
     "gap": gap.gap_unit,
+    "load": load.load_unit,
 }
 """Unit family -> the function that computes a unit of it (its result and its timings)."""
 

@@ -2,7 +2,7 @@
 
 ::
 
-    epds policy-eval --policy epds|landing-report|pad-free|oracle|random|FOLDER
+    epds policy-eval --policy epds|landing-report|pad-free|oracle|pad-aware|pad-aware-promised|random|FOLDER
                      [--scenario configs/gym/cbd7_10.toml] [--drones N] [--seeds 10] [--first-seed S]
                      [--config configs/gym.toml] [--json]
 
@@ -34,7 +34,8 @@ def register(subparsers) -> None:
     p = subparsers.add_parser("policy-eval", help="score a take-off policy (reference or trained) over seeds",
                               description=__doc__.splitlines()[0])
     p.add_argument("--policy", required=True,
-                   help="epds, landing-report, pad-free, oracle, random, or a trained policy's folder "
+                   help="epds, landing-report, pad-free, oracle, pad-aware, pad-aware-promised (the scenario's "
+                        "regime, paths planned over the pads' timelines), random, or a trained policy's folder "
                         "(python -m epds.gym.train)")
     p.add_argument("--scenario", type=Path, default=None,
                    help="scenario TOML (default: configs/gym.toml's [env] scenario, configs/gym/cbd7_10.toml)")

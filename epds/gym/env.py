@@ -142,10 +142,11 @@ class TakeoffSchedulingEnv(gymnasium.Env):
     metadata = {"render_modes": []}
 
     def __init__(self, scenario: Scenario | str | Path | dict | None = None, backend: str | BackendFactory = "replay",
-                 action: str = "discrete", regime: str | None = None, config: GymConfig | str | Path | None = None):
+                 action: str = "discrete", regime: str | None = None, config: GymConfig | str | Path | None = None,
+                 planner: str | None = None):
         self.config = config if isinstance(config, GymConfig) else load_gym_config(config)
         scenario = scenario_from(scenario, self.config)
-        self.scenario = scenario if regime is None else scenario.with_values(regime=regime)
+        self.scenario = scenario.with_values(regime=regime or scenario.regime, planner=planner or scenario.planner)
         if action not in ACTIONS:
             raise ConfigError(f"action {action!r} is unknown; choose one of {list(ACTIONS)}")
         self.action_kind = action

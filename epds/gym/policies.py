@@ -7,11 +7,16 @@ observation), so that a learned one is compared on equal terms:
   control center's planned time, wait otherwise;
 - ``landing-report`` and ``pad-free``: the same rule with each no-prediction regime;
 - ``oracle``: the same rule knowing every stay in advance (replay only);
+- ``pad-aware`` and ``pad-aware-promised``: the same rule with the scenario's regime, the
+  paths, pads and landings planned again over the pads' timelines when each drone is ready
+  (:mod:`epds.planning.pad_aware`, :mod:`epds.planning.pad_promised`) instead of the
+  scenario's planner;
 - ``random``: a uniformly drawn action at every decision, from a seeded generator;
 - a trained policy: a folder written by :mod:`epds.gym.train` (``policy.json`` and
   ``weights.npz``), run in numpy, greedily.
 
-The rule-based ones fly exactly what ``epds simulate --approach PLANNER/REGIME`` flies,
+The rule-based ones fly exactly what ``epds simulate --approach PLANNER/REGIME`` flies (their
+planner, or the scenario's, and their regime, or the scenario's),
 because taking off at the planned time and waiting when asked early changes nothing in the
 schedule (:mod:`epds.gym.decisions`).
 """
@@ -43,10 +48,11 @@ POLICY_FORMAT = 1
 
 class Policy(ABC):
     """An action for each observation. ``regime``: the information regime the policy is meant
-    for (None: the scenario's)."""
+    for, ``planner``: the planner of its paths (None: the scenario's)."""
 
     name = "policy"
     regime: str | None = None
+    planner: str | None = None
 
     def reset(self, seed: int) -> None:
         """A new episode of seed ``seed`` starts (a random policy reseeds from it)."""
@@ -71,9 +77,10 @@ def longest_wait(space: spaces.Space):
 class FollowPlan(Policy):
     """Algorithm 2's take-off: at the control center's planned time, never early."""
 
-    def __init__(self, name: str, regime: str):
+    def __init__(self, name: str, regime: str | None, planner: str | None = None):
         self.name = name
         self.regime = regime
+        self.planner = planner
 
     def act(self, observation, space):
         return go(space) if observation[PLANNED] > 0.5 else longest_wait(space)
@@ -124,7 +131,10 @@ class MlpPolicy(Policy):
         return int(np.argmax(self.logits(observation)))
 
 
-REFERENCE = ("epds", "landing-report", "pad-free", "oracle", "random")
+TIMELINE_REFERENCES = ("pad-aware", "pad-aware-promised")
+"""Reference policies named by their planner (a planner of the pads' timelines), flown in the
+scenario's regime."""
+REFERENCE = ("epds", "landing-report", "pad-free", "oracle", *TIMELINE_REFERENCES, "random")
 """The reference policies by name."""
 
 
@@ -133,6 +143,8 @@ def reference_policy(name: str) -> Policy:
         return FollowPlan("epds", "predicted")
     if name in ("landing-report", "pad-free", "oracle"):
         return FollowPlan(name, name)
+    if name in TIMELINE_REFERENCES:
+        return FollowPlan(name, None, planner=name)
     if name == "random":
         return RandomPolicy()
     raise ConfigError(f"policy {name!r} is unknown; choose one of {', '.join(REFERENCE)} or a trained policy folder")
@@ -206,7 +218,7 @@ def evaluate(policy: Policy, scenario, seeds: Sequence[int], *, backend="replay"
     from epds.gym.env import TakeoffSchedulingEnv
 
     env = TakeoffSchedulingEnv(scenario=scenario, backend=backend, action=action, regime=policy.regime,
-                               config=config)
+                               planner=policy.planner, config=config)
     runs = []
     try:
         for seed in seeds:

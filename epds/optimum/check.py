@@ -48,9 +48,9 @@ class ScheduleCenter(ControlCenter):
         return max(super()._takeoff_s(request, free_s, now_s), self.planned[request.drone, request.node][0])
 
 
-def replay(result: OptimumResult, instance: Instance) -> SimulationResult:
-    """Fly the result's schedule in the delivery simulation; raise :class:`ReplayMismatch`
-    unless it flies exactly as scheduled."""
+def replay(result: OptimumResult, instance: Instance, *, approach_name: str = "optimum") -> SimulationResult:
+    """Fly the result's schedule (any with its ``delivered`` outcomes) in the delivery simulation;
+    raise :class:`ReplayMismatch` unless it flies exactly as scheduled."""
     network, settings = instance.network, instance.settings
     delivered = result.delivered
     requests = [o.request for o in delivered]
@@ -68,7 +68,7 @@ def replay(result: OptimumResult, instance: Instance) -> SimulationResult:
         run.run()
     except ReservationError as error:
         raise ReplayMismatch(f"the simulation could not reserve the schedule's pads: {error}") from error
-    flown = collect(run, requests, "optimum", started)
+    flown = collect(run, requests, approach_name, started)
     problems = differences(result, flown)
     if problems:
         shown = "; ".join(problems[:5]) + (f"; and {len(problems) - 5} more" if len(problems) > 5 else "")

@@ -11,6 +11,8 @@ from epds.core.paths import shipped
 MAX_TIME_LIMIT_S = 86_400.0
 """A day: a longer limit is a typing slip."""
 MAX_WORKERS = 64
+MAX_CONFLICTS = 2**31 - 1
+"""Far above any search that ends on these models (10,000 take seconds): a larger limit is a typing slip."""
 MAX_RANDOM_SEED = 2**31 - 1
 """CP-SAT's ``random_seed`` is a 32-bit signed integer."""
 
@@ -28,6 +30,15 @@ class OptimumConfig:
     """CP-SAT's deterministic time limit (its own unit of work, about a second's search on a
     small instance here); 0: none. With one worker a run stopped by it repeats exactly on any
     machine, which one stopped by the wall clock does not."""
+    conflict_limit: int = setting(int, minimum=0, maximum=MAX_CONFLICTS, default=0)
+    """CP-SAT's limit on the conflicts of its search (0: none): deterministic too, and it binds
+    where the work count stalls (a bound raised one step at a time, which counts no work)."""
+    online_work_limit: float = setting(float, minimum=0.0, exclusive_minimum=True, maximum=MAX_TIME_LIMIT_S,
+                                       default=1.0)
+    """The deterministic work limit of each re-solve of the online re-optimiser
+    (:mod:`epds.optimum.online`), which always searches with one worker so that a run repeats."""
+    online_conflict_limit: int = setting(int, minimum=1, maximum=MAX_CONFLICTS, default=10_000)
+    """The conflict limit of each re-solve of the online re-optimiser."""
 
     def with_time_limit(self, time_limit_s: float | None) -> OptimumConfig:
         return self if time_limit_s is None else replace(self, time_limit_s=float(time_limit_s))

@@ -9,7 +9,10 @@ payload). Every leg is drawn as the simulation's replay will draw it: drone ``r`
 segment (:meth:`epds.replay.ReplayBackend.foresee`). An option whose drawn flight is a
 recorded crash, or draws more than a full battery, cannot be delivered and is left out. A
 planner that refuses the network (brute force above its size limit) is left out too: its
-approaches cannot run there either.
+approaches cannot run there either. A planner of timelines (``pad-aware``...) plans each request
+again over the pads' timelines as it flies, so its paths are not known before the schedule;
+planned up front, with no reservation, they are A*'s, which the options hold already. It is left
+out, and the bound holds for the options' paths: a timeline planner's detour may fly others.
 """
 
 from __future__ import annotations
@@ -25,7 +28,7 @@ from epds.composition.approaches import REASON_CRASH, REASON_UNREACHABLE
 from epds.core.errors import ConfigError
 from epds.definitions import ER
 from epds.network import SkywayNetwork
-from epds.planning import Problem
+from epds.planning import TIMELINE_PLANNERS, Problem
 from epds.replay import ReplayBackend
 from epds.simulation.settings import SimulationSettings
 
@@ -90,7 +93,7 @@ def build_instance(network: SkywayNetwork, requests: Sequence[ER], settings: Sim
     paths: dict[int, dict[tuple[str, ...], list[str]]] = {r.id: {} for r in requests}
     failures: dict[int, Failure] = {}
     planners, refused = [], []
-    for name in PLANNERS:
+    for name in (p for p in PLANNERS if p not in TIMELINE_PLANNERS):
         try:
             plans, failed = plan_requests(requests, network, name, speed=speed, drone=drone)
         except ConfigError as error:

@@ -67,6 +67,7 @@ import heapq
 import math
 import threading
 import time
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from fractions import Fraction
 
@@ -77,7 +78,7 @@ from epds.core.errors import SkywayError
 from epds.core.interrupts import keeping
 from epds.definitions import ER
 from epds.optimum.config import OptimumConfig
-from epds.optimum.options import Instance
+from epds.optimum.options import Instance, Leg
 from epds.simulation.results import DELIVERED, FAILED, LegRecord, Outcome, outcome, summarise
 
 FREE, FCFS = "free", "fcfs"
@@ -163,43 +164,35 @@ class _Stay:
         return max(self.stay, 1)
 
 
+@dataclass(frozen=True)
+class StepSchedule:
+    """The integer schedule CP-SAT found: each request's option (``choice``), each chosen leg's
+    take-off in steps (``takeoffs``, keyed by request, option, leg), the sums of last landings
+    it reached and proved (``objective_steps``, ``bound_steps``) and of the start it was given."""
+
+    status: int
+    choice: dict[int, int]
+    takeoffs: dict[tuple[int, int, int], int]
+    stays: dict = field(repr=False)
+    release: dict[int, int] = field(repr=False)
+    objective_steps: float = 0.0
+    bound_steps: float = 0.0
+    start_total: int = 0
+    solve_s: float = 0.0
+
+
 def solve_optimum(instance: Instance, config: OptimumConfig, *, order: str = FREE) -> OptimumResult:
     """The schedule of least average delivery time for the instance (see the module docstring)."""
-    if order not in (FREE, FCFS):
-        raise OptimumError(f"order '{order}' is unknown; choose {FREE} or {FCFS}")
-    requests = instance.scheduled
-    if not requests:
-        raise OptimumError("no request can be delivered on any path (see the failures); dispatch other requests")
-    fcfs = order == FCFS
+    found = solve_steps(instance, config, order=order)
+    requests, fcfs = instance.scheduled, order == FCFS
+    status, choice, takeoffs, stays, release = found.status, found.choice, found.takeoffs, found.stays, found.release
+    start_total, solve_s = found.start_total, found.solve_s
     res = Fraction(config.resolution_s)
-    release = {r.id: _steps(r.release_s, res) for r in requests}
-    stays = {(r.id, o, i): _Stay(r, o, i, leg.dst, _steps(leg.flight_s, res), _steps(leg.stay_s, res),
-                                 instance.fcfs_key(r, option))
-             for r in requests for o, option in enumerate(instance.options[r.id])
-             for i, leg in enumerate(option.legs)}
-    start_choice, start_takeoffs = _best_start(instance, stays, release, fcfs)
-    start_total = _total(instance, stays, start_choice, start_takeoffs)
-    model, chosen = _model(instance, stays, release, start_choice, start_takeoffs,
-                           start_total - sum(release.values()), fcfs)
-    solver = cp_model.CpSolver()
-    solver.parameters.max_time_in_seconds = config.time_limit_s
-    solver.parameters.num_workers = config.workers
-    solver.parameters.random_seed = config.random_seed
-    if config.work_limit > 0.0:
-        solver.parameters.max_deterministic_time = config.work_limit
-    started = time.perf_counter()
-    status = _solve_interruptibly(solver, model)
-    solve_s = time.perf_counter() - started
-    if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
-        raise _no_schedule(status, model, config)
-    choice = {r.id: next(o for o in range(len(instance.options[r.id])) if solver.boolean_value(chosen[r.id, o]))
-              for r in requests}
-    takeoffs = {key: solver.value(s.takeoff) for key, s in stays.items() if choice[key[0]] == key[1]}
     step = float(res)
     released = sum(r.release_s for r in requests)
     count = len(requests)
-    cp_average = (solver.objective_value * step - released) / count
-    cp_bound = (solver.best_objective_bound * step - released) / count
+    cp_average = (found.objective_steps * step - released) / count
+    cp_bound = (found.bound_steps * step - released) / count
     lower_bound = cp_bound - 2 * step * instance.most_legs
     outcomes = _true_schedule(instance, stays, choice, takeoffs, release, fcfs)
     delivered = {o.request.id: o for o in outcomes}
@@ -217,8 +210,54 @@ def solve_optimum(instance: Instance, config: OptimumConfig, *, order: str = FRE
         sum(len(o) for o in instance.options.values()), instance.most_legs, every, summary)
 
 
+def solve_steps(instance: Instance, config: OptimumConfig, *, order: str = FREE,
+                held: Mapping[str, Sequence[tuple[float, float]]] | None = None) -> StepSchedule:
+    """The integer schedule of least sum of last landings (each request's release is its
+    earliest take-off). ``held``: pad intervals ``[start, end)`` in seconds at a node that are
+    already taken (stays that began before: the online re-optimiser's, :mod:`epds.optimum.online`),
+    each kept on a pad of its own for its span, rounded up to steps at both ends (so stays
+    that do not overlap stay apart)."""
+    if order not in (FREE, FCFS):
+        raise OptimumError(f"order '{order}' is unknown; choose {FREE} or {FCFS}")
+    requests = instance.scheduled
+    if not requests:
+        raise OptimumError("no request can be delivered on any path (see the failures); dispatch other requests")
+    fcfs = order == FCFS
+    res = Fraction(config.resolution_s)
+    release = {r.id: _steps(r.release_s, res) for r in requests}
+    stays = {(r.id, o, i): _Stay(r, o, i, leg.dst, _steps(leg.flight_s, res), _steps(leg.stay_s, res),
+                                 instance.fcfs_key(r, option))
+             for r in requests for o, option in enumerate(instance.options[r.id])
+             for i, leg in enumerate(option.legs)}
+    taken = {node: sorted((_steps(start, res), max(_steps(end, res), _steps(start, res) + 1))
+                          for start, end in spans) for node, spans in (held or {}).items() if spans}
+    start_choice, start_takeoffs = _best_start(instance, stays, release, fcfs, taken)
+    start_total = _total(instance, stays, start_choice, start_takeoffs)
+    model, chosen = _model(instance, stays, release, start_choice, start_takeoffs,
+                           start_total - sum(release.values()), fcfs, taken)
+    solver = cp_model.CpSolver()
+    solver.parameters.max_time_in_seconds = config.time_limit_s
+    solver.parameters.num_workers = config.workers
+    solver.parameters.random_seed = config.random_seed
+    if config.work_limit > 0.0:
+        solver.parameters.max_deterministic_time = config.work_limit
+    if config.conflict_limit > 0:
+        solver.parameters.max_number_of_conflicts = config.conflict_limit
+    started = time.perf_counter()
+    status = _solve_interruptibly(solver, model)
+    solve_s = time.perf_counter() - started
+    if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
+        raise _no_schedule(status, model, config)
+    choice = {r.id: next(o for o in range(len(instance.options[r.id])) if solver.boolean_value(chosen[r.id, o]))
+              for r in requests}
+    takeoffs = {key: solver.value(s.takeoff) for key, s in stays.items() if choice[key[0]] == key[1]}
+    return StepSchedule(status, choice, takeoffs, stays, release, solver.objective_value,
+                        solver.best_objective_bound, start_total, solve_s)
+
+
 def _model(instance: Instance, stays: dict, release: dict[int, int], start_choice: dict[int, int],
-           start_takeoffs: dict, horizon: int, fcfs: bool) -> tuple[cp_model.CpModel, dict]:
+           start_takeoffs: dict, horizon: int, fcfs: bool,
+           taken: Mapping[str, list[tuple[int, int]]]) -> tuple[cp_model.CpModel, dict]:
     """The CP-SAT model and its option booleans, hinted with the start. No delivery of a schedule
     better than the start takes longer than the start's sum of deliveries (``horizon``, in steps)."""
     model = cp_model.CpModel()
@@ -247,11 +286,14 @@ def _model(instance: Instance, stays: dict, release: dict[int, int], start_choic
         by_node.setdefault(s.node, []).append(s)
     for node, at_node in by_node.items():
         pads = instance.network.pad_count(node)
-        if len(at_node) <= pads:
+        held_here = taken.get(node, [])
+        if len(at_node) + len(held_here) <= pads:
             continue
         intervals = [model.new_optional_fixed_size_interval_var(s.takeoff + s.flight, s.size,
                                                                 chosen[s.request.id, s.option], f"p{node}_{n}")
                      for n, s in enumerate(at_node)]
+        intervals += [model.new_fixed_size_interval_var(start, end - start, f"h{node}_{n}")
+                      for n, (start, end) in enumerate(held_here)]
         if pads == 1:
             model.add_no_overlap(intervals)
         else:
@@ -288,14 +330,14 @@ def _earliest(stays: dict, release: dict[int, int]) -> dict[tuple[int, int, int]
     return earliest
 
 
-def _best_start(instance: Instance, stays: dict, release: dict[int, int],
-                fcfs: bool) -> tuple[dict[int, int], dict[tuple[int, int, int], int]]:
+def _best_start(instance: Instance, stays: dict, release: dict[int, int], fcfs: bool,
+                taken: Mapping[str, list[tuple[int, int]]]) -> tuple[dict[int, int], dict[tuple[int, int, int], int]]:
     """The best of every planner's paths flown by the oracle control center's rule, in steps."""
     best = None
     for name in instance.planners:
         choice = {r.id: next((o for o, option in enumerate(instance.options[r.id]) if name in option.found_by), 0)
                   for r in instance.scheduled}
-        takeoffs = _granted(instance, stays, choice, release, fcfs)
+        takeoffs = _granted(instance, stays, choice, release, fcfs, taken)
         total = _total(instance, stays, choice, takeoffs)
         if best is None or total < best[0]:
             best = (total, choice, takeoffs)
@@ -303,11 +345,18 @@ def _best_start(instance: Instance, stays: dict, release: dict[int, int],
 
 
 def _granted(instance: Instance, stays: dict, choice: dict[int, int], release: dict[int, int],
-             fcfs: bool) -> dict[tuple[int, int, int], int]:
+             fcfs: bool, taken: Mapping[str, list[tuple[int, int]]]) -> dict[tuple[int, int, int], int]:
     """Take-offs when each ask, in priority order (time asked, FCFS rank, id), is granted the pad
     free first after its node's reservations, and, with ``fcfs``, lands no earlier than the
-    ask before it at that node: what the oracle control center does, in steps."""
+    ask before it at that node: what the oracle control center does, in steps. A pad that holds
+    ``taken`` stays is free after the last of them."""
     free = {node: [-math.inf] * instance.network.pad_count(node) for node in instance.network.nodes}
+    for node, spans in taken.items():
+        for start, end in spans:
+            pad = next((p for p, last in enumerate(free[node]) if last <= start), None)
+            if pad is None:
+                raise RuntimeError(f"more held stays than pads at {node} at step {start}; this is a bug")
+            free[node][pad] = end
     last_landing: dict[str, float] = {}
     asks = [(release[rid], stays[rid, o, 0].key, rid, 0, release[rid]) for rid, o in choice.items()]
     heapq.heapify(asks)
@@ -459,11 +508,16 @@ def _true_schedule(instance: Instance, stays: dict, choice: dict[int, int], take
         landed = takeoff + leg.flight_s
         pad_free[leg.dst, pads[key]] = landed + leg.stay_s
         node_landed[leg.dst] = landed
-        records[rid].append(LegRecord(leg.src, leg.dst, ready, takeoff, landed, landed, landed + leg.stay_s,
-                                      leg.flight_s, 0.0, leg.energy_mah, 0.0, leg.stay_s, capacity,
-                                      leg.planned_energy_mah, None, pads[key]))
+        records[rid].append(leg_record(leg, ready, takeoff, pads[key], capacity))
     return [outcome(requests[rid], instance.options[rid][o].path, tuple(records[rid]), DELIVERED, None, "delivered")
             for rid, o in sorted(choice.items())]
+
+
+def leg_record(leg: Leg, ready_s: float, takeoff_s: float, pad: int, capacity_mah: float) -> LegRecord:
+    """A scheduled leg as the simulation records it: no hover, the drawn flight and stay, a full battery."""
+    landed = takeoff_s + leg.flight_s
+    return LegRecord(leg.src, leg.dst, ready_s, takeoff_s, landed, landed, landed + leg.stay_s, leg.flight_s, 0.0,
+                     leg.energy_mah, 0.0, leg.stay_s, capacity_mah, leg.planned_energy_mah, None, pad)
 
 
 def _pads(instance: Instance, stays: dict, ordered: list, landing: dict) -> dict:

@@ -16,8 +16,9 @@ A segment is usable only if its energy with the payload fits in a full battery
 Families: :mod:`~epds.planning.dijkstra`, :mod:`~epds.planning.bellman_ford`,
 :mod:`~epds.planning.astar` (straight-line flight-time heuristic),
 :mod:`~epds.planning.epds_heuristic` (the paper's eq. 1),
-:mod:`~epds.planning.brute_force` (every simple path) and :mod:`~epds.planning.pad_aware`
-(A* in time over the pads' reservation timelines). :func:`planner` finds one by name.
+:mod:`~epds.planning.brute_force` (every simple path), :mod:`~epds.planning.pad_aware`
+(A* in time over the pads' reservation timelines) and :mod:`~epds.planning.pad_promised` (the
+same search around the stays earlier plans promised too). :func:`planner` finds one by name.
 """
 
 from __future__ import annotations
@@ -42,12 +43,18 @@ PLANNER_MODULES = {
     "brute-force": "brute_force",
     "epds": "epds_heuristic",
     "pad-aware": "pad_aware",
+    "pad-aware-promised": "pad_promised",
 }
 
-TIMELINE_PLANNERS = frozenset({"pad-aware"})
+TIMELINE_PLANNERS = frozenset({"pad-aware", "pad-aware-promised"})
 """Planners that read the control center's timelines (``nodes`` at ``depart_s``) and choose the
 pads and landings too: the delivery simulation plans their requests again when the drone is
 ready to leave, over the timelines of that moment, and grants the gaps they found."""
+
+
+PROMISING_PLANNERS = frozenset({"pad-aware-promised"})
+"""Timeline planners that also plan around the stays the plans before them promised the stations
+(:class:`epds.planning.pad_promised.PromisedStays`, one per simulation, given as ``promised``)."""
 
 
 class NoFeasiblePath(RouteError):

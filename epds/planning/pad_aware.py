@@ -25,12 +25,16 @@ and unbounded. Hence arriving later can never make the drone leave a node earlie
 the starts a later arrival may land at are a subset of an earlier one's, and a drone leaves
 a station full whichever way it came), so the earliest state at a node dominates every later
 one there, whatever its pad, and only it is kept. With FIFO costs a best-first search on the
-earliest ready time is exact, and the straight-line time of :mod:`epds.planning.astar` stays
-consistent (a segment's cost, waits included, is at least its flight time, which is at least
-its straight-line time), so the search is :func:`epds.planning.astar.search` itself: with no
-reservations it returns A*'s path and time, to the bit. ``wait_at``, if given, delays each
-arrival before the pads are searched, as in the other planners (it must be FIFO too, as
-their rule says).
+earliest ready time is exact. Its heuristic is the time to go were every pad free
+(:func:`free_time_to_go`: the flights and recharges of the fastest path left, one backward
+Dijkstra per destination, kept with the network): admissible and consistent, since waits only
+add to a segment's cost, and at least A*'s straight-line time, so the search is
+:func:`epds.planning.astar.search` itself and settles no more states than with that one. With
+no reservations it returns A*'s path and time (ties between equally fast paths aside, which
+the tests and the day's runs do not meet). ``wait_at``, if given, delays each arrival before
+the pads are searched, as in the other planners (it must be FIFO too, as their rule says).
+``promised``: a second set of timelines of the same pads, the stays earlier plans will ask
+for (:mod:`epds.planning.pad_promised`), which a landing must fit around too.
 
 Not yet here: the drone's own reservations are read as anyone's (replanning a drone that
 holds a pad must pass its stations without them).
@@ -50,16 +54,17 @@ holds a pad must pass its stations without them).
 
 from __future__ import annotations
 
+import heapq
 import math
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 from epds.core.errors import ConfigError
 from epds.definitions import Node, ReservationError
 from epds.network import SkywayNetwork
 from epds.planning import PlanResult, Problem, WaitFunction, evaluate_path
-from epds.planning.astar import search, straight_line_time
+from epds.planning.astar import search
 
 
 @dataclass(frozen=True)
@@ -87,7 +92,7 @@ class PadProblem(Problem):
 
     def __init__(self, network: SkywayNetwork, src: str, dst: str, *, speed: float, recharge_rate: float,
                  payload_g: float, capacity_mah: float | None, wait_at: WaitFunction | None, depart_s: float,
-                 nodes: Mapping[str, Node], recharge_at_destination: bool):
+                 nodes: Mapping[str, Node], recharge_at_destination: bool, promised: Mapping[str, Node]):
         super().__init__(network, src, dst, speed=speed, recharge_rate=recharge_rate, payload_g=payload_g,
                          capacity_mah=capacity_mah, wait_at=wait_at)
         if not math.isfinite(depart_s):
@@ -95,34 +100,61 @@ class PadProblem(Problem):
         self.depart_s = depart_s
         self.nodes = nodes
         self.recharge_at_destination = recharge_at_destination
+        self.promised = promised
 
     def successors(self, u: str, elapsed_s: float) -> list[tuple[str, float]]:
         """(v, time ready to leave v, or the landing time at the destination) for the usable
-        segments on which some pad of v ever has room for the stay."""
+        segments on which some pad of v ever has room for the stay (:meth:`ready_s`'s sum,
+        written out here for speed)."""
         self.expanded += 1
         found = []
+        dst = self.dst
         for v, flight, recharge in self.costs[u]:
-            stop = self.stop(v, elapsed_s + flight, recharge)
-            if stop is not None:
-                found.append((v, self.ready_s(stop, elapsed_s + flight)))
+            arrival = elapsed_s + flight
+            landed = self.landing(v, arrival, recharge)
+            if landed is not None:
+                _, _, stay, wait = landed
+                found.append((v, arrival + wait if v == dst else arrival + wait + stay))
         return found
 
     def stop(self, v: str, arrival_s: float, recharge_s: float) -> Stop | None:
         """The earliest landing at ``v`` for a drone that could arrive ``arrival_s`` after
-        departure, on the pad free first for its whole stay; None if none ever is. A node the
-        timelines leave out has nothing reserved: its first pad at once, as its
-        :meth:`Node.earliest_slot` would say."""
+        departure (:meth:`landing`), as a :class:`Stop`; None if none ever is."""
+        landed = self.landing(v, arrival_s, recharge_s)
+        return None if landed is None else Stop(v, *landed)
+
+    def landing(self, v: str, arrival_s: float, recharge_s: float) -> tuple[int, float, float, float] | None:
+        """(pad, landing, stay, wait) of the earliest landing at ``v`` for a drone that could
+        arrive ``arrival_s`` after departure, on the pad free first for its whole stay; None if
+        none ever is. A node the timelines leave out has nothing reserved: its first pad at
+        once, as its :meth:`Node.earliest_slot` would say."""
         wait = 0.0 if self.wait_at is None else max(self.wait_at(v, arrival_s), 0.0)
         earliest = self.depart_s + (arrival_s + wait)
         stay = recharge_s if v != self.dst or self.recharge_at_destination else 0.0
-        station = self.nodes.get(v)
-        if station is None:
-            return Stop(v, 0, earliest, stay, wait)
+        station, promised = self.nodes.get(v), self.promised.get(v)
+        if station is None and promised is None:
+            return 0, earliest, stay, wait
         try:
-            pad, landing = station.earliest_slot(earliest, stay)
+            if station is None:
+                pad, landing = promised.earliest_slot(earliest, stay)
+            else:
+                pad, landing = station.earliest_slot(earliest, stay, also=promised)
         except ReservationError:
             return None
-        return Stop(v, pad, landing, stay, wait + (landing - earliest))
+        return pad, landing, stay, wait + (landing - earliest)
+
+    def destination_lands(self, soonest_s: float) -> bool:
+        """Whether some pad of the destination has room for some last segment's stay from
+        ``soonest_s`` after departure on. Where none has, no path lands there (a later arrival
+        finds no more room), and the search is spared exploring every node to learn it."""
+        if self.dst not in self.nodes and self.dst not in self.promised:
+            return True
+        if not math.isfinite(soonest_s):
+            return False
+        key = ("recharges into", self.dst, self.speed, self.factor, self.recharge_rate, self.capacity_mah)
+        recharges = self.network.memo(key, lambda: sorted({recharge for rows in self.costs.values()
+                                                           for v, _, recharge in rows if v == self.dst}))
+        return any(self.landing(self.dst, soonest_s, recharge) is not None for recharge in recharges)
 
     def ready_s(self, stop: Stop, arrival_s: float) -> float:
         """Seconds since departure until the drone may leave ``stop`` (its landing at the
@@ -151,12 +183,53 @@ class PadProblem(Problem):
 
 def plan(network: SkywayNetwork, src: str, dst: str, *, speed: float, recharge_rate: float, payload_g: float,
          capacity_mah: float | None = None, wait_at: WaitFunction | None = None, depart_s: float = 0.0,
-         nodes: Mapping[str, Node] | None = None, recharge_at_destination: bool = True) -> PadAwarePlan:
+         nodes: Mapping[str, Node] | None = None, recharge_at_destination: bool = True,
+         promised: Mapping[str, Node] | None = None, algorithm: str = "pad-aware") -> PadAwarePlan:
     """The path, pads and waits that deliver soonest after ``depart_s`` around the reservations
-    in ``nodes`` (the control center's stations; a node left out has every pad free). Exact:
-    FIFO waits and an admissible, consistent heuristic."""
+    in ``nodes`` (the control center's stations; a node left out has every pad free), and
+    around the stays in ``promised`` where given (the same pads' stays that plans made before
+    will ask for, :mod:`epds.planning.pad_promised`). Exact: FIFO waits and an admissible,
+    consistent heuristic."""
     started = time.perf_counter()
     problem = PadProblem(network, src, dst, speed=speed, recharge_rate=recharge_rate, payload_g=payload_g,
                          capacity_mah=capacity_mah, wait_at=wait_at, depart_s=depart_s, nodes=nodes or {},
-                         recharge_at_destination=recharge_at_destination)
-    return search(problem, straight_line_time(network, dst, speed), "pad-aware", started)
+                         recharge_at_destination=recharge_at_destination, promised=promised or {})
+    to_go = free_time_to_go(problem)
+    if not problem.destination_lands(to_go(src)):
+        raise problem.unreachable()
+    return search(problem, to_go, algorithm, started)
+
+
+def free_time_to_go(problem: Problem) -> Callable[[str], float]:
+    """n -> the time from leaving n to landing at the destination were every pad free: the
+    flights and the recharges at the stations between, the shortest over the usable segments
+    (Dijkstra backwards from the destination), kept with the network for the next request
+    to the same destination and drone.
+
+    A lower bound of the search's cost to go, since the pads' waits only add to it, and
+    consistent, since each step of it is a segment's flight and recharge, which the search's
+    step never undercuts; and at least the straight-line time (every flight is), so the search
+    settles no more states than with it and finds the same optimum. A node that cannot reach
+    the destination is infinitely far (the search never expands it)."""
+    key = ("free time to go", problem.dst, problem.speed, problem.factor, problem.recharge_rate,
+           problem.capacity_mah)
+    return problem.network.memo(key, lambda: _backward_dijkstra(problem)).__getitem__
+
+
+def _backward_dijkstra(problem: Problem) -> dict[str, float]:
+    into: dict[str, list[tuple[str, float]]] = {node: [] for node in problem.costs}
+    for u, rows in problem.costs.items():
+        for v, flight, recharge in rows:
+            into[v].append((u, flight if v == problem.dst else flight + recharge))
+    to_go = dict.fromkeys(problem.costs, math.inf)
+    to_go[problem.dst] = 0.0
+    heap = [(0.0, problem.dst)]
+    while heap:
+        settled, v = heapq.heappop(heap)
+        if settled > to_go[v]:
+            continue
+        for u, step in into[v]:
+            if settled + step < to_go[u]:
+                to_go[u] = settled + step
+                heapq.heappush(heap, (to_go[u], u))
+    return to_go

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
+from importlib import import_module
 from pathlib import Path
 
 from epds.backend import FlightBackend
@@ -41,6 +42,7 @@ from epds.composition import (
     initial_composition,
     load_ecp_predictor,
 )
+from epds.composition.approaches import RUNNERS
 from epds.core.errors import ConfigError
 from epds.definitions import ER
 from epds.network import SkywayNetwork
@@ -85,10 +87,14 @@ def simulate(network: SkywayNetwork, requests: Sequence[ER], *, approach_name: s
     Without a backend, flights are replayed from the network's dataset with the settings'
     seed; without a predictor, the ``predicted`` regime predicts from the dataset's
     per-segment means. ``regime`` overrides the approach's (to run one planner under
-    another regime).
+    another regime). An approach of ``RUNNERS`` (``online/...``) is run by its own function,
+    on the replay only.
     """
     started = time.perf_counter()
     chosen = approach(approach_name)
+    if chosen.planner in RUNNERS:
+        return _runner(chosen.planner)(network, requests, approach_name=approach_name, settings=settings,
+                                       backend=backend, regime=regime)
     planner_name, regime = chosen.planner, regime or chosen.regime
     predictive = regime.predictive
     ids = [r.id for r in requests]
@@ -102,6 +108,13 @@ def simulate(network: SkywayNetwork, requests: Sequence[ER], *, approach_name: s
     run = Scheduler(network, settings, regime, backend, predictor, initial, discipline=chosen.discipline)
     run.run()
     return collect(run, requests, approach_name, started)
+
+
+def _runner(planner: str):
+    """The function that runs an approach of ``RUNNERS``, imported by its name (its package sits
+    above this one, so it is named, not imported here)."""
+    module, function = RUNNERS[planner].split(":")
+    return getattr(import_module(module), function)
 
 
 def collect(run: Scheduler, requests: Sequence[ER], approach_name: str, started: float) -> SimulationResult:

@@ -30,7 +30,7 @@ from pathlib import Path
 
 from epds.composition.approaches import EVERY_APPROACH, approach, describe_approaches
 from epds.core.file_io import json_text
-from epds.core.commands import add_drones, add_json, add_network, add_seed, number, whole
+from epds.core.commands import add_drones, add_json, add_network, add_seed, add_stop_recharge, number, whole
 from epds.core.errors import ConfigError
 from epds.core.limits import MAX_DRONES, MAX_REQUESTS, MAX_RUN_S
 from epds.network import NETWORK_KINDS
@@ -96,10 +96,7 @@ def add_pace_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--charge-time-scale", type=number(0.0, 1000.0, exclusive_minimum=True), default=None,
                    help="speed the pads' chargers up by this factor (1.0: real time, assets/charging.toml); "
                         "instead of --stop-recharge-s (default: none, the pace comes from the recharge per stop)")
-    p.add_argument("--stop-recharge-s", type=number(1.0, MAX_RUN_S, unit="s"), default=None,
-                   help="set the pads' pace so that a stop recharges this long on average over the "
-                        "network's segments, in proportion to the energy it puts back (the paper's "
-                        "recharging time: 50-150 s; default from the config, 150 s)")
+    add_stop_recharge(p)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -13,10 +13,11 @@ pass per prediction would dominate a day of hundreds of thousands of segments.
 Each run goes in a process of its own, which reports its own wall time (network, requests and
 simulation) and peak resident memory; and how much pad time the stays ask of the day (their
 summed recharges over the pads times the day: above 1 the day is more than its pads can serve),
-overall and at the busiest node. ``--scaling`` adds how the wall time grows with the nodes
-(50, 100, 200, 500 nodes; 200 drones, 2,000 requests) and with the drones (200, 500, 1,000,
-2,000 on 500 nodes, ten requests each), A* with the landing report, as a table and a log-log
-plot (``day_scaling.png`` in ``--out``) with the fitted exponent of each.
+overall, at the busiest node and at the five busiest (``busiest_nodes``). ``--scaling`` adds
+how the wall time grows with the nodes (50, 100, 200, 500 nodes; 200 drones, 2,000 requests)
+and with the drones (200, 500, 1,000, 2,000 on 500 nodes, ten requests each), A* with the
+landing report, as a table and a log-log plot (``day_scaling.png`` in ``--out``) with the
+fitted exponent of each.
 Targets (500 nodes, 2,000 drones, 20,000 requests): wall time <= 60 s, peak memory <= 4 GB.
 """
 
@@ -45,6 +46,8 @@ TARGET_PEAK_GB = 4.0
 NODE_SWEEP = (50, 100, 200, 500)
 DRONE_SWEEP = (200, 500, 1000, 2000)
 SWEEP_DRONES, SWEEP_REQUESTS, REQUESTS_PER_DRONE = 200, 2000, 10
+BUSIEST_SHOWN = 5
+"""The busiest nodes whose demand (their stays over their pads' day) a day reports."""
 
 
 def one_day(network: str, drones: int, requests: int, day_s: float, approach: str, seed: int) -> dict:
@@ -66,6 +69,8 @@ def one_day(network: str, drones: int, requests: int, day_s: float, approach: st
                 by_node[leg.dst] = by_node.get(leg.dst, 0.0) + leg.leave_s - leg.landing_s
     pad_s = sum(by_node.values())
     pads = sum(net.pad_count(n) for n in net.nodes)
+    demand = {n: by_node[n] / (net.pad_count(n) * day_s) for n in by_node}
+    ranked = sorted(demand, key=lambda n: (-demand[n], n))
     busiest = max(by_node, key=lambda n: by_node[n] / net.pad_count(n), default=None)
     return {"network": net.name, "nodes": len(net.nodes), "drones": drones, "requests": requests, "day_s": day_s,
             "approach": approach, "seed": seed, "delivered": summary["delivered"], "failed": summary["failed"],
@@ -75,9 +80,32 @@ def one_day(network: str, drones: int, requests: int, day_s: float, approach: st
             "pad_demand": pad_s / (pads * day_s), "pad_use": pad_s / (pads * summary["makespan_s"]),
             "busiest_node": busiest,
             "busiest_node_demand": None if busiest is None else by_node[busiest] / (net.pad_count(busiest) * day_s),
+            "busiest_nodes": [[n, demand[n]] for n in ranked[:BUSIEST_SHOWN]],
             "planning_s": result.initial.planning_s, "composition_s": result.initial.scheduling_s,
             "control_center_s": summary["scheduling_s"], "wall_s": time.perf_counter() - started,
             "peak_memory_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2}
+
+
+def day_in_progress(network, settings, drones: int, requests: int) -> tuple[float, dict]:
+    """(time, the control center's timelines then) halfway through a day of ``requests``
+    released over ``epds bench-day``'s day and served by ``drones``, flown with A* and the
+    landing report on the replay."""
+    from epds.composition import Regime, initial_composition
+    from epds.replay import ReplayBackend
+    from epds.simulation import run_requests
+    from epds.simulation.scheduler import Scheduler
+
+    settings = settings.with_values(requests=requests, release_interval_s=DAY_S / requests)
+    drawn = run_requests(network, settings, drones)
+    initial = initial_composition(drawn, network, "astar", speed=settings.speed_mps, drone=settings.drone,
+                                  recharge_at_destination=settings.recharge_at_destination)
+    run = Scheduler(network, settings, Regime.LANDING_REPORT,
+                    ReplayBackend(network, speed_mps=settings.speed_mps, seed=settings.seed), None, initial)
+    run.start()
+    halfway = DAY_S / 2
+    while run.queue and run.queue[0][0] < halfway and run.step():
+        pass
+    return halfway, dict(run.center.nodes)
 
 
 def run_child(network: str, drones: int, requests: int, day_s: float, approach: str, seed: int) -> dict:

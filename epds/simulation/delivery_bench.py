@@ -15,7 +15,7 @@
   end of its calibrated interval, 30 drones on cbd7 (``--reservation-only`` runs just that).
 
 ``epds bench [--dataset DIR] [--seeds N] [--approaches NAME[,NAME...]] [--model MODEL] [--reservation-only]
-[--json] [--quiet]``
+[--stop-recharge-s S] [--json] [--quiet]``
 (also ``python -m epds.simulation.delivery_bench``, the same options); :func:`run_bench` is what a ``make bench``
 target calls. With one seed there is no interval: the tables leave it out and the JSON has null.
 """
@@ -31,7 +31,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from epds.core.file_io import json_text
-from epds.core.commands import add_json, add_quiet, bench_main, whole
+from epds.core.commands import add_json, add_quiet, add_stop_recharge, bench_main, whole
 from epds.core.errors import SkywayError
 from epds.core.stats import interval95
 
@@ -360,6 +360,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--reservation-only", action="store_true",
                         help="only the comparison of reserving from the point or the interval's upper end "
                              "(needs --model)")
+    add_stop_recharge(parser, "the simulation config's, 150 s")
     add_json(parser, "print the numbers as one JSON object at the end")
     add_quiet(parser)
 
@@ -374,6 +375,9 @@ def run(args: argparse.Namespace) -> int:
     if args.reservation_only and args.approaches:
         raise SkywayError("--approaches adds rows to the delivery comparison, which --reservation-only skips; "
                           "drop one of them")
+    settings = load_settings()
+    if args.stop_recharge_s is not None:
+        settings = settings.with_values(stop_recharge_s=args.stop_recharge_s)
     total = 2 * args.seeds if args.reservation_only else \
         bench_runs(args.seeds, with_model=args.model is not None, approaches=args.approaches)
     with ProgressBar(total, "simulations", enabled=not args.quiet) as bar:
@@ -383,12 +387,12 @@ def run(args: argparse.Namespace) -> int:
                 print(line, flush=True)
 
         if args.reservation_only:
-            rows = reservation_comparison(load_settings(), args.dataset, args.model, seeds=args.seeds, tick=bar.advance)
+            rows = reservation_comparison(settings, args.dataset, args.model, seeds=args.seeds, tick=bar.advance)
             print_reservation(rows, out)
             result = {"reservation": rows}
         else:
-            result = run_bench(args.dataset, args.seeds, out=out, model=args.model, tick=bar.advance,
-                               approaches=args.approaches)
+            result = run_bench(args.dataset, args.seeds, out=out, settings=settings, model=args.model,
+                               tick=bar.advance, approaches=args.approaches)
     if args.json:
         print(json_text(result, indent=1, sort_keys=False))
     return 0

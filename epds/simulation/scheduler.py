@@ -43,6 +43,7 @@ from epds.composition import (
     replan,
     usable_energy,
 )
+from epds.composition.initial import promised_stays
 from epds.core.errors import ConfigError
 from epds.core.events import EventKind, Outcome
 from epds.core.units import MAH_PER_AMP_SECOND
@@ -182,6 +183,8 @@ class Scheduler:
         """The request each request's drone serves next (drones that serve several in turn)."""
         self.replans = 0
         """Requests planned again over the timelines when their drone was ready (a pad-aware planner)."""
+        self.promised = promised_stays(network, initial.planner_name)
+        """The stays the plans so far promised the stations (a planner that plans around them)."""
         self._timers = {Timer.RELEASE: self.on_release, Timer.TAKEOFF: self.on_takeoff,
                         Timer.PREDICT: self.on_predict, Timer.EMPTY: self.on_empty, Timer.GRANT: self.on_grant}
         self._flights = {EventKind.ARRIVED: self.on_arrived, EventKind.LANDED: self.on_landed,
@@ -301,7 +304,7 @@ class Scheduler:
         where no path lands anywhere they tell."""
         plan = replan(drone.request, self.network, self.initial.planner_name, speed=self.speed,
                       drone=self.settings.drone, depart_s=now_s, nodes=self.center.nodes,
-                      recharge_at_destination=self.settings.recharge_at_destination)
+                      recharge_at_destination=self.settings.recharge_at_destination, promised=self.promised)
         if plan is None:
             return
         self.replans += 1

@@ -16,7 +16,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from epds.composition.approaches import EVERY_APPROACH, Regime, approach, describe_approaches
+from epds.composition.approaches import (
+    EVERY_APPROACH,
+    REPLAY_ONLY_REASON,
+    Regime,
+    approach,
+    describe_approaches,
+)
 from epds.core.charging import load_charging
 from epds.core.config import Field, check_section, check_sections, field_values, read_section, read_toml, setting, spec_of
 from epds.core.errors import ConfigError, RouteError
@@ -184,6 +190,7 @@ def _approaches(value: list, where: str) -> tuple[str, ...]:
         raise ConfigError(f"{where} [scenario] approaches: {unknown} unknown; name {describe_approaches()}")
     if len(set(value)) != len(value):
         raise ConfigError(f"{where} [scenario] approaches: {value} names an approach twice")
+    _refuse_replay_only(value, f"{where} [scenario] approaches")
     foreseen = [v for v in value if approach(v).regime is Regime.ORACLE]
     if foreseen:
         raise ConfigError(f"{where} [scenario] approaches: {foreseen} need flights known before they are flown, "
@@ -219,6 +226,13 @@ def _listed_requests(listed, count: int, where: str, layout: CityLayout) -> tupl
     return tuple(requests)
 
 
+def _refuse_replay_only(names, where: str) -> None:
+    """Physics cannot fly an approach that solves over every flight's drawn time and energy."""
+    replay_only = [v for v in names if approach(v).replay_only]
+    if replay_only:
+        raise ConfigError(f"{where}: {replay_only} run on the replay only: {REPLAY_ONLY_REASON}")
+
+
 def approaches_to_fly(scenario: Scenario, approach: str | None, compare: bool) -> list[str]:
     """The approaches a run flies: every one of the scenario's with ``compare``, else
     ``approach`` (default the scenario's first)."""
@@ -228,4 +242,6 @@ def approaches_to_fly(scenario: Scenario, approach: str | None, compare: bool) -
         return list(scenario.approaches)
     if approach is not None and approach not in EVERY_APPROACH:
         raise ConfigError(f"approach '{approach}' is unknown; name {describe_approaches()}")
+    if approach is not None:
+        _refuse_replay_only([approach], "--approach")
     return [approach or scenario.approaches[0]]

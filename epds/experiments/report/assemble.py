@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 from epds.experiments.report import (delivery_time, execution_time, gap, headline, how_run, length_delivery,
-                                     length_rmse, network_size, regimes, rmse_table, speed_recharge)
+                                     length_rmse, load, network_size, regimes, rmse_table, speed_recharge)
 
 SECTIONS = {"rmse_table": rmse_table, "length_rmse": length_rmse, "execution_time": execution_time,
             "delivery_time": delivery_time, "length_delivery": length_delivery, "speed_recharge": speed_recharge,
-            "network_size": network_size, "regimes": regimes, "gap": gap}
-"""Each experiment's section module (its ``TITLE`` and ``section``), in the report's order."""
+            "network_size": network_size, "regimes": regimes, "gap": gap, "load": load}
+"""Each experiment's section module (its ``TITLE`` and ``section``), in the report's order (``load``,
+beyond the paper, last)."""
 
 
 def markdown(config: dict, sections: dict, scheduler: dict | None, run: dict, history: list[dict],

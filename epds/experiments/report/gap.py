@@ -4,11 +4,35 @@ from __future__ import annotations
 
 import math
 
+from epds.composition import approach
 from epds.experiments.claims import Claim, Estimate, finite
+from epds.experiments.gap import GAP_VARIANTS
 from epds.experiments.report.markdown import column_cell, find_row, mean_cell, table
 from epds.experiments.report.section import against_paper, figure_lines, reasons
+from epds.planning import TIMELINE_PLANNERS
 
 TITLE = "9. Gap to the optimum"
+
+
+def _beyond_the_paper(built: dict, grid: dict) -> list[str]:
+    """Per point, the best of the approaches beyond the paper against the issue's target ratio."""
+    rows, target = built["rows"], grid["target_ratio"]
+    claims = [Claim(f"Beyond the paper: the best new approach at {network} with {drones} drones ({row['approach']}) "
+                    f"is within {target:g} of the optimum (issue 33's target)",
+                    Estimate.column("its ratio to the optimum", row, "ratio", "", 3), "<",
+                    Estimate.exact("the target", target, "", 2))
+              for (network, drones), row in built["best_new"].items()]
+    return ["", (f"**Beyond the paper** (issue 33; not the paper's approaches, which are the rows above them): "
+                 f"{', '.join(built['new_approaches'])}, flown on the same requests and flights as rows of the "
+                 "table above. Per point, the best of them (the least mean ratio) against the target "
+                 f"{target:g}, beside A* with the landing report, EPDS and A* with the oracle:"), "",
+            *table(("network", "drones", "best new approach", "its ratio", "A*, landing report", "EPDS (predicted)",
+                    "A*, oracle"),
+                   [[network, drones, row["approach"], column_cell(row, "ratio", 3),
+                     *[column_cell(find_row(rows, network=network, drones=drones, approach=name), "ratio", 3)
+                       for name in ("astar/landing-report", "epds/predicted", "astar/oracle")]]
+                    for (network, drones), row in built["best_new"].items()]),
+            "", *[c.line() for c in claims]]
 
 
 def section(config: dict, built: dict, settings: dict) -> list[str]:
@@ -26,16 +50,20 @@ def section(config: dict, built: dict, settings: dict) -> list[str]:
     body = []
     for network, drones in points:
         for r in (r for r in rows if (r["network"], r["drones"]) == (network, drones)):
-            body.append([network, drones, r["approach"], column_cell(r, "ratio", 3),
+            name = r["approach"] if r["approach"] in GAP_VARIANTS else f"{r['approach']} (beyond the paper)"
+            body.append([network, drones, name, column_cell(r, "ratio", 3),
                          column_cell(r, "ratio_to_bound", 3), f"{r['optimal']}/{r['seeds']}",
                          mean_cell(r["median_solve_s"], None, 2, "s"), r["below_bound"]])
     lines += table(("network", "drones", "approach", "ratio to optimum", "to bound", "proven optimal",
                     "median solve", "runs below bound"), body)
-    below = sum(r["below_bound"] for r in rows)
+    below = sum(r["below_bound"] for r in rows if not _flies_other_paths(r["approach"]))
+    detours = sum(r["below_bound"] for r in rows if _flies_other_paths(r["approach"]))
     unmatched = sum(r["unmatched_seeds"] for r in rows)
     solved = [r for r in rows if r["approach"] == rows[0]["approach"]]
     replayed, schedules = sum(r["replayed"] for r in solved), sum(r["solved"] for r in solved)
-    lines += ["", (f"Runs below the proven bound: {below} (none may be). Seeds left out of a ratio because the "
+    lines += ["", (f"Runs below the proven bound: {below} (none may be) of the approaches whose paths are the "
+                   f"options; {detours} of the pad-aware planners, which plan again over the pads' timelines as "
+                   "they fly and may take paths no option holds, so the bound is not theirs. Seeds left out of a ratio because the "
                    f"approach and the optimum delivered different requests: {unmatched}. Schedules the delivery "
                    f"simulation flew exactly as solved (no hover, no failure, every take-off, landing and pad "
                    f"as scheduled): {replayed} of {schedules}."), ""]
@@ -77,7 +105,7 @@ def section(config: dict, built: dict, settings: dict) -> list[str]:
          f"{sum(r['optimal'] for r in rows if r['approach'] == 'astar/oracle')} of "
          f"{sum(r['seeds'] for r in rows if r['approach'] == 'astar/oracle')} instances were solved to proven "
          "optimality."], claims)
-    return lines + reasons(
+    return lines + _beyond_the_paper(built, grid) + reasons(
         "The optimum knows every flight and stay before anything flies, chooses among every planner's paths, and "
         "may hold a drone back or let a later one go first; the approaches keep first come, first served at "
         "every pad. So even with every stay known (`oracle`) an approach stays above it: "
@@ -90,3 +118,9 @@ def section(config: dict, built: dict, settings: dict) -> list[str]:
                     f"({n}, {d} drones)" for n, d in points[:2]) + ".",
         "Where the solver reached its limit the schedule found is the best known, not a proven optimum; "
         "the true ratio then lies between the ratio to the schedule found and the ratio to the bound.")
+
+
+def _flies_other_paths(name: str) -> bool:
+    """The approach plans its paths again as it flies (a planner of timelines), so its paths may
+    lie outside the optimum's options and the bound does not hold for it."""
+    return approach(name).planner in TIMELINE_PLANNERS

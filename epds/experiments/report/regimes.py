@@ -5,7 +5,8 @@ from __future__ import annotations
 import math
 
 from epds.experiments.claims import Claim, Estimate, finite
-from epds.experiments.delivery import REGIME_ORDER, REGIME_VARIANTS
+from epds.experiments.delivery import (BEYOND_BASELINES, REGIME_ORDER, REGIME_PLANNERS, REGIME_VARIANTS,
+                                       family_variant, regime_families)
 from epds.experiments.report.markdown import column_cell, find_row, percent, stats_cell, table
 from epds.experiments.report.section import ZERO_PCT, against_paper, figure_lines, gain_claims, mean_of, reasons
 
@@ -24,6 +25,31 @@ PAIR_LABELS = {
 def _variant_label(variant: str) -> str:
     planner, regime = variant.split("/")
     return f"{REGIME_LABELS[planner]}, {regime}"
+
+
+BEYOND_LABELS = {"astar/landing-report": "A*, landing report", "epds/predicted": "EPDS"}
+
+
+def _beyond_the_paper(built: dict, grid: dict) -> list[str]:
+    """The rows beyond the paper (disciplines, new planners) against A* and EPDS, and the check that
+    with the same planner and discipline the oracle is never later than the landing report."""
+    new = regime_families(grid)[len(REGIME_PLANNERS):]
+    lines = ["", ("**Beyond the paper** (issue 33; not the paper's approaches): each planner and pad discipline "
+                  "under every regime, reduction of the average delivery time, % (per seed the mean over the "
+                  "points, then mean ± 95 % over seeds), against A* with the landing report and against EPDS:"), ""]
+    body = [[planner, discipline, *[stats_cell(built["beyond"][family_variant(planner, regime, discipline)][base])
+                                    for base in BEYOND_BASELINES for regime in REGIME_ORDER]]
+            for planner, discipline in new]
+    lines += table(("planner", "discipline", *[f"{regime} vs {BEYOND_LABELS[base]}" for base in BEYOND_BASELINES
+                                               for regime in REGIME_ORDER]), body)
+    lines += ["", ("Never worse with more information: with the same planner and discipline, the oracle's average "
+                   "delivery time less the landing report's over every paired run (points × seeds; s, mean ± 95 %; "
+                   "negative: the oracle is sooner), and the exceptions, runs where the oracle is later "
+                   "(`regimes_never_worse.csv`):"), ""]
+    lines += table(("planner", "discipline", "paired runs", "oracle − landing report (s)", "exceptions"),
+                   [[r["planner"], r["discipline"], r["paired_runs"],
+                     column_cell(r, "oracle_minus_landing_report_s"), r["exceptions"]] for r in built["never_worse"]])
+    return lines
 
 
 def headline(built: dict, config: dict) -> list[str]:
@@ -127,7 +153,7 @@ def section(config: dict, built: dict, settings: dict) -> list[str]:
                                   f"{flight:.0f} s on average), the oracle gains {percent(oracle_gain)} over the "
                                   f"landing report and the landing report {percent(report_gain)} over the pad-free "
                                   "rule (A*, mean over the networks and drone counts)")
-    return lines + reasons(
+    return lines + _beyond_the_paper(built, config["regimes"]) + reasons(
         "A drone waiting for a pad gains from knowing the stay ahead early only where that stay is shorter than "
         "its own flight: the landing report comes one stay before the pad frees, and the waiting drone needs one "
         "flight to get there, so with stays longer than flights the landing report is as good as knowing "
