@@ -128,3 +128,23 @@ def test_an_unknown_new_planner_of_the_regimes_is_a_config_error(tmp_path):
     path.write_text(text)
     with pytest.raises(ConfigError, match="new_planners: 'astar'"):
         load_config(path)
+
+
+def test_an_online_row_is_flown_and_timed_by_its_own_run():
+    """``online/...`` has no planner's composition to time: its execution time is its run's own
+    planning and solves, and its row is the run ``epds simulate`` gives."""
+    from epds.experiments import delivery
+    from epds.optimum import load_optimum_config
+    from epds.simulation import simulate
+
+    context = {"dataset": None}
+    prepared = delivery.point(context, "cbd7", 3, 0)
+    result, timing = delivery.compare(context, "cbd7", 3, 0, ("astar", "online/oracle"), predictor=None,
+                                      prepared=prepared)
+    net, run_settings, requests = prepared
+    flown = simulate(net, requests, approach_name="online/oracle", settings=run_settings)
+    alone, alone_outcomes = flown.summary, flown.outcomes
+    assert result["runs"]["online/oracle"]["delivery_s"] == alone["average_delivery_s"]
+    rounding = 2 * load_optimum_config().resolution_s * sum(len(o.path) - 1 for o in alone_outcomes)
+    assert result["runs"]["online/oracle"]["delivery_s"] <= result["runs"]["astar"]["delivery_s"] + rounding
+    assert timing["runs"]["online/oracle"]["execution_s"] > 0.0

@@ -83,6 +83,7 @@ def compare(context: dict, spec: str, drones: int, seed: int, variants: Sequence
     from epds.replay import ReplayBackend
     from epds.composition import RecordedEnergyPredictor, SegmentMeanPredictor
     from epds.composition import approach
+    from epds.composition.approaches import RUNNERS
     from epds.simulation import simulate
 
     net, run_settings, requests = prepared or point(context, spec, drones, seed, speed_mps=speed_mps,
@@ -101,7 +102,9 @@ def compare(context: dict, spec: str, drones: int, seed: int, variants: Sequence
                           predictor=chosen)
         runs[variant] = _summary(result, run_settings)
         s = result.summary
-        timing[variant] = {"execution_s": _execution_s(net, requests, approach_name, run_settings),
+        execution = (s["planning_s"] + s["scheduling_s"] if approach(approach_name).planner in RUNNERS
+                     else _execution_s(net, requests, approach_name, run_settings))
+        timing[variant] = {"execution_s": execution,
                            "scheduling_s": s["scheduling_s"], "prediction_s": s["prediction_s"],
                            "wall_s": s["wall_s"]}
         if variant == "dijkstra":
@@ -111,7 +114,8 @@ def compare(context: dict, spec: str, drones: int, seed: int, variants: Sequence
 
 
 def _execution_s(net, requests, approach_name: str, run_settings) -> float:
-    """Median time of the composition (paths + initial FCFS plan) over ``EXECUTION_REPEATS`` runs.
+    """Median time of the composition (paths + initial FCFS plan) over ``EXECUTION_REPEATS`` runs
+    (an approach with a runner of its own, ``online/...``, is timed by its run: its solves).
 
     A composition takes about a millisecond, as long as the operating system's time slice, so
     one measurement is at the mercy of a preemption; the median of a few is not.
