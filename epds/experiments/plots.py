@@ -423,7 +423,12 @@ def load(rows: Sequence[dict], approaches: Sequence[str], baselines: Sequence[st
             ax.axhline(0.0, color="black", lw=0.8)
             ax.set_xscale("log", base=2)
             _finish(ax, "drones per pad", "reduction of the average delivery time (%)",
-                    f"{network}: against {BASELINE_NAMES.get(baseline, baseline)}", legend="best")
+                    f"{network}: against {BASELINE_NAMES.get(baseline, baseline)}")
+            if ax.get_legend() is not None:
+                ax.get_legend().remove()
     fig.suptitle(f"Beyond the paper: reduction against the paper's approaches vs load, {_over_seeds(rows)}",
                  fontsize=TITLE_PT + 2)
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncols=2, fontsize=LEGEND_PT + 1, frameon=False)
+    fig.subplots_adjust(hspace=0.45, bottom=0.16)
     return _save(fig, path)
