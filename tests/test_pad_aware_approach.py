@@ -7,8 +7,10 @@ from dataclasses import replace
 
 import pytest
 
-from epds.composition import ALIASES, APPROACHES, PLANNERS, Discipline, Regime, approach
+from epds.composition import ALIASES, APPROACHES, PLANNERS, ControlCenter, Discipline, Regime, approach
 from epds.definitions import ER
+from epds.planning import NoFeasiblePath
+from epds.planning.pad_aware import plan
 from epds.simulation import dispatch_requests, load_run, load_settings, run_requests, simulate
 from pad_checks import assert_no_pad_held_twice
 
@@ -94,6 +96,35 @@ def test_a_short_stay_lands_in_the_gap_before_a_later_reservation(cbd7, regime):
     assert aware[1].ground_wait_s == 0.0 and aware[1].hover_s == 0.0
     assert short.landing_s == pytest.approx(150.0 + short.flight_s, abs=1e-9)
     assert short.leave_s <= later.landing_s
+
+
+def test_a_plan_expects_an_unknown_stay_to_last_as_planned_and_sees_the_queue_behind_it(cbd7):
+    """Under the landing report the control center holds N1's one pad for ever from drone 1's
+    landing (its stay is unknown until it lands) and drone 2's request nowhere (it waits for
+    that end): a plan read from those timelines finds no way to land at N1 at all. The
+    stations a plan expects give drone 1 its planned 100 s and drone 2 its 50 s after it, so
+    a third drone plans its landing for when both have left."""
+    settings, network = cbd7
+    center = ControlCenter(network, Regime.LANDING_REPORT)
+    assert network.pad_count("N1") == 1
+    center.request(1, "N1", ready_s=0.0, priority_s=0.0, rank=0, flight_s=20.0, now_s=0.0, planned_stay_s=100.0)
+    center.took_off(1)
+    center.request(2, "N1", ready_s=1.0, priority_s=1.0, rank=0, flight_s=10.0, now_s=1.0, planned_stay_s=50.0)
+    assert [(i.drone, i.end_s) for i in center.nodes["N1"].status[0]] == [(1, None)]
+    expected = center.expected["N1"]
+    assert [(i.drone, i.start_s, i.end_s) for i in expected.status[0]] == [(1, 20.0, 120.0), (2, 120.0, 170.0)]
+    rate = network.drone.recharge_rate_mah_per_s
+    third = {"speed": settings.speed_mps, "recharge_rate": rate, "payload_g": 0.0, "depart_s": 2.0}
+    with pytest.raises(NoFeasiblePath):
+        plan(network, "N2", "N1", nodes=center.nodes, **third)
+    landing = plan(network, "N2", "N1", nodes=center.expected, **third).stops[-1].landing_s
+    assert landing == pytest.approx(170.0)
+    center.landed(1, "N1", now_s=20.0, recharge_s=80.0)
+    assert [(i.drone, i.start_s, i.end_s) for i in center.expected["N1"].status[0]] == [(1, 20.0, 100.0),
+                                                                                         (2, 100.0, 150.0)]
+    center.took_off(2)
+    center.landed(2, "N1", now_s=100.0, recharge_s=40.0)
+    assert center.expected["N1"] is center.nodes["N1"]
 
 
 def test_the_existing_names_keep_their_meaning():

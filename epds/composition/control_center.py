@@ -45,6 +45,8 @@ A request may carry the (pad, landing) a pad-aware plan chose there (``slot``,
 :mod:`epds.planning.pad_aware`): it is granted at once when its expected stay fits on that
 pad before a stay already reserved, a gap the disciplines above never fill (they grant only
 after every reservation), so no other grant moves; else it joins the queue like any other.
+Such a plan reads the stations as the center expects them (:class:`ExpectedStations`), not
+its timelines alone: a stay of unknown end lasts as planned, and the queue waits behind it.
 
 Fallbacks (paper, before "Experimental Setup"): a drone arriving before its pad is free
 hovers and pays the energy; a stay that runs late pushes back the stays after it on the pad
@@ -60,6 +62,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field, replace
 
 from epds.composition.approaches import Discipline, Regime
@@ -157,6 +160,10 @@ class ControlCenter:
         """Stays over and done with, taken off the live timelines (:meth:`_prune`)."""
         self.gaps = 0
         """Grants made into a gap a pad-aware plan found (:meth:`_grant_gap`)."""
+        self._queue_changes: dict[str, int] = {}
+        """Per node, how often its pending queue changed (what :class:`ExpectedStations` caches by)."""
+        self.expected = ExpectedStations(self)
+        """The stations as a plan should expect them (:meth:`expected_node`)."""
 
     def request(self, drone: int, node: str, *, ready_s: float, priority_s: float, rank: int, flight_s: float,
                 now_s: float, stay_s: float | None = None, planned_stay_s: float | None = None,
@@ -182,6 +189,7 @@ class ControlCenter:
             queue = self.pending.setdefault(node, [])
             queue.append(request)
             queue.sort(key=lambda r: r.order)
+            self._queue_changed(node)
             changes = self._serve(node, now_s)
         self.cpu_s += time.perf_counter() - started
         return changes
@@ -277,6 +285,7 @@ class ControlCenter:
         for node, queue in self.pending.items():
             if any(r.drone == drone for r in queue):
                 self.pending[node] = [r for r in queue if r.drone != drone]
+                self._queue_changed(node)
         booking = self.bookings.pop(drone, None)
         if booking is not None:
             node = booking.request.node
@@ -293,6 +302,40 @@ class ControlCenter:
             out[name] = node if kept is None else replace(
                 node, status=tuple(tuple(done) + live for done, live in zip(kept, node.status)))
         return out
+
+    def expected_node(self, node: str) -> Node:
+        """``node`` as a plan should expect it: a stay of unknown end (a granted drone not yet
+        landed, under ``landing-report`` or before its prediction) ends after its expected stay
+        (the plan's, given with the request), and the requests still pending there follow,
+        each granted in priority order on the pad free first for its expected stay, as
+        :meth:`_fcfs_takeoffs` serves them. The control center's own timelines know neither
+        (they hold an unknown end for ever and a pending request nowhere), so a plan read from
+        them alone sends every drone to a busy station's queue it cannot see. Where no stay's
+        end is unknown and none is pending (always under ``oracle`` with ``fcfs``) it is the
+        node itself."""
+        state = self.nodes[node]
+        queue = self.pending.get(node, ())
+        unknown = [pad for pad, timeline in enumerate(state.status) if timeline and timeline[-1].end_s is None]
+        if not unknown and not queue:
+            return state
+        for pad in unknown:
+            last = state.status[pad][-1]
+            booking = self.bookings.get(last.drone)
+            stay = None if booking is None else booking.request.expected_stay_s
+            if stay is not None:
+                state, _ = state.update(last.drone, end_s=last.start_s + stay)
+        for request in queue:
+            first = state.first_free_pad()
+            if first is None or request.expected_stay_s is None:
+                break
+            pad, free = first
+            landing = max(request.ready_s, free - request.flight_s) + request.flight_s
+            state, _ = state.reserve(request.drone, landing, landing + request.expected_stay_s, PRED_RECHARGING,
+                                     pad=pad, fresh=True)
+        return state
+
+    def _queue_changed(self, node: str) -> None:
+        self._queue_changes[node] = self._queue_changes.get(node, 0) + 1
 
     def _settle(self, node: str, now_s: float) -> Changes:
         self._prune(node, now_s)
@@ -330,6 +373,7 @@ class ControlCenter:
                 break
             position, (free_pad, takeoff) = chosen
             request = queue.pop(position)
+            self._queue_changed(node)
             landing = takeoff + request.flight_s
             end = None if request.stay_s is None else landing + request.stay_s
             self.nodes[node], pad = self.nodes[node].reserve(request.drone, landing, end, PRED_RECHARGING,
@@ -442,3 +486,29 @@ class ControlCenter:
                     self.nodes[node], _ = self.nodes[node].update(interval.drone, start_s=landing, end_s=end)
                     changes.takeoffs[interval.drone] = takeoff
         return changes
+
+
+class ExpectedStations(Mapping[str, Node]):
+    """Every station of a control center as a plan should expect it
+    (:meth:`ControlCenter.expected_node`), each worked out when first read after its
+    timelines or its queue changed: what a planner of timelines plans over."""
+
+    def __init__(self, center: ControlCenter):
+        self._center = center
+        self._known: dict[str, tuple[Node, int, Node]] = {}
+
+    def __getitem__(self, node: str) -> Node:
+        state = self._center.nodes[node]
+        version = self._center._queue_changes.get(node, 0)
+        known = self._known.get(node)
+        if known is not None and known[0] is state and known[1] == version:
+            return known[2]
+        expected = self._center.expected_node(node)
+        self._known[node] = (state, version, expected)
+        return expected
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._center.nodes)
+
+    def __len__(self) -> int:
+        return len(self._center.nodes)

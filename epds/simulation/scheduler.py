@@ -13,8 +13,9 @@ made then is *late*; one whose segment lands first is *missed*; one the predicto
 is *failed*. The ``oracle`` regime asks the backend for each flight before it is flown
 (``foresee``), which only a replay can answer. A planner of timelines
 (:data:`~epds.planning.TIMELINE_PLANNERS`) plans each request again when its drone is ready to
-leave (:meth:`Scheduler.plan_again`), over the control center's timelines of that moment, and
-asks at each node for the pad and landing the plan chose there.
+leave (:meth:`Scheduler.plan_again`), over the stations as the control center expects them then
+(:class:`~epds.composition.control_center.ExpectedStations`: unknown stays as planned, the queues
+included), and asks at each node for the pad and landing the plan chose there.
 """
 
 from __future__ import annotations
@@ -283,7 +284,7 @@ class Scheduler:
         if self.regime is Regime.ORACLE:
             flight, energy = self.backend.foresee(drone.id, u, v, drone.request.payload_g)
             stay = self.backend.recharge_s(drone.id, energy) if self.recharges(drone) else 0.0
-        elif self.center.discipline.by_stay or slot is not None:
+        elif self.center.discipline.by_stay or slot is not None or self.initial.planner_name is not None:
             energy = self.network.energy_mah(u, v, self.speed, drone.request.payload_g)
             planned = self.backend.recharge_s(drone.id, energy) if self.recharges(drone) else 0.0
         changes = self.center.request(drone.id, v, ready_s=ready_s, priority_s=now_s, rank=drone.rank,
@@ -300,10 +301,10 @@ class Scheduler:
 
     def plan_again(self, drone: DroneState, now_s: float) -> None:
         """The drone is ready to leave: its request's path, pads and landings from the
-        timelines the control center holds now (a planner of timelines); it keeps its path
-        where no path lands anywhere they tell."""
+        stations as the control center expects them now (a planner of timelines); it keeps its
+        path where no path lands anywhere they tell."""
         plan = replan(drone.request, self.network, self.initial.planner_name, speed=self.speed,
-                      drone=self.settings.drone, depart_s=now_s, nodes=self.center.nodes,
+                      drone=self.settings.drone, depart_s=now_s, nodes=self.center.expected,
                       recharge_at_destination=self.settings.recharge_at_destination, promised=self.promised)
         if plan is None:
             return
