@@ -22,7 +22,7 @@ from epds.composition import (
     usable_energy,
 )
 from epds.core.errors import ConfigError
-from epds.definitions import ER, PRED_RECHARGING, RECHARGING, Node, ReservationError
+from epds.definitions import ER, OVERLAP_S, PRED_RECHARGING, RECHARGING, Node, ReservationError
 from epds.network import (
     Reference,
     best_match,
@@ -72,8 +72,11 @@ def test_pads_in_use_never_exceed_the_pad_count(pads, requests):
             available = node.available_s()
             start = max(after, available)
             node, _ = node.reserve(drone, start, start + length, PRED_RECHARGING)
-    instants = {i.start_s for t in node.status for i in t} | {i.end_s - 1e-6 for t in node.status for i in t}
-    assert max(node.occupancy(t) for t in instants) <= pads
+    # Two times within OVERLAP_S are one instant (a stay may end that little after the next
+    # on its pad starts), so a stay counts as held up to OVERLAP_S before its end.
+    intervals = [i for t in node.status for i in t]
+    held = [sum(1 for i in intervals if i.start_s <= t < i.end_s - OVERLAP_S) for t in {i.start_s for i in intervals}]
+    assert max(held) <= pads
     for timeline in node.status:
         for first, second in itertools.pairwise(timeline):
             assert first.end_s <= second.start_s + 1e-9

@@ -191,6 +191,16 @@ def test_it_goes_round_a_station_whose_pad_is_held(cbd7):
     assert ours.wait_s == 0.0
 
 
+def test_it_passes_no_station_it_is_told_to_avoid(cbd7):
+    """A drone planned again at a station passes none it has been through: round C, even with
+    B free."""
+    net = diamond(cbd7)
+    ours = plan("pad-aware", net, "A", "D", speed=1.0, rate=1.0, avoid=frozenset({"B"}))
+    assert ours.path == ("A", "C", "D")
+    with pytest.raises(NoFeasiblePath):
+        plan("pad-aware", net, "A", "D", speed=1.0, rate=1.0, avoid=frozenset({"B", "C"}))
+
+
 def test_it_waits_on_the_ground_when_waiting_beats_the_detour(cbd7):
     """Held until 11 s, B is worth 1 s on the ground at A (31 s in all); held until 15 s it is
     not (35 s against 32.36 s round C)."""

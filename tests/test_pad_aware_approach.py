@@ -127,6 +127,30 @@ def test_a_plan_expects_an_unknown_stay_to_last_as_planned_and_sees_the_queue_be
     assert center.expected["N1"] is center.nodes["N1"]
 
 
+@pytest.mark.parametrize("approach_name", ["pad-aware", "pad-aware-promised", "pad-aware/oracle"])
+def test_a_drone_off_its_plan_is_planned_again_at_the_station_and_keeps_its_way_there(cbd7, approach_name,
+                                                                                      monkeypatch):
+    """Under contention flights and stays differ from the plans: drones are planned again at
+    stations (more plans than requests), and each flown path is still one path from its
+    source, through no node twice, whose legs follow on one another."""
+    from epds.simulation.scheduler import Scheduler
+
+    settings, network = cbd7
+    replans = []
+    finish = Scheduler.finish
+    monkeypatch.setattr(Scheduler, "finish", lambda run: (replans.append(run.replans), finish(run)))
+    for seed in range(3):
+        seeded = replace(settings, seed=seed)
+        result = simulate(network, run_requests(network, seeded, 30), approach_name=approach_name, settings=seeded)
+        assert result.summary["delivered"] == 30
+        assert replans[-1] > 30
+        for outcome in result.outcomes:
+            assert len(set(outcome.path)) == len(outcome.path)
+            assert outcome.path[0] == outcome.request.source and outcome.path[-1] == outcome.request.destination
+            assert [(leg.src, leg.dst) for leg in outcome.legs] == list(zip(outcome.path, outcome.path[1:]))
+        assert_no_pad_held_twice(result)
+
+
 def test_the_existing_names_keep_their_meaning():
     assert PLANNERS[:6] == ("astar", "dijkstra", "bellman-ford", "brute-force", "epds", "pad-aware")
     assert approach("epds").planner == "epds" and approach("epds").regime is Regime.PREDICTED

@@ -115,6 +115,24 @@ def test_with_nothing_promised_it_is_pad_aware_and_promises_its_later_stops(cbd7
         assert held == sorted((s.node, s.pad, s.landing_s, s.landing_s + s.stay_s) for s in ours.stops[1:])
 
 
+def test_a_plan_made_again_replaces_its_requests_promises_and_is_not_in_its_own_way(cbd7):  # noqa: F811
+    """N1 -> N6 promises N5 and N6; planned again for the same request it finds the same
+    plan (its own promises withdrawn, not planned around) and holds it once; another
+    request's plan must go around it."""
+    rate = cbd7.drone.recharge_rate_mah_per_s
+    promised = pad_promised.PromisedStays(cbd7)
+    ask = {"speed": 0.06, "recharge_rate": rate, "payload_g": 0.0, "promised": promised}
+    first = pad_promised.plan(cbd7, "N1", "N6", owner=4, **ask)
+    again = pad_promised.plan(cbd7, "N1", "N6", owner=4, **ask)
+    assert (again.path, again.stops) == (first.path, first.stops)
+    held = [(n, i.drone) for n, s in sorted(promised.nodes.items()) for line in s.status for i in line]
+    assert held == [("N5", 4), ("N6", 4)]
+    other = pad_promised.plan(cbd7, "N1", "N6", owner=5, **ask)
+    assert other.stops[-1] != first.stops[-1]
+    promised.withdraw(4)
+    assert [i.drone for s in promised.nodes.values() for line in s.status for i in line] == [5, 5]
+
+
 @pytest.mark.parametrize("regime", ["landing-report", "oracle"])
 def test_a_day_of_it_delivers_every_request(regime):
     summary = run_simulation(network="cbd7", drones=20, approach_name=f"pad-aware-promised/{regime}").summary

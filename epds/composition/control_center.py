@@ -62,7 +62,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 
 from epds.composition.approaches import Discipline, Regime
@@ -150,8 +150,10 @@ class ControlCenter:
         """Per node, the earliest time a held grant asked to be looked at again."""
         self.deadlines: dict[tuple[int, str], float] = {}
         """``bounded-wait``: (drone, node) -> the latest take-off no other request may push it past."""
-        self.nodes: dict[str, Node] = {n: Node(n, network.pad_count(n), network.neighbours(n))
-                                       for n in network.nodes}
+        self.expected = ExpectedStations(self)
+        """The stations as a plan should expect them (:meth:`expected_node`)."""
+        self.nodes: dict[str, Node] = _Stations(self.expected)
+        self.nodes.update((n, Node(n, network.pad_count(n), network.neighbours(n))) for n in network.nodes)
         self.pending: dict[str, list[_Request]] = {}
         self.bookings: dict[int, _Booking] = {}
         self.grants: list[Grant] = []
@@ -160,10 +162,6 @@ class ControlCenter:
         """Stays over and done with, taken off the live timelines (:meth:`_prune`)."""
         self.gaps = 0
         """Grants made into a gap a pad-aware plan found (:meth:`_grant_gap`)."""
-        self._queue_changes: dict[str, int] = {}
-        """Per node, how often its pending queue changed (what :class:`ExpectedStations` caches by)."""
-        self.expected = ExpectedStations(self)
-        """The stations as a plan should expect them (:meth:`expected_node`)."""
 
     def request(self, drone: int, node: str, *, ready_s: float, priority_s: float, rank: int, flight_s: float,
                 now_s: float, stay_s: float | None = None, planned_stay_s: float | None = None,
@@ -335,7 +333,7 @@ class ControlCenter:
         return state
 
     def _queue_changed(self, node: str) -> None:
-        self._queue_changes[node] = self._queue_changes.get(node, 0) + 1
+        self.expected.pop(node, None)
 
     def _settle(self, node: str, now_s: float) -> Changes:
         self._prune(node, now_s)
@@ -488,27 +486,50 @@ class ControlCenter:
         return changes
 
 
-class ExpectedStations(Mapping[str, Node]):
+class ExpectedStations(dict[str, Node]):
     """Every station of a control center as a plan should expect it
-    (:meth:`ControlCenter.expected_node`), each worked out when first read after its
-    timelines or its queue changed: what a planner of timelines plans over."""
+    (:meth:`ControlCenter.expected_node`), worked out when first read and kept until the
+    station's timelines (:class:`_Stations`) or its queue change: what a planner of timelines
+    plans over, read once per segment it tries. Read it by station (``[]``, ``get``, ``in``,
+    ``len`` and iteration go by the center's stations); the mapping itself holds only those
+    worked out so far."""
 
     def __init__(self, center: ControlCenter):
+        super().__init__()
         self._center = center
-        self._known: dict[str, tuple[Node, int, Node]] = {}
 
-    def __getitem__(self, node: str) -> Node:
-        state = self._center.nodes[node]
-        version = self._center._queue_changes.get(node, 0)
-        known = self._known.get(node)
-        if known is not None and known[0] is state and known[1] == version:
-            return known[2]
+    def __missing__(self, node: str) -> Node:
         expected = self._center.expected_node(node)
-        self._known[node] = (state, version, expected)
+        self[node] = expected
         return expected
+
+    def get(self, node: str, default: Node | None = None) -> Node | None:
+        known = dict.get(self, node)
+        if known is not None:
+            return known
+        return self[node] if node in self._center.nodes else default
+
+    def __contains__(self, node: object) -> bool:
+        return node in self._center.nodes
+
+    def __len__(self) -> int:
+        return len(self._center.nodes)
 
     def __iter__(self) -> Iterator[str]:
         return iter(self._center.nodes)
 
-    def __len__(self) -> int:
-        return len(self._center.nodes)
+
+class _Stations(dict[str, Node]):
+    """The control center's stations: setting one drops what ``expected`` held for it."""
+
+    def __init__(self, expected: ExpectedStations):
+        super().__init__()
+        self._expected = expected
+
+    def __setitem__(self, node: str, state: Node) -> None:
+        dict.__setitem__(self, node, state)
+        self._expected.pop(node, None)
+
+    def update(self, *args, **kwargs) -> None:
+        for node, state in dict(*args, **kwargs).items():
+            self[node] = state

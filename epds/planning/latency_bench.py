@@ -12,11 +12,12 @@ are Dijkstra's. The network's segment table at the run's speed is built once bef
 a simulation builds it once. Target on a 500-node city: median <= 5 ms, 99th percentile <= 20 ms.
 
 The planners of the pads' timelines (``pad-aware``, ``pad-aware-promised``; named with
-``--planners``, not run by default) are timed as the scheduler runs them, over the control
-center's timelines of a day in progress: ``--day-drones`` serving ``--day-requests`` released
-over the day of ``epds bench-day`` are flown with A* and the landing report up to half the
-day (:func:`epds.simulation.day_bench.day_in_progress`), and every request is then planned leaving at that moment (the
-promising planner promises each plan, as in a day). Their target is the issue's, median <= 5 ms
+``--planners``, not run by default) are timed as the scheduler runs them, over the stations of
+a day in progress as the control center expects them: ``--day-drones`` serving
+``--day-requests`` released over the day of ``epds bench-day`` are flown with ``pad-aware`` and
+the landing report up to half the day (:func:`epds.simulation.day_bench.day_in_progress`), and
+every request is then planned leaving at that moment (the promising planner promises each
+plan, as in a day). Their target is the issue's, median <= 5 ms
 and 99th percentile <= 50 ms: a search in time over hours of queues settles more states.
 
 Brute force enumerates simple paths, whose number grows exponentially with the network: above
@@ -33,12 +34,13 @@ from pathlib import Path
 
 import numpy as np
 
+from epds import planning
 from epds.core.file_io import json_text
 from epds.core.commands import add_json, add_network, add_quiet, add_seed, bench_main, whole
 from epds.core.limits import MAX_BENCH_REQUESTS, MAX_DRONES, MAX_REQUESTS
 
 PLANNERS = ("epds", "astar", "dijkstra", "bellman-ford", "brute-force")
-TIMELINE_PLANNERS = ("pad-aware", "pad-aware-promised")
+TIMELINE_PLANNERS = tuple(sorted(planning.TIMELINE_PLANNERS))
 """Timed over a day in progress (module docstring), only when named."""
 TARGET_MEDIAN_MS = 5.0
 TARGET_P99_MS = 20.0

@@ -36,8 +36,10 @@ the pads are searched, as in the other planners (it must be FIFO too, as their r
 ``promised``: a second set of timelines of the same pads, the stays earlier plans will ask
 for (:mod:`epds.planning.pad_promised`), which a landing must fit around too.
 
-Not yet here: the drone's own reservations are read as anyone's (replanning a drone that
-holds a pad must pass its stations without them).
+A drone planned again at a station (:meth:`epds.simulation.scheduler.Scheduler.plan_again`)
+plans from there, through none of the stations it has passed (``avoid``: a request's path
+visits a node once); it holds no reservation ahead of it then, so none of its own is in the
+way.
 
 >>> from epds.definitions import Node
 >>> from epds.simulation import load_settings, load_network
@@ -92,7 +94,8 @@ class PadProblem(Problem):
 
     def __init__(self, network: SkywayNetwork, src: str, dst: str, *, speed: float, recharge_rate: float,
                  payload_g: float, capacity_mah: float | None, wait_at: WaitFunction | None, depart_s: float,
-                 nodes: Mapping[str, Node], recharge_at_destination: bool, promised: Mapping[str, Node]):
+                 nodes: Mapping[str, Node], recharge_at_destination: bool, promised: Mapping[str, Node],
+                 avoid: frozenset[str] = frozenset()):
         super().__init__(network, src, dst, speed=speed, recharge_rate=recharge_rate, payload_g=payload_g,
                          capacity_mah=capacity_mah, wait_at=wait_at)
         if not math.isfinite(depart_s):
@@ -101,6 +104,7 @@ class PadProblem(Problem):
         self.nodes = nodes
         self.recharge_at_destination = recharge_at_destination
         self.promised = promised
+        self.avoid = avoid
 
     def successors(self, u: str, elapsed_s: float) -> list[tuple[str, float]]:
         """(v, time ready to leave v, or the landing time at the destination) for the usable
@@ -108,8 +112,10 @@ class PadProblem(Problem):
         written out here for speed)."""
         self.expanded += 1
         found = []
-        dst = self.dst
+        dst, avoid = self.dst, self.avoid
         for v, flight, recharge in self.costs[u]:
+            if v in avoid:
+                continue
             arrival = elapsed_s + flight
             landed = self.landing(v, arrival, recharge)
             if landed is not None:
@@ -184,16 +190,19 @@ class PadProblem(Problem):
 def plan(network: SkywayNetwork, src: str, dst: str, *, speed: float, recharge_rate: float, payload_g: float,
          capacity_mah: float | None = None, wait_at: WaitFunction | None = None, depart_s: float = 0.0,
          nodes: Mapping[str, Node] | None = None, recharge_at_destination: bool = True,
-         promised: Mapping[str, Node] | None = None, algorithm: str = "pad-aware") -> PadAwarePlan:
+         promised: Mapping[str, Node] | None = None, avoid: frozenset[str] = frozenset(),
+         algorithm: str = "pad-aware") -> PadAwarePlan:
     """The path, pads and waits that deliver soonest after ``depart_s`` around the reservations
     in ``nodes`` (the control center's stations; a node left out has every pad free), and
     around the stays in ``promised`` where given (the same pads' stays that plans made before
-    will ask for, :mod:`epds.planning.pad_promised`). Exact: FIFO waits and an admissible,
+    will ask for, :mod:`epds.planning.pad_promised`), through no node of ``avoid`` (those a
+    drone planned again on its way has passed). Exact: FIFO waits and an admissible,
     consistent heuristic."""
     started = time.perf_counter()
     problem = PadProblem(network, src, dst, speed=speed, recharge_rate=recharge_rate, payload_g=payload_g,
-                         capacity_mah=capacity_mah, wait_at=wait_at, depart_s=depart_s, nodes=nodes or {},
-                         recharge_at_destination=recharge_at_destination, promised=promised or {})
+                         capacity_mah=capacity_mah, wait_at=wait_at, depart_s=depart_s,
+                         nodes={} if nodes is None else nodes, recharge_at_destination=recharge_at_destination,
+                         promised={} if promised is None else promised, avoid=avoid)
     to_go = free_time_to_go(problem)
     if not problem.destination_lands(to_go(src)):
         raise problem.unreachable()

@@ -49,19 +49,31 @@ class PromisedStays:
     def __init__(self, network: SkywayNetwork):
         self.network = network
         self.nodes: dict[str, Node] = {}
-        self._ids = itertools.count()
+        self._anonymous = itertools.count(-1, -1)
+        self._promised_by: dict[int, list[str]] = {}
 
-    def promise(self, plan: PadAwarePlan) -> None:
-        """Add the stops of ``plan`` after its first on the pads it chose. A stop that no longer
-        fits among the promises (the timelines changed it) is left out."""
-        plan_id = next(self._ids)
+    def promise(self, plan: PadAwarePlan, owner: int | None = None) -> None:
+        """Add the stops of ``plan`` after its first on the pads it chose, for request ``owner``
+        (its earlier promises withdrawn first: a plan made again replaces them); a plan of no
+        request gets an id of its own. A stop that no longer fits among the promises (the
+        timelines changed it) is left out."""
+        if owner is None:
+            owner = next(self._anonymous)
+        self.withdraw(owner)
+        kept = self._promised_by.setdefault(owner, [])
         for stop in plan.stops[1:]:
             station = self.nodes.get(stop.node) or Node(stop.node, self.network.pad_count(stop.node))
             try:
-                self.nodes[stop.node], _ = station.reserve(plan_id, stop.landing_s, stop.landing_s + stop.stay_s,
+                self.nodes[stop.node], _ = station.reserve(owner, stop.landing_s, stop.landing_s + stop.stay_s,
                                                           pad=stop.pad, fresh=True)
             except ReservationError:
                 continue
+            kept.append(stop.node)
+
+    def withdraw(self, owner: int) -> None:
+        """Take back every stay promised for request ``owner``."""
+        for node in self._promised_by.pop(owner, ()):
+            self.nodes[node] = self.nodes[node].release(owner)
 
 
 def promised_stays(network: SkywayNetwork, planner_name: str | None) -> PromisedStays | None:
@@ -73,14 +85,19 @@ def promised_stays(network: SkywayNetwork, planner_name: str | None) -> Promised
 def plan(network: SkywayNetwork, src: str, dst: str, *, speed: float, recharge_rate: float, payload_g: float,
          capacity_mah: float | None = None, wait_at: WaitFunction | None = None, depart_s: float = 0.0,
          nodes: Mapping[str, Node] | None = None, recharge_at_destination: bool = True,
-         promised: PromisedStays | None = None) -> PadAwarePlan:
+         promised: PromisedStays | None = None, avoid: frozenset[str] = frozenset(),
+         owner: int | None = None) -> PadAwarePlan:
     """The pad-aware plan around the timelines ``nodes`` and the stays ``promised`` (none
-    where it is not given, as in the up-front composition); it is promised in turn."""
+    where it is not given, as in the up-front composition); it is promised in turn, for
+    request ``owner``. Request ``owner``'s own earlier promises are not in its way: a plan
+    made again for it reads the stays promised without them."""
+    if promised is not None and owner is not None:
+        promised.withdraw(owner)
     found = pad_aware_plan(network, src, dst, speed=speed, recharge_rate=recharge_rate, payload_g=payload_g,
                            capacity_mah=capacity_mah, wait_at=wait_at, depart_s=depart_s, nodes=nodes,
                            recharge_at_destination=recharge_at_destination,
-                           promised=None if promised is None else promised.nodes,
+                           promised=None if promised is None else promised.nodes, avoid=avoid,
                            algorithm="pad-aware-promised")
     if promised is not None:
-        promised.promise(found)
+        promised.promise(found, owner)
     return found

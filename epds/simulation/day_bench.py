@@ -87,9 +87,10 @@ def one_day(network: str, drones: int, requests: int, day_s: float, approach: st
 
 
 def day_in_progress(network, settings, drones: int, requests: int) -> tuple[float, dict]:
-    """(time, the control center's timelines then) halfway through a day of ``requests``
-    released over ``epds bench-day``'s day and served by ``drones``, flown with A* and the
-    landing report on the replay."""
+    """(time, the stations as a pad-aware plan expects them then) halfway through a day of
+    ``requests`` released over ``epds bench-day``'s day and served by ``drones``, flown with
+    ``pad-aware`` and the landing report on the replay: what its plans read at that moment
+    (:class:`~epds.composition.control_center.ExpectedStations`)."""
     from epds.composition import Regime, initial_composition
     from epds.replay import ReplayBackend
     from epds.simulation import run_requests
@@ -97,7 +98,7 @@ def day_in_progress(network, settings, drones: int, requests: int) -> tuple[floa
 
     settings = settings.with_values(requests=requests, release_interval_s=DAY_S / requests)
     drawn = run_requests(network, settings, drones)
-    initial = initial_composition(drawn, network, "astar", speed=settings.speed_mps, drone=settings.drone,
+    initial = initial_composition(drawn, network, "pad-aware", speed=settings.speed_mps, drone=settings.drone,
                                   recharge_at_destination=settings.recharge_at_destination)
     run = Scheduler(network, settings, Regime.LANDING_REPORT,
                     ReplayBackend(network, speed_mps=settings.speed_mps, seed=settings.seed), None, initial)
@@ -105,7 +106,7 @@ def day_in_progress(network, settings, drones: int, requests: int) -> tuple[floa
     halfway = DAY_S / 2
     while run.queue and run.queue[0][0] < halfway and run.step():
         pass
-    return halfway, dict(run.center.nodes)
+    return halfway, {node: run.center.expected[node] for node in run.center.nodes}
 
 
 def run_child(network: str, drones: int, requests: int, day_s: float, approach: str, seed: int) -> dict:

@@ -50,6 +50,7 @@ from epds.core.events import EventKind, Outcome
 from epds.core.units import MAH_PER_AMP_SECOND
 from epds.definitions import ER
 from epds.network import SkywayNetwork
+from epds.planning.pad_aware import Stop
 from epds.simulation.requests import drone_chains
 from epds.simulation.results import DELIVERED, FAILED, Forecast, LegRecord, Reservation, ScheduleEvent
 from epds.simulation.settings import SimulationSettings
@@ -90,8 +91,9 @@ class DroneState:
     prediction_pending: bool = False
     predicted_mah: float | None = None
     legs: list[LegRecord] = field(default_factory=list)
-    stops: dict[str, tuple[int, float]] = field(default_factory=dict)
-    """Node -> (pad, landing) a pad-aware plan chose there, asked for with the request."""
+    stops: dict[str, Stop] = field(default_factory=dict)
+    """Node -> the stop a pad-aware plan chose there: its pad and landing are asked for with
+    the request, its end tells whether the drone still keeps to the plan (:meth:`Scheduler.off_plan`)."""
     done: bool = False
     status: str = ""
     reason: str | None = None
@@ -280,7 +282,8 @@ class Scheduler:
         drone.ready_s = ready_s
         drone.takeoff_planned = False
         flight, stay, planned = self.network.flight_s(u, v, self.speed), None, None
-        slot = drone.stops.get(v)
+        stop = drone.stops.get(v)
+        slot = None if stop is None else (stop.pad, stop.landing_s)
         if self.regime is Regime.ORACLE:
             flight, energy = self.backend.foresee(drone.id, u, v, drone.request.payload_g)
             stay = self.backend.recharge_s(drone.id, energy) if self.recharges(drone) else 0.0
@@ -299,18 +302,40 @@ class Scheduler:
         self.request_next(drone, now_s, now_s)
         drone.ready_s = drone.request.release_s
 
-    def plan_again(self, drone: DroneState, now_s: float) -> None:
-        """The drone is ready to leave: its request's path, pads and landings from the
-        stations as the control center expects them now (a planner of timelines); it keeps its
-        path where no path lands anywhere they tell."""
-        plan = replan(drone.request, self.network, self.initial.planner_name, speed=self.speed,
-                      drone=self.settings.drone, depart_s=now_s, nodes=self.center.expected,
-                      recharge_at_destination=self.settings.recharge_at_destination, promised=self.promised)
+    def plan_again(self, drone: DroneState, depart_s: float) -> None:
+        """The drone is ready to leave where it is at ``depart_s``: its request's path, pads and
+        landings from there, over the stations as the control center expects them now (a
+        planner of timelines), through none of the stations it has passed; it keeps its path
+        where no path lands anywhere they tell."""
+        here = drone.path[drone.leg]
+        request = drone.request if here == drone.request.source else replace(drone.request, source=here)
+        plan = replan(request, self.network, self.initial.planner_name, speed=self.speed,
+                      drone=self.settings.drone, depart_s=depart_s, nodes=self.center.expected,
+                      recharge_at_destination=self.settings.recharge_at_destination, promised=self.promised,
+                      avoid=frozenset(drone.path[:drone.leg]))
         if plan is None:
             return
         self.replans += 1
-        drone.path = plan.path
-        drone.stops = {stop.node: (stop.pad, stop.landing_s) for stop in plan.stops}
+        drone.path = drone.path[:drone.leg] + plan.path
+        drone.stops = {stop.node: stop for stop in plan.stops}
+
+    def off_plan(self, drone: DroneState, ready_s: float) -> bool:
+        """The drone, landed at a station and ready to leave at ``ready_s``, no longer keeps to
+        its plan: it is ready more than ``replan_tolerance_s`` earlier or later than the plan
+        said (a flight or a stay ran shorter or longer), or, with ``replan_on_lost_slot``, the
+        pad its plan chose at its next node has no room for the planned stay at the planned
+        landing any more (as the control center expects that node now). It is then planned
+        again from here."""
+        here, ahead = drone.path[drone.leg], drone.path[drone.leg + 1]
+        stop, following = drone.stops.get(here), drone.stops.get(ahead)
+        if stop is None or following is None:
+            return True
+        if abs(ready_s - (stop.landing_s + stop.stay_s)) > self.settings.replan_tolerance_s:
+            return True
+        if not self.settings.replan_on_lost_slot:
+            return False
+        landing = self.center.expected[ahead].earliest_on_pad(following.pad, following.landing_s, following.stay_s)
+        return landing > following.landing_s + 1e-9
 
     def on_takeoff(self, drone: DroneState, now_s: float, token: int) -> None:
         if token != drone.token or drone.done:
@@ -516,6 +541,9 @@ class Scheduler:
             drone.done = True
             drone.status = DELIVERED
         else:
+            if (self.initial.planner_name is not None and self.settings.replan_at_stations
+                    and self.off_plan(drone, now_s + stay)):
+                self.plan_again(drone, now_s + stay)
             self.request_next(drone, now_s, now_s + stay)
         if not recharge:
             self.end_stay(drone, now_s)

@@ -88,6 +88,13 @@ class SimulationSettings:
     bounded_wait_factor: float = setting(float, minimum=1.0, maximum=100.0)
     """The ``bounded-wait`` discipline's bound on a wait, over its FCFS estimate
     (:class:`~epds.composition.control_center.ControlCenter`)."""
+    replan_at_stations: bool = setting(bool)
+    """Plan a pad-aware plan's drone again at a station it no longer keeps its plan at."""
+    replan_tolerance_s: float = setting(float, minimum=0.0, maximum=MAX_RUN_S, unit="s")
+    """How far a pad-aware plan's drone may be off its plan at a station before it is planned
+    again there (:meth:`~epds.simulation.scheduler.Scheduler.off_plan`)."""
+    replan_on_lost_slot: bool = setting(bool)
+    """Plan such a drone again also when the pad its plan chose next is taken meanwhile."""
     dataset: str = setting(str)
     drone: DroneSpec
     network: NetworkSettings
