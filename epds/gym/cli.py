@@ -2,7 +2,8 @@
 
 ::
 
-    epds policy-eval --policy epds|landing-report|pad-free|oracle|pad-aware|pad-aware-promised|random|FOLDER
+    epds policy-eval --policy epds|landing-report|pad-free|oracle|pad-aware|pad-aware-promised|shortest-stay|
+                              bounded-wait|random|FOLDER
                      [--scenario configs/gym/cbd7_10.toml] [--drones N] [--seeds 10] [--first-seed S]
                      [--config configs/gym.toml] [--json]
 
@@ -35,8 +36,9 @@ def register(subparsers) -> None:
                               description=__doc__.splitlines()[0])
     p.add_argument("--policy", required=True,
                    help="epds, landing-report, pad-free, oracle, pad-aware, pad-aware-promised (the scenario's "
-                        "regime, paths planned over the pads' timelines), random, or a trained policy's folder "
-                        "(python -m epds.gym.train)")
+                        "regime, paths planned over the pads' timelines), shortest-stay, bounded-wait (the "
+                        "scenario's planner and regime, the control center's pads granted in that discipline's "
+                        "order), random, or a trained policy's folder (python -m epds.gym.train)")
     p.add_argument("--scenario", type=Path, default=None,
                    help="scenario TOML (default: configs/gym.toml's [env] scenario, configs/gym/cbd7_10.toml)")
     add_drones(p, "drones, one request each, instead of the scenario's (default: the scenario's)",

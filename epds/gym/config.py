@@ -7,7 +7,7 @@ from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
-from epds.composition.approaches import PLANNERS, Regime
+from epds.composition.approaches import PLANNERS, Discipline, Regime
 from epds.core.config import check_sections, check_value, field_values, read_section, read_toml, setting, spec_of
 from epds.core.errors import ConfigError
 from epds.core.limits import MAX_DRONES, MAX_NODES, MAX_PADS, MAX_RUN_S, MAX_SEED
@@ -68,13 +68,14 @@ class GymConfig(RewardSection, ActionsSection, EnvSection):
 @dataclass(frozen=True)
 class Scenario:
     """What an episode flies: the network, its requests (``drones`` of them from ``seed``), the
-    planner of their paths and the control center's information regime."""
+    planner of their paths, the control center's information regime and its pad discipline."""
 
     network: str = setting(str)
     drones: int = setting(int, minimum=1, maximum=MAX_DRONES)
     seed: int = setting(int, minimum=0, maximum=MAX_SEED)
     planner: str = setting(str, choices=PLANNERS)
     regime: str = setting(str, choices=tuple(str(r) for r in Regime))
+    discipline: str = setting(str, default=str(Discipline.FCFS), choices=tuple(str(d) for d in Discipline))
     model: str = setting(str, default="")
     stop_recharge_s: float | None = setting(float, default=None, minimum=1.0, maximum=MAX_RUN_S, unit="s")
     speed_mps: float | None = setting(float, default=None, minimum=0.0, exclusive_minimum=True, unit="m/s")
@@ -85,7 +86,9 @@ class Scenario:
     @property
     def approach(self) -> str:
         """The approach name of ``epds simulate`` that flies this scenario's plan unchanged."""
-        return f"{self.planner}/{self.regime}"
+        if self.discipline == str(Discipline.FCFS):
+            return f"{self.planner}/{self.regime}"
+        return f"{self.planner}/{self.regime}/{self.discipline}"
 
     def with_values(self, **values: Any) -> Scenario:
         """The same scenario with some fields replaced (and checked)."""

@@ -24,7 +24,7 @@ import math
 from dataclasses import dataclass
 from enum import Enum
 
-from epds.composition import Changes, ControlCenter
+from epds.composition import Changes, ControlCenter, Discipline
 from epds.composition.control_center import _Request
 from epds.simulation.results import DELIVERED, FAILED
 from epds.simulation.scheduler import DroneState, Scheduler
@@ -50,10 +50,11 @@ class Decision:
 
 class PolicyCenter(ControlCenter):
     """The control center whose grounded drones a policy may hold back: a drone held until
-    some time takes off no earlier, whatever its pad's availability says."""
+    some time takes off no earlier, whatever its pad's availability says. ``discipline`` and
+    ``wait_factor`` are the control center's (:class:`~epds.composition.ControlCenter`)."""
 
-    def __init__(self, network, regime):
-        super().__init__(network, regime)
+    def __init__(self, network, regime, discipline: Discipline = Discipline.FCFS, wait_factor: float | None = None):
+        super().__init__(network, regime, discipline, wait_factor)
         self.holds: dict[int, float] = {}
 
     def _takeoff_s(self, request: _Request, free_s: float, now_s: float) -> float:

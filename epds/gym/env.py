@@ -34,6 +34,7 @@ from gymnasium import spaces
 
 from epds.backend import FlightBackend
 from epds.composition import (
+    Discipline,
     EcpSegmentPredictor,
     Regime,
     SegmentMeanPredictor,
@@ -143,10 +144,11 @@ class TakeoffSchedulingEnv(gymnasium.Env):
 
     def __init__(self, scenario: Scenario | str | Path | dict | None = None, backend: str | BackendFactory = "replay",
                  action: str = "discrete", regime: str | None = None, config: GymConfig | str | Path | None = None,
-                 planner: str | None = None):
+                 planner: str | None = None, discipline: str | None = None):
         self.config = config if isinstance(config, GymConfig) else load_gym_config(config)
         scenario = scenario_from(scenario, self.config)
-        self.scenario = scenario.with_values(regime=regime or scenario.regime, planner=planner or scenario.planner)
+        self.scenario = scenario.with_values(regime=regime or scenario.regime, planner=planner or scenario.planner,
+                                             discipline=discipline or scenario.discipline)
         if action not in ACTIONS:
             raise ConfigError(f"action {action!r} is unknown; choose one of {list(ACTIONS)}")
         self.action_kind = action
@@ -154,6 +156,7 @@ class TakeoffSchedulingEnv(gymnasium.Env):
         self.settings, self.network = scenario_settings(self.scenario)
         check_network_fits(self.network, self.config.observation, self.config.source)
         self.regime = Regime(self.scenario.regime)
+        self.discipline = Discipline(self.scenario.discipline)
         if self.regime is Regime.ORACLE and self.backend_name != "replay":
             raise ConfigError(f"the oracle regime knows each flight before it is flown, which only the replay can "
                               f"tell; choose another regime for the {self.backend_name} backend")
@@ -201,7 +204,8 @@ class TakeoffSchedulingEnv(gymnasium.Env):
         initial = initial_composition(self.requests, self.network, self.scenario.planner, speed=settings.speed_mps,
                                       drone=settings.drone, recharge_at_destination=settings.recharge_at_destination)
         self.run = SteppedScheduler(self.network, settings, self.regime, self._backend, self.predictor, initial,
-                                    center=PolicyCenter(self.network, self.regime))
+                                    center=PolicyCenter(self.network, self.regime, self.discipline,
+                                                        settings.bounded_wait_factor))
         self.result = None
         self._charged = 0.0
         self._steps = 0

@@ -11,12 +11,16 @@ observation), so that a learned one is compared on equal terms:
   paths, pads and landings planned again over the pads' timelines when each drone is ready
   (:mod:`epds.planning.pad_aware`, :mod:`epds.planning.pad_promised`) instead of the
   scenario's planner;
+- ``shortest-stay`` and ``bounded-wait``: the same rule with the scenario's planner and regime,
+  the control center granting each node's pads in that discipline's order instead of first
+  come, first served (:class:`~epds.composition.approaches.Discipline`);
 - ``random``: a uniformly drawn action at every decision, from a seeded generator;
 - a trained policy: a folder written by :mod:`epds.gym.train` (``policy.json`` and
   ``weights.npz``), run in numpy, greedily.
 
-The rule-based ones fly exactly what ``epds simulate --approach PLANNER/REGIME`` flies (their
-planner, or the scenario's, and their regime, or the scenario's),
+The rule-based ones fly exactly what ``epds simulate --approach PLANNER/REGIME[/DISCIPLINE]``
+flies (their planner, or the scenario's, their regime, or the scenario's, and their
+discipline, or the scenario's),
 because taking off at the planned time and waiting when asked early changes nothing in the
 schedule (:mod:`epds.gym.decisions`).
 """
@@ -48,11 +52,13 @@ POLICY_FORMAT = 1
 
 class Policy(ABC):
     """An action for each observation. ``regime``: the information regime the policy is meant
-    for, ``planner``: the planner of its paths (None: the scenario's)."""
+    for, ``planner``: the planner of its paths, ``discipline``: the control center's pad
+    discipline (None: the scenario's)."""
 
     name = "policy"
     regime: str | None = None
     planner: str | None = None
+    discipline: str | None = None
 
     def reset(self, seed: int) -> None:
         """A new episode of seed ``seed`` starts (a random policy reseeds from it)."""
@@ -77,10 +83,11 @@ def longest_wait(space: spaces.Space):
 class FollowPlan(Policy):
     """Algorithm 2's take-off: at the control center's planned time, never early."""
 
-    def __init__(self, name: str, regime: str | None, planner: str | None = None):
+    def __init__(self, name: str, regime: str | None, planner: str | None = None, discipline: str | None = None):
         self.name = name
         self.regime = regime
         self.planner = planner
+        self.discipline = discipline
 
     def act(self, observation, space):
         return go(space) if observation[PLANNED] > 0.5 else longest_wait(space)
@@ -134,7 +141,9 @@ class MlpPolicy(Policy):
 TIMELINE_REFERENCES = ("pad-aware", "pad-aware-promised")
 """Reference policies named by their planner (a planner of the pads' timelines), flown in the
 scenario's regime."""
-REFERENCE = ("epds", "landing-report", "pad-free", "oracle", *TIMELINE_REFERENCES, "random")
+DISCIPLINE_REFERENCES = ("shortest-stay", "bounded-wait")
+"""Reference policies named by their pad discipline, flown with the scenario's planner and regime."""
+REFERENCE = ("epds", "landing-report", "pad-free", "oracle", *TIMELINE_REFERENCES, *DISCIPLINE_REFERENCES, "random")
 """The reference policies by name."""
 
 
@@ -145,6 +154,8 @@ def reference_policy(name: str) -> Policy:
         return FollowPlan(name, name)
     if name in TIMELINE_REFERENCES:
         return FollowPlan(name, None, planner=name)
+    if name in DISCIPLINE_REFERENCES:
+        return FollowPlan(name, None, discipline=name)
     if name == "random":
         return RandomPolicy()
     raise ConfigError(f"policy {name!r} is unknown; choose one of {', '.join(REFERENCE)} or a trained policy folder")
@@ -218,7 +229,7 @@ def evaluate(policy: Policy, scenario, seeds: Sequence[int], *, backend="replay"
     from epds.gym.env import TakeoffSchedulingEnv
 
     env = TakeoffSchedulingEnv(scenario=scenario, backend=backend, action=action, regime=policy.regime,
-                               planner=policy.planner, config=config)
+                               planner=policy.planner, discipline=policy.discipline, config=config)
     runs = []
     try:
         for seed in seeds:
