@@ -233,11 +233,12 @@ class Node:
     def first_free_pad(self) -> tuple[int, float] | None:
         """(pad, time) of T_Available: the pad free soonest after all its reservations (the
         lowest-numbered of a tie); None while every pad is held for an unknown time."""
-        known = [(t, p) for p, t in ((p, self.pad_free_from(p)) for p in range(self.pad_count)) if t is not None]
-        if not known:
-            return None
-        time_s, pad = min(known)
-        return pad, time_s
+        best = None
+        for pad, timeline in enumerate(self.status):
+            free = timeline[-1].end_s if timeline else FREE_SINCE_START
+            if free is not None and (best is None or free < best[1]):
+                best = (pad, free)
+        return best
 
     def earliest_slot(self, after_s: float, duration_s: float, also: Node | None = None) -> tuple[int, float]:
         """(pad, start) of the earliest stay of ``duration_s`` starting at or after ``after_s``.
@@ -258,6 +259,8 @@ class Node:
                 start = on_pad(pad, around, duration_s)
             if best is None or start < best[0]:
                 best = (start, pad)
+                if start <= after_s:
+                    break
         if best is None or math.isinf(best[0]):
             raise ReservationError(f"node {self.id}: every pad is held for an unknown time")
         return best[1], best[0]
@@ -267,15 +270,18 @@ class Node:
         (infinite when a stay of unknown end blocks it): the rule of :meth:`earliest_slot`."""
         timeline = self.status[pad]
         start = after_s
-        for interval in timeline[_first_ending_after(timeline, after_s):]:
-            if interval.end_s is None:
-                if start + duration_s > interval.start_s:
+        for index in range(_first_ending_after(timeline, after_s) if len(timeline) > _BISECT_FROM else 0,
+                           len(timeline)):
+            interval = timeline[index]
+            begin, end = interval.start_s, interval.end_s
+            if end is None:
+                if start + duration_s > begin:
                     start = math.inf
                 break
-            if start + duration_s <= interval.start_s and (duration_s > 0 or start < interval.start_s
-                                                             or interval.end_s > interval.start_s):
+            if start + duration_s <= begin and (duration_s > 0 or start < begin or end > begin):
                 break
-            start = max(start, interval.end_s)
+            if end > start:
+                start = end
         return start
 
     def reserve(self, drone: int, start_s: float, end_s: float | None = None,
@@ -337,6 +343,15 @@ class Node:
                     f"held until {previous_end if previous_end is not None else 'an unknown time'}"
                 )
         return self._with_timeline(pad, tuple(timeline)), tuple(pushed)
+
+    def ending_last(self, pad: int, end_s: float) -> Node:
+        """A new node whose last stay on ``pad`` ends at ``end_s`` (nothing follows it to push)."""
+        timeline = self.status[pad]
+        last = timeline[-1]
+        if end_s < last.start_s:
+            raise ReservationError(f"node {self.id}: the last stay on pad {pad} starts at {last.start_s:.3f} s, "
+                                   f"it cannot end at {end_s:.3f} s")
+        return self._with_timeline(pad, timeline[:-1] + (replace(last, end_s=end_s),))
 
     def release(self, drone: int) -> Node:
         """A new node without ``drone``'s reservation (a cancelled or crashed flight)."""
@@ -407,6 +422,15 @@ def _start_s(interval: Interval) -> float:
 
 def _insertion_index(timeline: tuple[Interval, ...], interval: Interval) -> int | None:
     """Where ``interval`` fits in ``timeline`` without overlapping anything, or None."""
+    if not timeline:
+        return 0
+    last = timeline[-1]
+    if interval.start_s > last.start_s + (len(timeline) + 1) * OVERLAP_S:
+        # Every stay starts before it (starts step back at most OVERLAP_S each): it goes last,
+        # where the last stay has ended by its start.
+        if last.end_s is None or last.end_s > interval.start_s + OVERLAP_S:
+            return None
+        return len(timeline)
     end = math.inf if interval.end_s is None else interval.end_s
 
     def comes_before(other: Interval) -> bool:

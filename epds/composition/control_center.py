@@ -321,7 +321,7 @@ class ControlCenter:
             booking = self.bookings.get(last.drone)
             stay = None if booking is None else booking.request.expected_stay_s
             if stay is not None:
-                state, _ = state.update(last.drone, end_s=last.start_s + stay)
+                state = state.ending_last(pad, last.start_s + stay)
         for request in queue:
             first = state.first_free_pad()
             if first is None or request.expected_stay_s is None:

@@ -171,8 +171,11 @@ class PadProblem(Problem):
     def walk(self, path: list[str]) -> list[Stop]:
         """The stops along ``path`` as the search chose them, replayed from the departure."""
         stops, elapsed = [], 0.0
+        key = ("planning costs by segment", self.speed, self.factor, self.recharge_rate, self.capacity_mah)
+        segments = self.network.memo(key, lambda: {(u, v): (f, r) for u, rows in self.costs.items()
+                                                   for v, f, r in rows})
         for u, v in zip(path, path[1:]):
-            flight, recharge = next((f, r) for w, f, r in self.costs[u] if w == v)
+            flight, recharge = segments[u, v]
             stop = self.stop(v, elapsed + flight, recharge)
             stops.append(stop)
             elapsed = self.ready_s(stop, elapsed + flight)
