@@ -269,6 +269,11 @@ class Node:
         """The start of the earliest stay of ``duration_s`` on ``pad`` at or after ``after_s``
         (infinite when a stay of unknown end blocks it): the rule of :meth:`earliest_slot`."""
         timeline = self.status[pad]
+        if not timeline:
+            return after_s
+        last_end = timeline[-1].end_s
+        if last_end is not None and last_end + (len(timeline) + 1) * OVERLAP_S <= after_s:
+            return after_s
         start = after_s
         for index in range(_first_ending_after(timeline, after_s) if len(timeline) > _BISECT_FROM else 0,
                            len(timeline)):

@@ -163,8 +163,8 @@ def report_lines(result: dict) -> list[str]:
              f"{'target':>8}"]
     if "timelines_at_s" in result:
         lines.insert(1, f"{', '.join(TIMELINE_PLANNERS)}: leaving at {result['timelines_at_s']:g} s of a day of "
-                        f"{result['day_requests']} requests served by {result['day_drones']} drones (A*, landing "
-                        f"report), over its timelines then; their 99th percentile target <= "
+                        f"{result['day_requests']} requests served by {result['day_drones']} drones (pad-aware, "
+                        f"landing report), over its stations as expected then; their 99th percentile target <= "
                         f"{result['timeline_target_p99_ms']:g} ms")
     for row in result["planners"]:
         if not row["run"]:

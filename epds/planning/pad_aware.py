@@ -137,7 +137,8 @@ class PadProblem(Problem):
         wait = 0.0 if self.wait_at is None else max(self.wait_at(v, arrival_s), 0.0)
         earliest = self.depart_s + (arrival_s + wait)
         stay = recharge_s if v != self.dst or self.recharge_at_destination else 0.0
-        station, promised = self.nodes.get(v), self.promised.get(v)
+        station = self.nodes.get(v)
+        promised = self.promised.get(v) if self.promised else None
         if station is None and promised is None:
             return 0, earliest, stay, wait
         try:
