@@ -21,6 +21,7 @@ from epds.core.errors import RouteError, SkywayError
 from epds.definitions import ECS, EPDS, ER, PRED_RECHARGING, RSC, DroneSpec, Node, PayloadError, detect_congestion
 from epds.network import SkywayNetwork
 from epds.planning import TIMELINE_PLANNERS, NoFeasiblePath, Planner, PlanResult, planner
+from epds.planning.pad_aware import Stop  # noqa: F401  (the scheduler's)
 from epds.planning.pad_promised import PromisedStays, promised_stays  # noqa: F401  (the scheduler's)
 
 @dataclass(frozen=True)

@@ -44,13 +44,12 @@ from epds.composition import (
     replan,
     usable_energy,
 )
-from epds.composition.initial import promised_stays
+from epds.composition.initial import Stop, promised_stays
 from epds.core.errors import ConfigError
 from epds.core.events import EventKind, Outcome
 from epds.core.units import MAH_PER_AMP_SECOND
 from epds.definitions import ER
 from epds.network import SkywayNetwork
-from epds.planning.pad_aware import Stop
 from epds.simulation.requests import drone_chains
 from epds.simulation.results import DELIVERED, FAILED, Forecast, LegRecord, Reservation, ScheduleEvent
 from epds.simulation.settings import SimulationSettings
@@ -185,7 +184,8 @@ class Scheduler:
         self.successor: dict[int, int] = {}
         """The request each request's drone serves next (drones that serve several in turn)."""
         self.replans = 0
-        """Requests planned again over the timelines when their drone was ready (a pad-aware planner)."""
+        """Plans made again over the stations as expected, when a drone was ready to leave its
+        source or off its plan at a station (a pad-aware planner)."""
         self.promised = promised_stays(network, initial.planner_name)
         """The stays the plans so far promised the stations (a planner that plans around them)."""
         self._timers = {Timer.RELEASE: self.on_release, Timer.TAKEOFF: self.on_takeoff,
