@@ -7,10 +7,10 @@ import pytest
 
 from epds.composition import Discipline
 from epds.core.errors import ConfigError
-from epds.gym.config import load_gym_config, load_scenario, scenario_from
+from epds.gym.config import load_scenario
 from epds.gym.decisions import SteppedScheduler
 from epds.gym.env import TakeoffSchedulingEnv
-from epds.gym.policies import DISCIPLINE_REFERENCES, REFERENCE, evaluate, load_policy, reference_policy, run_episode
+from epds.gym.policies import DISCIPLINE_REFERENCES, REFERENCE, load_policy, reference_policy, run_episode
 from epds.simulation import run_requests, simulate
 
 TIMING = ("planning_s", "scheduling_s", "prediction_s", "wall_s")
@@ -77,14 +77,6 @@ def test_a_scenario_file_names_its_discipline_or_gets_fcfs(tmp_path):
     (tmp_path / "bad.toml").write_text(f'[scenario]\n{text}discipline = "longest-first"\n')
     with pytest.raises(ConfigError, match="discipline"):
         load_scenario(tmp_path / "bad.toml")
-
-
-def test_policy_eval_scores_a_discipline_policy_over_seeds():
-    config = load_gym_config()
-    report = evaluate(reference_policy("shortest-stay"), scenario_from(None, config).with_values(drones=5), [0, 1],
-                      config=config)
-    assert report["policy"] == "shortest-stay" and report["approach"].endswith("/shortest-stay")
-    assert report["delivered_share"] == 1.0 and report["truncated"] == 0
 
 
 def test_an_unknown_policy_names_the_discipline_policies():

@@ -33,9 +33,10 @@ def test_timeline_policies_fly_exactly_what_simulate_flies(name, regime):
     assert made.result.outcomes == expected.outcomes
 
 
-def test_policy_eval_scores_a_timeline_policy_over_seeds():
+@pytest.mark.parametrize("name", ["pad-aware", "shortest-stay"])
+def test_policy_eval_scores_a_timeline_or_discipline_policy_over_seeds(name):
     config = load_gym_config()
-    report = evaluate(reference_policy("pad-aware"), scenario_from(None, config).with_values(drones=5), [0, 1],
+    report = evaluate(reference_policy(name), scenario_from(None, config).with_values(drones=5), [0, 1],
                       config=config)
-    assert report["policy"] == "pad-aware" and report["approach"].startswith("pad-aware/")
+    assert report["policy"] == name and name in report["approach"].split("/")
     assert report["delivered_share"] == 1.0 and report["truncated"] == 0

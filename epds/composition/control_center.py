@@ -305,9 +305,10 @@ class ControlCenter:
         """``node`` as a plan should expect it: a stay of unknown end (a granted drone not yet
         landed, under ``landing-report`` or before its prediction) ends after its expected stay
         (the plan's, given with the request), and the requests still pending there follow,
-        each granted in priority order on the pad free first for its expected stay, as
-        :meth:`_fcfs_takeoffs` serves them. The control center's own timelines know neither
-        (they hold an unknown end for ever and a pending request nowhere), so a plan read from
+        each granted in priority order on the pad free first for its expected stay
+        (:meth:`_granted_in_turn`, the rule of :meth:`_fcfs_takeoffs`). The control center's own
+        timelines know neither (they hold an unknown end for ever and a pending request
+        nowhere), so a plan read from
         them alone sends every drone to a busy station's queue it cannot see. Where no stay's
         end is unknown and none is pending (always under ``oracle`` with ``fcfs``) it is the
         node itself."""
@@ -322,15 +323,7 @@ class ControlCenter:
             stay = None if booking is None else booking.request.expected_stay_s
             if stay is not None:
                 state = state.ending_last(pad, last.start_s + stay)
-        for request in queue:
-            first = state.first_free_pad()
-            if first is None or request.expected_stay_s is None:
-                break
-            pad, free = first
-            landing = max(request.ready_s, free - request.flight_s) + request.flight_s
-            state, _ = state.reserve(request.drone, landing, landing + request.expected_stay_s, PRED_RECHARGING,
-                                     pad=pad, fresh=True)
-        return state
+        return self._granted_in_turn(state, queue, -math.inf)[0]
 
     def _queue_changed(self, node: str) -> None:
         self.expected.pop(node, None)
@@ -419,11 +412,16 @@ class ControlCenter:
     def _fcfs_takeoffs(self, node: str, requests: list[_Request], now_s: float) -> list[float]:
         """The take-offs FCFS would give ``requests`` granted one after the other from now, each
         for its expected stay; only as far as the node's availability stays known."""
-        state = self.nodes[node]
+        return self._granted_in_turn(self.nodes[node], requests, now_s)[1]
+
+    def _granted_in_turn(self, state: Node, requests, now_s: float) -> tuple[Node, list[float]]:
+        """``state`` with ``requests`` granted one after the other from ``now_s`` in the order
+        given, each on the pad free first for its expected stay, and their take-offs; only as far
+        as the node's availability stays known and each stay is expected."""
         takeoffs = []
         for request in requests:
             first = state.first_free_pad()
-            if first is None:
+            if first is None or request.expected_stay_s is None:
                 break
             pad, free = first
             takeoff = self._takeoff_s(request, free, now_s)
@@ -431,7 +429,7 @@ class ControlCenter:
             state, _ = state.reserve(request.drone, landing, landing + request.expected_stay_s, PRED_RECHARGING,
                                      pad=pad, fresh=True)
             takeoffs.append(takeoff)
-        return takeoffs
+        return state, takeoffs
 
     def _set_deadlines(self, node: str, queue: list[_Request], now_s: float) -> None:
         """Each request's deadline, once: ready + factor x its FCFS estimate of the wait."""

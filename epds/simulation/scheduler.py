@@ -287,7 +287,7 @@ class Scheduler:
         if self.regime is Regime.ORACLE:
             flight, energy = self.backend.foresee(drone.id, u, v, drone.request.payload_g)
             stay = self.backend.recharge_s(drone.id, energy) if self.recharges(drone) else 0.0
-        elif self.center.discipline.by_stay or slot is not None or self.initial.planner_name is not None:
+        elif self.center.discipline.by_stay or self.initial.planner_name is not None:
             energy = self.network.energy_mah(u, v, self.speed, drone.request.payload_g)
             planned = self.backend.recharge_s(drone.id, energy) if self.recharges(drone) else 0.0
         changes = self.center.request(drone.id, v, ready_s=ready_s, priority_s=now_s, rank=drone.rank,
