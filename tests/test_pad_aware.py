@@ -60,24 +60,34 @@ def overlaps(interval, start_s, stay_s):
 
 
 def brute_force_total(network, src, dst, nodes, depart_s, rate, recharge_at_destination=True):
-    problem = Problem(network, src, dst, speed=SPEED, recharge_rate=rate, payload_g=0.0, capacity_mah=None,
+    graph = segment_graph(network, rate)
+    return min((path_total(network, graph, path, nodes, depart_s, recharge_at_destination)
+                for path in nx.all_simple_paths(graph, src, dst)), default=math.inf)
+
+
+def path_total(network, graph, path, nodes, depart_s, recharge_at_destination=True):
+    """The soonest landing at the end of ``path`` after ``depart_s`` over every choice of pads."""
+    best = math.inf
+    stations = [nodes.get(v, Node(v, network.pad_count(v))) for v in path[1:]]
+    for pads in itertools.product(*(range(s.pad_count) for s in stations)):
+        t = depart_s
+        for (u, v), station, pad in zip(itertools.pairwise(path), stations, pads):
+            last = v == path[-1]
+            stay = graph.edges[u, v]["stay"] if not last or recharge_at_destination else 0.0
+            t = earliest_on_pad(station.status[pad], t + graph.edges[u, v]["flight"], stay)
+            if not last:
+                t += stay
+        best = min(best, t - depart_s)
+    return best
+
+
+def segment_graph(network, rate):
+    problem = Problem(network, "N1", "N6", speed=SPEED, recharge_rate=rate, payload_g=0.0, capacity_mah=None,
                       wait_at=None)
     graph = nx.DiGraph()
     for u, v, flight, energy in problem.edges():
         graph.add_edge(u, v, flight=flight, stay=problem.recharge_s(energy))
-    best = math.inf
-    for path in nx.all_simple_paths(graph, src, dst):
-        stations = [nodes.get(v, Node(v, network.pad_count(v))) for v in path[1:]]
-        for pads in itertools.product(*(range(s.pad_count) for s in stations)):
-            t = depart_s
-            for (u, v), station, pad in zip(itertools.pairwise(path), stations, pads):
-                last = v == dst
-                stay = graph.edges[u, v]["stay"] if not last or recharge_at_destination else 0.0
-                t = earliest_on_pad(station.status[pad], t + graph.edges[u, v]["flight"], stay)
-                if not last:
-                    t += stay
-            best = min(best, t - depart_s)
-    return best
+    return graph
 
 
 def random_stations(network, rng, horizon_s):
@@ -155,6 +165,35 @@ def test_around_random_reservations_it_is_the_brute_force_optimum(cbd7, seed):
         assert math.isclose(ours.total_s, ours.flight_s + ours.recharge_s + ours.wait_s, abs_tol=1e-6)
         assert math.isclose(ours.stops[-1].landing_s - depart, ours.total_s, abs_tol=1e-6)
         assert_lands_only_in_gaps(ours, nodes)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_a_path_kept_from_before_is_kept_only_where_it_is_a_fastest_one(cbd7, seed):
+    """Offered every simple path as the one the drone already has, around random reservations,
+    the plan is always the brute-force optimum; it keeps the offered path without settling a
+    state exactly when that path lands no later than the free time to go, and then its stops
+    are those the path's own walk gives."""
+    rng = random.Random(seed)
+    rate = cbd7.drone.recharge_rate_mah_per_s
+    graph = segment_graph(cbd7, rate)
+    kept = searched = 0
+    for src, dst in pairs(cbd7):
+        free = plan("pad-aware", cbd7, src, dst).total_s
+        nodes = random_stations(cbd7, rng, 2.0 * free) if rng.random() < 0.7 else {}
+        exact = brute_force_total(cbd7, src, dst, nodes, 0.0, rate)
+        if math.isinf(exact):
+            continue
+        for path in nx.all_simple_paths(graph, src, dst):
+            ours = plan("pad-aware", cbd7, src, dst, nodes=nodes, incumbent=tuple(path))
+            assert math.isclose(ours.total_s, exact, rel_tol=1e-12, abs_tol=1e-6), (src, dst, path)
+            meets = path_total(cbd7, graph, path, nodes, 0.0) <= free + pad_aware.BOUND_TOLERANCE_S
+            assert (ours.expanded == 0) == meets, (src, dst, path)
+            if meets:
+                kept += 1
+                assert ours.path == tuple(path)
+            else:
+                searched += 1
+    assert kept > 0 and searched > 0
 
 
 def test_a_stay_of_unknown_end_is_never_landed_on_after_its_start(cbd7):

@@ -133,6 +133,35 @@ def test_a_plan_made_again_replaces_its_requests_promises_and_is_not_in_its_own_
     assert [i.drone for s in promised.nodes.values() for line in s.status for i in line] == [5, 5]
 
 
+def test_stays_that_ended_before_the_clock_are_forgotten_and_no_later_plan_changes(cbd7):  # noqa: F811
+    """Requests planned one after another, each departing later, with the ended promises
+    forgotten at each departure: the plans are those made with every promise kept, and the
+    promises left hold every one that had not ended (exactly those after a sweep), each still
+    withdrawable."""
+    rate = cbd7.drone.recharge_rate_mah_per_s
+    ask = {"speed": 0.06, "recharge_rate": rate, "payload_g": 0.0}
+    keeping, forgetting = pad_promised.PromisedStays(cbd7), pad_promised.PromisedStays(cbd7)
+    rng = random.Random(3)
+    requests = [(rng.choice(cbd7.nodes), rng.choice(cbd7.nodes), 40.0 * k) for k in range(60)]
+    swept = False
+    for owner, (src, dst, depart) in enumerate(requests):
+        if src == dst:
+            continue
+        forgetting.forget_before(depart)
+        every = {i for s in keeping.nodes.values() for line in s.status for i in line}
+        remaining = {i for i in every if i.end_s is None or i.end_s >= depart}
+        left = {i for s in forgetting.nodes.values() for line in s.status for i in line}
+        assert remaining <= left <= every
+        swept |= left == remaining != every
+        kept = pad_promised.plan(cbd7, src, dst, depart_s=depart, promised=keeping, owner=owner, **ask)
+        forgot = pad_promised.plan(cbd7, src, dst, depart_s=depart, promised=forgetting, owner=owner, **ask)
+        assert (forgot.path, forgot.stops) == (kept.path, kept.stops)
+    assert swept
+    for owner in range(len(requests)):
+        forgetting.withdraw(owner)
+    assert not any(line for s in forgetting.nodes.values() for line in s.status)
+
+
 @pytest.mark.parametrize("regime", ["landing-report", "oracle"])
 def test_a_day_of_it_delivers_every_request(regime):
     summary = run_simulation(network="cbd7", drones=20, approach_name=f"pad-aware-promised/{regime}").summary

@@ -84,17 +84,20 @@ def plan_one(plan: Planner, request: ER, network: SkywayNetwork, *, speed: float
 
 def replan(request: ER, network: SkywayNetwork, planner_name: str, *, speed: float, drone: DroneSpec,
            depart_s: float, nodes: Mapping[str, Node], recharge_at_destination: bool,
-           promised: PromisedStays | None = None, avoid: frozenset[str] = frozenset()) -> PlanResult | None:
+           promised: PromisedStays | None = None, avoid: frozenset[str] = frozenset(),
+           incumbent: Sequence[str] | None = None) -> PlanResult | None:
     """The request planned again when its drone is ready to leave its ``request.source`` at
     ``depart_s`` (a station on its way, for a drone planned again there), over the stations
     ``nodes`` as the control center expects them, through none of ``avoid`` (and around
     ``promised``, for a planner that reads it: :func:`epds.planning.pad_promised.promised_stays`,
-    the request's own promises withdrawn first); None when no path lands anywhere they tell
+    the request's own promises withdrawn first), keeping the path ``incumbent`` it has from
+    here where that is still a fastest one; None when no path lands anywhere they tell
     (every pad of a node held for a stay of unknown end): the request then keeps its path."""
     extra = {} if promised is None else {"promised": promised, "owner": request.id}
     try:
         return plan_one(planner(planner_name), request, network, speed=speed, drone=drone, depart_s=depart_s,
-                        nodes=nodes, recharge_at_destination=recharge_at_destination, avoid=avoid, **extra)
+                        nodes=nodes, recharge_at_destination=recharge_at_destination, avoid=avoid,
+                        incumbent=incumbent, **extra)
     except NoFeasiblePath:
         return None
 

@@ -59,7 +59,7 @@ from __future__ import annotations
 import heapq
 import math
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 from epds.core.errors import ConfigError
@@ -67,6 +67,11 @@ from epds.definitions import Node, ReservationError
 from epds.network import SkywayNetwork
 from epds.planning import PlanResult, Problem, WaitFunction, evaluate_path
 from epds.planning.astar import search
+
+
+BOUND_TOLERANCE_S = 1e-6
+"""How far past the free time to go a path kept from before may land and still count as a
+fastest one: the rounding of the same flights and recharges summed in another order."""
 
 
 @dataclass(frozen=True)
@@ -172,15 +177,40 @@ class PadProblem(Problem):
     def walk(self, path: list[str]) -> list[Stop]:
         """The stops along ``path`` as the search chose them, replayed from the departure."""
         stops, elapsed = [], 0.0
-        key = ("planning costs by segment", self.speed, self.factor, self.recharge_rate, self.capacity_mah)
-        segments = self.network.memo(key, lambda: {(u, v): (f, r) for u, rows in self.costs.items()
-                                                   for v, f, r in rows})
+        segments = self.segments()
         for u, v in zip(path, path[1:]):
             flight, recharge = segments[u, v]
             stop = self.stop(v, elapsed + flight, recharge)
             stops.append(stop)
             elapsed = self.ready_s(stop, elapsed + flight)
         return stops
+
+    def segments(self) -> dict[tuple[str, str], tuple[float, float]]:
+        """(u, v) -> (flight, recharge) of every usable segment, kept with the network."""
+        key = ("planning costs by segment", self.speed, self.factor, self.recharge_rate, self.capacity_mah)
+        return self.network.memo(key, lambda: {(u, v): (f, r) for u, rows in self.costs.items()
+                                               for v, f, r in rows})
+
+    def meets_bound(self, path: Sequence[str], bound_s: float) -> bool:
+        """Whether ``path`` (from the source to the destination, through no avoided node, on
+        usable segments) lands at the destination no later than ``bound_s`` after departure,
+        taking each pad as :meth:`landing` does. No path lands before the free time to go, so
+        a path that meets it is a fastest one and the search could find none faster."""
+        if len(path) < 2 or path[0] != self.src or path[-1] != self.dst or any(n in self.avoid for n in path):
+            return False
+        segments, elapsed = self.segments(), 0.0
+        for u, v in zip(path, path[1:]):
+            if (u, v) not in segments:
+                return False
+            flight, recharge = segments[u, v]
+            landed = self.landing(v, elapsed + flight, recharge)
+            if landed is None:
+                return False
+            _, _, stay, wait = landed
+            elapsed += flight + wait + (0.0 if v == self.dst else stay)
+            if elapsed > bound_s:
+                return False
+        return True
 
     def result(self, path: list[str] | tuple[str, ...], compute_s: float, algorithm: str) -> PadAwarePlan:
         stops = self.walk(list(path))
@@ -195,19 +225,23 @@ def plan(network: SkywayNetwork, src: str, dst: str, *, speed: float, recharge_r
          capacity_mah: float | None = None, wait_at: WaitFunction | None = None, depart_s: float = 0.0,
          nodes: Mapping[str, Node] | None = None, recharge_at_destination: bool = True,
          promised: Mapping[str, Node] | None = None, avoid: frozenset[str] = frozenset(),
-         algorithm: str = "pad-aware") -> PadAwarePlan:
+         incumbent: Sequence[str] | None = None, algorithm: str = "pad-aware") -> PadAwarePlan:
     """The path, pads and waits that deliver soonest after ``depart_s`` around the reservations
     in ``nodes`` (the control center's stations; a node left out has every pad free), and
     around the stays in ``promised`` where given (the same pads' stays that plans made before
     will ask for, :mod:`epds.planning.pad_promised`), through no node of ``avoid`` (those a
     drone planned again on its way has passed). Exact: FIFO waits and an admissible,
-    consistent heuristic."""
+    consistent heuristic. ``incumbent``: a path the drone already has (a plan made before, from
+    here); where it still lands within ``BOUND_TOLERANCE_S`` of the free time to go it is a
+    fastest path, and it is kept without a search (a search might pick another as fast)."""
     started = time.perf_counter()
     problem = PadProblem(network, src, dst, speed=speed, recharge_rate=recharge_rate, payload_g=payload_g,
                          capacity_mah=capacity_mah, wait_at=wait_at, depart_s=depart_s,
                          nodes={} if nodes is None else nodes, recharge_at_destination=recharge_at_destination,
                          promised={} if promised is None else promised, avoid=avoid)
     to_go = free_time_to_go(problem)
+    if incumbent is not None and problem.meets_bound(incumbent, to_go(src) + BOUND_TOLERANCE_S):
+        return problem.result(incumbent, time.perf_counter() - started, algorithm)
     if not problem.destination_lands(to_go(src)):
         raise problem.unreachable()
     return search(problem, to_go, algorithm, started)

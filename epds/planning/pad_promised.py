@@ -15,8 +15,9 @@ for them unless a flight or a stay ran longer than planned.
 The search is pad-aware's, exact over the timelines it is given; what differs is what it is
 given, so it is an approach of its own and ``pad-aware`` keeps its meaning. With nothing
 promised it is ``pad-aware``: the same path, pads and landings. A promise is kept after its
-drone has reserved the pad (the same interval in both sets) and after it has passed (no
-later search reaches back to it).
+drone has reserved the pad (the same interval in both sets), until it has ended before the
+simulation's clock (:meth:`PromisedStays.forget_before`): no search made from then on reaches
+back to it, and a day's promises would otherwise pile up at every station.
 
 >>> from epds.simulation import load_settings, load_network
 >>> net = load_network("cbd7", load_settings())
@@ -33,7 +34,8 @@ True
 from __future__ import annotations
 
 import itertools
-from collections.abc import Mapping
+from dataclasses import replace
+from collections.abc import Mapping, Sequence
 
 from epds.definitions import Node, ReservationError
 from epds.network import SkywayNetwork
@@ -51,6 +53,8 @@ class PromisedStays:
         self.nodes: dict[str, Node] = {}
         self._anonymous = itertools.count(-1, -1)
         self._promised_by: dict[int, list[str]] = {}
+        self._added = 0
+        self._kept = 0
 
     def promise(self, plan: PadAwarePlan, owner: int | None = None) -> None:
         """Add the stops of ``plan`` after its first on the pads it chose, for request ``owner``
@@ -69,11 +73,40 @@ class PromisedStays:
             except ReservationError:
                 continue
             kept.append(stop.node)
+            self._added += 1
 
     def withdraw(self, owner: int) -> None:
         """Take back every stay promised for request ``owner``."""
         for node in self._promised_by.pop(owner, ()):
             self.nodes[node] = self.nodes[node].release(owner)
+
+    def forget_before(self, now_s: float) -> None:
+        """Forget the promised stays that ended before ``now_s``, the simulation's clock, which
+        only moves on: every later search starts at ``now_s`` or after, where a stay that has
+        ended changes no landing (:meth:`Node.earliest_on_pad`). The stations are swept once
+        as many stays have been promised since the last sweep as it kept, so a promise costs
+        a constant share of the sweeps."""
+        if self._added <= max(self._kept, len(self.nodes)):
+            return
+        kept = 0
+        for node_id, node in list(self.nodes.items()):
+            status = []
+            for timeline in node.status:
+                current = tuple(i for i in timeline if i.end_s is None or i.end_s >= now_s)
+                for interval in timeline:
+                    if interval.end_s is not None and interval.end_s < now_s:
+                        self._forget(interval.drone, node_id)
+                status.append(current)
+                kept += len(current)
+            self.nodes[node_id] = replace(node, status=tuple(status))
+        self._added, self._kept = 0, kept
+
+    def _forget(self, owner: int, node: str) -> None:
+        nodes = self._promised_by.get(owner)
+        if nodes is not None:
+            nodes.remove(node)
+            if not nodes:
+                del self._promised_by[owner]
 
 
 def promised_stays(network: SkywayNetwork, planner_name: str | None) -> PromisedStays | None:
@@ -86,7 +119,7 @@ def plan(network: SkywayNetwork, src: str, dst: str, *, speed: float, recharge_r
          capacity_mah: float | None = None, wait_at: WaitFunction | None = None, depart_s: float = 0.0,
          nodes: Mapping[str, Node] | None = None, recharge_at_destination: bool = True,
          promised: PromisedStays | None = None, avoid: frozenset[str] = frozenset(),
-         owner: int | None = None) -> PadAwarePlan:
+         owner: int | None = None, incumbent: Sequence[str] | None = None) -> PadAwarePlan:
     """The pad-aware plan around the timelines ``nodes`` and the stays ``promised`` (none
     where it is not given, as in the up-front composition); it is promised in turn, for
     request ``owner``. Request ``owner``'s own earlier promises are not in its way: a plan
@@ -97,7 +130,7 @@ def plan(network: SkywayNetwork, src: str, dst: str, *, speed: float, recharge_r
                            capacity_mah=capacity_mah, wait_at=wait_at, depart_s=depart_s, nodes=nodes,
                            recharge_at_destination=recharge_at_destination,
                            promised=None if promised is None else promised.nodes, avoid=avoid,
-                           algorithm="pad-aware-promised")
+                           incumbent=incumbent, algorithm="pad-aware-promised")
     if promised is not None:
         promised.promise(found, owner)
     return found

@@ -298,21 +298,25 @@ class Scheduler:
         if drone.done:
             return
         if self.initial.planner_name is not None:
-            self.plan_again(drone, now_s)
+            self.plan_again(drone, now_s, now_s)
         self.request_next(drone, now_s, now_s)
         drone.ready_s = drone.request.release_s
 
-    def plan_again(self, drone: DroneState, depart_s: float) -> None:
+    def plan_again(self, drone: DroneState, depart_s: float, now_s: float) -> None:
         """The drone is ready to leave where it is at ``depart_s``: its request's path, pads and
         landings from there, over the stations as the control center expects them now (a
         planner of timelines), through none of the stations it has passed; it keeps its path
-        where no path lands anywhere they tell."""
+        where that still lands as soon as were every pad free (no search then), or where no
+        path lands anywhere they tell. ``now_s``: the simulation's clock; the stays promised
+        that ended before it are forgotten first."""
+        if self.promised is not None:
+            self.promised.forget_before(now_s)
         here = drone.path[drone.leg]
         request = drone.request if here == drone.request.source else replace(drone.request, source=here)
         plan = replan(request, self.network, self.initial.planner_name, speed=self.speed,
                       drone=self.settings.drone, depart_s=depart_s, nodes=self.center.expected,
                       recharge_at_destination=self.settings.recharge_at_destination, promised=self.promised,
-                      avoid=frozenset(drone.path[:drone.leg]))
+                      avoid=frozenset(drone.path[:drone.leg]), incumbent=drone.path[drone.leg:])
         if plan is None:
             return
         self.replans += 1
@@ -543,7 +547,7 @@ class Scheduler:
         else:
             if (self.initial.planner_name is not None and self.settings.replan_at_stations
                     and self.off_plan(drone, now_s + stay)):
-                self.plan_again(drone, now_s + stay)
+                self.plan_again(drone, now_s + stay, now_s)
             self.request_next(drone, now_s, now_s + stay)
         if not recharge:
             self.end_stay(drone, now_s)
