@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import bisect
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
 
 from epds.core.charging import ChargingSettings
@@ -233,12 +233,25 @@ class Node:
     def first_free_pad(self) -> tuple[int, float] | None:
         """(pad, time) of T_Available: the pad free soonest after all its reservations (the
         lowest-numbered of a tie); None while every pad is held for an unknown time."""
-        best = None
-        for pad, timeline in enumerate(self.status):
-            free = timeline[-1].end_s if timeline else FREE_SINCE_START
-            if free is not None and (best is None or free < best[1]):
-                best = (pad, free)
-        return best
+        return soonest_free(self.free_after_all())
+
+    def free_after_all(self) -> list[float | None]:
+        """Each pad's time free after all its reservations (None while that end is unknown)."""
+        return [timeline[-1].end_s if timeline else FREE_SINCE_START for timeline in self.status]
+
+    def appended(self, stays: Sequence[tuple[int, Interval]]) -> Node:
+        """A new node with each ``(pad, interval)`` of ``stays`` last on its pad, in order: the
+        stays granted one after the other on the pad free first, built as one node. Each must
+        start once its pad is free after all it holds by then."""
+        timelines = [list(timeline) for timeline in self.status]
+        for pad, interval in stays:
+            timeline = timelines[pad]
+            if timeline and (timeline[-1].end_s is None or timeline[-1].end_s > interval.start_s + OVERLAP_S):
+                raise ReservationError(f"node {self.id}: drone {interval.drone} cannot start at "
+                                       f"{interval.start_s:.3f} s, pad {pad} is held until "
+                                       f"{timeline[-1].end_s if timeline[-1].end_s is not None else 'an unknown time'}")
+            timeline.append(interval)
+        return Node(self.id, self.pad_count, self.neighbours, tuple(map(tuple, timelines)))
 
     def earliest_slot(self, after_s: float, duration_s: float, also: Node | None = None) -> tuple[int, float]:
         """(pad, start) of the earliest stay of ``duration_s`` starting at or after ``after_s``.
@@ -396,6 +409,16 @@ class Node:
     def _with_timeline(self, pad: int, timeline: tuple[Interval, ...]) -> Node:
         status = self.status[:pad] + (timeline,) + self.status[pad + 1:]
         return Node(self.id, self.pad_count, self.neighbours, status)
+
+
+def soonest_free(free_s: Sequence[float | None]) -> tuple[int, float] | None:
+    """(pad, time) of the pad free soonest among pads free from ``free_s`` (None: an unknown
+    end), the lowest-numbered of a tie; None when no pad's time is known."""
+    best = None
+    for pad, free in enumerate(free_s):
+        if free is not None and (best is None or free < best[1]):
+            best = (pad, free)
+    return best
 
 
 OVERLAP_S = 1e-9

@@ -22,7 +22,7 @@ from epds.composition import (
     usable_energy,
 )
 from epds.core.errors import ConfigError
-from epds.definitions import ER, OVERLAP_S, PRED_RECHARGING, RECHARGING, Node, ReservationError
+from epds.definitions import ER, OVERLAP_S, PRED_RECHARGING, RECHARGING, Interval, Node, ReservationError, soonest_free
 from epds.network import (
     Reference,
     best_match,
@@ -80,6 +80,30 @@ def test_pads_in_use_never_exceed_the_pad_count(pads, requests):
     for timeline in node.status:
         for first, second in itertools.pairwise(timeline):
             assert first.end_s <= second.start_s + 1e-9
+
+
+@hyp_settings(max_examples=60, deadline=None)
+@given(pads=st.integers(1, 3), held=stays, queue=stays)
+def test_a_queue_granted_in_one_go_is_the_queue_reserved_one_by_one(pads, held, queue):
+    """Stays granted in turn on the pad free first after all it holds: built at once
+    (:meth:`Node.appended` over :func:`soonest_free`) or reserved one after the other, the same
+    node; a stay that starts before its pad is free is refused."""
+    node = Node("X", pads)
+    for drone, (after, length, _) in enumerate(held):
+        pad, start = node.earliest_slot(after, length)
+        node, _ = node.reserve(drone, start, start + length, PRED_RECHARGING, pad)
+    one_by_one, free, granted = node, node.free_after_all(), []
+    for drone, (after, length, _) in enumerate(queue, start=len(held)):
+        pad, available = one_by_one.first_free_pad()
+        assert soonest_free(free) == (pad, available)
+        start = max(after, available)
+        one_by_one, _ = one_by_one.reserve(drone, start, start + length, PRED_RECHARGING, pad=pad, fresh=True)
+        granted.append((pad, Interval(drone, start, start + length, PRED_RECHARGING)))
+        free[pad] = start + length
+    assert node.appended(granted) == one_by_one
+    pad, last = granted[-1]
+    with pytest.raises(ReservationError, match="cannot start"):
+        one_by_one.appended([(pad, Interval(-1, last.end_s - 0.5, last.end_s + 1.0, PRED_RECHARGING))])
 
 
 def test_a_late_stay_pushes_back_the_stays_after_it():

@@ -165,6 +165,10 @@ def test_around_random_reservations_it_is_the_brute_force_optimum(cbd7, seed):
         assert math.isclose(ours.total_s, ours.flight_s + ours.recharge_s + ours.wait_s, abs_tol=1e-6)
         assert math.isclose(ours.stops[-1].landing_s - depart, ours.total_s, abs_tol=1e-6)
         assert_lands_only_in_gaps(ours, nodes)
+        walked = pad_aware.PadProblem(cbd7, src, dst, speed=SPEED, recharge_rate=rate, payload_g=0.0,
+                                      capacity_mah=None, wait_at=None, depart_s=depart, nodes=nodes,
+                                      recharge_at_destination=at_destination, promised={}).walk(list(ours.path))
+        assert list(ours.stops) == walked
 
 
 @pytest.mark.parametrize("seed", range(3))

@@ -66,7 +66,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 
 from epds.composition.approaches import Discipline, Regime
-from epds.definitions import PRED_RECHARGING, RECHARGING, Interval, Node, ReservationError
+from epds.definitions import PRED_RECHARGING, RECHARGING, Interval, Node, ReservationError, soonest_free
 from epds.network import SkywayNetwork
 
 PRUNE_ABOVE = 8
@@ -418,18 +418,21 @@ class ControlCenter:
         """``state`` with ``requests`` granted one after the other from ``now_s`` in the order
         given, each on the pad free first for its expected stay, and their take-offs; only as far
         as the node's availability stays known and each stay is expected."""
-        takeoffs = []
+        takeoffs: list[float] = []
+        if not requests:
+            return state, takeoffs
+        free_s, stays = state.free_after_all(), []
         for request in requests:
-            first = state.first_free_pad()
+            first = soonest_free(free_s)
             if first is None or request.expected_stay_s is None:
                 break
             pad, free = first
             takeoff = self._takeoff_s(request, free, now_s)
             landing = takeoff + request.flight_s
-            state, _ = state.reserve(request.drone, landing, landing + request.expected_stay_s, PRED_RECHARGING,
-                                     pad=pad, fresh=True)
+            stays.append((pad, Interval(request.drone, landing, landing + request.expected_stay_s, PRED_RECHARGING)))
+            free_s[pad] = landing + request.expected_stay_s
             takeoffs.append(takeoff)
-        return state, takeoffs
+        return (state.appended(stays) if stays else state), takeoffs
 
     def _set_deadlines(self, node: str, queue: list[_Request], now_s: float) -> None:
         """Each request's deadline, once: ready + factor x its FCFS estimate of the wait."""

@@ -28,8 +28,9 @@ one there, whatever its pad, and only it is kept. With FIFO costs a best-first s
 earliest ready time is exact. Its heuristic is the time to go were every pad free
 (:func:`free_time_to_go`: the flights and recharges of the fastest path left, one backward
 Dijkstra per destination, kept with the network): admissible and consistent, since waits only
-add to a segment's cost, and at least A*'s straight-line time, so the search is
-:func:`epds.planning.astar.search` itself and settles no more states than with that one. With
+add to a segment's cost, and at least A*'s straight-line time, so the search
+(:func:`lazy_search`, :func:`epds.planning.astar.search` with each landing worked out only
+when its segment comes first) settles no more states than with that one. With
 no reservations it returns A*'s path and time (ties between equally fast paths aside, which
 the tests and the day's runs do not meet). ``wait_at``, if given, delays each arrival before
 the pads are searched, as in the other planners (it must be FIFO too, as their rule says).
@@ -57,6 +58,7 @@ way.
 from __future__ import annotations
 
 import heapq
+import itertools
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -65,8 +67,7 @@ from dataclasses import dataclass
 from epds.core.errors import ConfigError
 from epds.definitions import Node, ReservationError
 from epds.network import SkywayNetwork
-from epds.planning import PlanResult, Problem, WaitFunction, evaluate_path
-from epds.planning.astar import search
+from epds.planning import PlanResult, Problem, WaitFunction, evaluate_path, walk_back
 
 
 BOUND_TOLERANCE_S = 1e-6
@@ -110,23 +111,6 @@ class PadProblem(Problem):
         self.recharge_at_destination = recharge_at_destination
         self.promised = promised
         self.avoid = avoid
-
-    def successors(self, u: str, elapsed_s: float) -> list[tuple[str, float]]:
-        """(v, time ready to leave v, or the landing time at the destination) for the usable
-        segments on which some pad of v ever has room for the stay (:meth:`ready_s`'s sum,
-        written out here for speed)."""
-        self.expanded += 1
-        found = []
-        dst, avoid = self.dst, self.avoid
-        for v, flight, recharge in self.costs[u]:
-            if v in avoid:
-                continue
-            arrival = elapsed_s + flight
-            landed = self.landing(v, arrival, recharge)
-            if landed is not None:
-                _, _, stay, wait = landed
-                found.append((v, arrival + wait if v == dst else arrival + wait + stay))
-        return found
 
     def stop(self, v: str, arrival_s: float, recharge_s: float) -> Stop | None:
         """The earliest landing at ``v`` for a drone that could arrive ``arrival_s`` after
@@ -198,11 +182,12 @@ class PadProblem(Problem):
         a path that meets it is a fastest one and the search could find none faster."""
         if len(path) < 2 or path[0] != self.src or path[-1] != self.dst or any(n in self.avoid for n in path):
             return False
-        segments, elapsed = self.segments(), 0.0
-        for u, v in zip(path, path[1:]):
-            if (u, v) not in segments:
-                return False
-            flight, recharge = segments[u, v]
+        segments = self.segments()
+        legs = [segments.get(leg) for leg in zip(path, path[1:])]
+        if None in legs or sum(f + r for f, r in legs[:-1]) + legs[-1][0] > bound_s:
+            return False
+        elapsed = 0.0
+        for v, (flight, recharge) in zip(path[1:], legs):
             landed = self.landing(v, elapsed + flight, recharge)
             if landed is None:
                 return False
@@ -212,8 +197,10 @@ class PadProblem(Problem):
                 return False
         return True
 
-    def result(self, path: list[str] | tuple[str, ...], compute_s: float, algorithm: str) -> PadAwarePlan:
-        stops = self.walk(list(path))
+    def result(self, path: list[str] | tuple[str, ...], compute_s: float, algorithm: str,
+               stops: list[Stop] | None = None) -> PadAwarePlan:
+        """The plan of ``path``; its ``stops`` as the search landed them, else walked again."""
+        stops = self.walk(list(path)) if stops is None else stops
         waits = {stop.node: stop.wait_s for stop in stops}
         plain = evaluate_path(self.network, path, speed=self.speed, recharge_rate=self.recharge_rate,
                               payload_g=self.payload_g, wait_at=lambda node, _arrival: waits[node],
@@ -244,7 +231,57 @@ def plan(network: SkywayNetwork, src: str, dst: str, *, speed: float, recharge_r
         return problem.result(incumbent, time.perf_counter() - started, algorithm)
     if not problem.destination_lands(to_go(src)):
         raise problem.unreachable()
-    return search(problem, to_go, algorithm, started)
+    return lazy_search(problem, to_go, algorithm, started)
+
+
+def lazy_search(problem: PadProblem, heuristic: Callable[[str], float], algorithm: str,
+                started: float) -> PadAwarePlan:
+    """:func:`epds.planning.astar.search` with each segment's landing worked out only when it
+    comes first: a segment is queued with its ready time were the pad free (arrival, plus the
+    recharge at a station), a lower bound since waits only add, and landed when popped; it is
+    queued again with its real ready time where that is later. Every key stays a lower bound of
+    the ready time it stands for, and a state is settled only from an entry whose time is
+    real, so the search is as exact as the eager one, and the segments that never come first
+    (most of them, on a busy day) are never landed."""
+    src, dst, avoid, costs = problem.src, problem.dst, problem.avoid, problem.costs
+    best = {src: 0.0}
+    previous: dict[str, str] = {}
+    landings: dict[str, tuple[int, float, float, float]] = {}
+    order = itertools.count()
+    heap: list[tuple] = [(heuristic(src), next(order), 0.0, src, None, 0.0, 0.0)]
+    while heap:
+        _, _, label, v, parent, arrival, recharge = heapq.heappop(heap)
+        if parent is not None:
+            if label >= best.get(v, math.inf):
+                continue
+            landed = problem.landing(v, arrival, recharge)
+            if landed is None:
+                continue
+            _, _, stay, wait = landed
+            real = arrival + wait if v == dst else arrival + wait + stay
+            if real >= best.get(v, math.inf):
+                continue
+            best[v] = real
+            previous[v] = parent
+            landings[v] = landed
+            heapq.heappush(heap, (real + heuristic(v), next(order), real, v, None, 0.0, 0.0))
+            continue
+        if label > best.get(v, math.inf):
+            continue
+        if v == dst:
+            path = walk_back(previous, src, dst)
+            return problem.result(path, time.perf_counter() - started, algorithm,
+                                  [Stop(node, *landings[node]) for node in path[1:]])
+        problem.expanded += 1
+        for w, flight, charge in costs[v]:
+            if w in avoid or w == src:
+                continue
+            reach = label + flight
+            bound = reach if w == dst else reach + charge
+            if bound >= best.get(w, math.inf):
+                continue
+            heapq.heappush(heap, (bound + heuristic(w), next(order), bound, w, v, reach, charge))
+    raise problem.unreachable()
 
 
 def free_time_to_go(problem: Problem) -> Callable[[str], float]:
