@@ -236,6 +236,16 @@ def bench_main(prog: str, doc: str, add_arguments: Callable[[argparse.ArgumentPa
     return run_command(parser, argv, run)
 
 
+def add_cell(parser: argparse.ArgumentParser, flown: str = "the drone") -> None:
+    """``--cell``: a cell parameter file that ``flown`` carries instead of its build's cell
+    (:func:`epds.core.drone.with_cell` reads and applies it)."""
+    parser.add_argument("--cell", type=Path, default=None, metavar="CELL.json",
+                        help=f"fly {flown} with this cell parameter file (the format of "
+                             "data/battery/cf21_default.json, e.g. a pack of your own fitted by skysim "
+                             "fit-battery) instead of its build's cell; its airframe and decks stay the "
+                             "build's (default: the build's cell)")
+
+
 def add_force(parser: argparse.ArgumentParser) -> None:
     """``--force`` of a command that writes files the user names: replace an existing file that is
     not this command's own unedited earlier output (:mod:`epds.core.single_file`)."""

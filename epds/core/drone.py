@@ -14,9 +14,10 @@ take the on-pad load from the same numbers.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
+from epds.core.cell import load_cell_params
 from epds.core.config import check_section, read_section, read_toml, setting, spec_of
 from epds.core.errors import ConfigError
 from epds.core.paths import shipped
@@ -95,3 +96,19 @@ def load_build(name: str | None = None, path: str | Path | None = None) -> Build
     if name not in builds:
         raise ConfigError(f"drone build '{name}' is unknown; use one of {sorted(builds)} (assets/drones/builds.toml)")
     return builds[name]
+
+
+def checked_cell_file(path: str | Path) -> Path:
+    """``path`` made absolute, once read and checked as cell parameters, so that a bad file stops
+    a command before anything flies, and the path means the same file in a worker process."""
+    path = Path(path).absolute()
+    load_cell_params(path)
+    return path
+
+
+def with_cell(build: Build, path: str | Path | None) -> Build:
+    """``build`` flying the cell parameter file ``path`` instead of its own (a user's calibrated
+    pack, ``--cell``), its airframe and decks unchanged; None keeps its own cell."""
+    if path is None:
+        return build
+    return replace(build, cell=str(checked_cell_file(path)))

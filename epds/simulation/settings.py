@@ -28,7 +28,7 @@ from epds.core.config import (
     setting,
     spec_of,
 )
-from epds.core.drone import load_build
+from epds.core.drone import Build, load_build, with_cell
 from epds.core.errors import ConfigError
 from epds.core.flight_plan import load_plan_settings
 from epds.core.limits import MAX_DRONES, MAX_REQUESTS, MAX_RUN_S, MAX_SEED
@@ -97,6 +97,8 @@ class SimulationSettings:
     """Plan such a drone again also when the pad its plan chose next is taken meanwhile."""
     dataset: str = setting(str)
     drone: DroneSpec
+    build: Build
+    """The drone that flies, with the cell file given to :func:`load_settings` where one was."""
     network: NetworkSettings
     source: str
 
@@ -123,8 +125,9 @@ def _check_payload_range(low: float, high: float, drone: DroneSpec, where: str) 
         raise ConfigError(f"{where}: payload_max_g {high:g} g is over the drone's maximum {drone.max_payload_g:g} g")
 
 
-def load_settings(path: str | Path | None = None) -> SimulationSettings:
-    """Read and validate the simulation configuration (default ``configs/simulation.toml``)."""
+def load_settings(path: str | Path | None = None, *, cell: str | Path | None = None) -> SimulationSettings:
+    """Read and validate the simulation configuration (default ``configs/simulation.toml``);
+    ``cell``, a cell parameter file, replaces the build's cell (its capacity is the planner's)."""
     path = Path(path) if path is not None else shipped("configs", "simulation.toml")
     raw = read_toml(path)
     where = str(path)
@@ -133,16 +136,18 @@ def load_settings(path: str | Path | None = None) -> SimulationSettings:
     if "charge_time_scale" in raw["simulation"] and "stop_recharge_s" in raw["simulation"]:
         raise ConfigError(f"{where} [simulation]: give stop_recharge_s or charge_time_scale, not both: each sets "
                           "the pads' pace")
-    drone = _drone(read_section(_DroneSection, raw["drone"], f"{where} [drone]"), simulation["charge_time_scale"])
+    section = read_section(_DroneSection, raw["drone"], f"{where} [drone]")
+    build = with_cell(load_build(section.build), cell)
+    drone = _drone(section, build, simulation["charge_time_scale"])
     _check_payload_range(simulation["payload_min_g"], simulation["payload_max_g"], drone, f"{where} [simulation]")
     network = network_settings(raw["network"], raw["flight"], where)
-    return SimulationSettings(drone=drone, network=network, source=where, **simulation)
+    return SimulationSettings(drone=drone, build=build, network=network, source=where, **simulation)
 
 
-def _drone(values: _DroneSection, charge_time_scale: float) -> DroneSpec:
+def _drone(values: _DroneSection, build: Build, charge_time_scale: float) -> DroneSpec:
     """The planner's drone: the bare airframe's mass and current line from the file, plus the
-    build's decks (their mass off the payload, their current on the electronics and on the pad)."""
-    build = load_build(values.build)
+    build's decks (their mass off the payload, their current on the electronics and on the pad)
+    and its cell's capacity."""
     charging = replace(load_charging(), charge_time_scale=charge_time_scale)
     return DroneSpec(capacity_mah=load_cell_params(build.cell_path()).capacity_mah, charging=charging,
                      on_pad_load_a=electronics_current_a() + build.deck_current_a,

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from epds.core.atomic import check_writable
 from epds.core.file_io import json_text
-from epds.core.commands import add_force, add_json, add_out, add_quiet, add_seed, number, whole
+from epds.core.commands import add_cell, add_force, add_json, add_out, add_quiet, add_seed, number, whole
 from epds.core.engines import ENGINES
 from epds.core.errors import ConfigError
 from epds.core.events import Outcome
@@ -69,6 +69,7 @@ def _add_fly(sub, speed: str) -> None:
     add_seed(fly, GUSTS_AND_NOISE)
     fly.add_argument("--wind", default="none", help=f"wind: {WINDS}")
     _add_payload(fly)
+    add_cell(fly)
     fly.add_argument("--layout", type=Path, default=None,
                      help="city layout TOML (default: assets/cities/cbd7.toml)")
     fly.add_argument("--telemetry", type=Path, default=None,
@@ -87,7 +88,7 @@ def _fly(args) -> int:
         raise ConfigError(f"--route {args.route!r} has an empty node name; give node ids between the commas")
     summary = fly_route(route, speed=args.speed, seed=args.seed, wind=args.wind,
                         payload_g=args.payload_g, layout_path=args.layout,
-                        telemetry_path=args.telemetry, record_path=recording_target(args))
+                        telemetry_path=args.telemetry, record_path=recording_target(args), cell=args.cell)
     if args.json:
         print(json_text(summary, indent=None))
     else:
@@ -98,6 +99,7 @@ def _fly(args) -> int:
 def _print_fly_summary(summary: dict) -> None:
     print(f"route {' -> '.join(summary['route'])}  wind {summary['wind']}  "
           f"payload {summary['payload_g']:g} g  outcome {summary['outcome']}")
+    print(f"build {summary['build']}  cell {summary['cell']}")
     print(f"{'segment':<10}{'flight s':>10}{'distance m':>12}{'energy mAh':>12}"
           f"{'charge s':>10}  outcome")
     for seg in summary["segments"]:
@@ -114,6 +116,7 @@ def _add_dataset(sub) -> None:
     dataset = sub.add_parser("dataset", help="run a multi-drone dataset campaign")
     dataset.add_argument("--config", type=Path, default=None,
                          help="campaign TOML (default configs/campaign.toml)")
+    add_cell(dataset, "the campaign's drones")
     add_out(dataset, "output folder", required=True)
     dataset.add_argument("--csv", action="store_true", help="also write CSV tables")
     add_recording_options(dataset, "the whole campaign (its sessions one after another)")
@@ -138,7 +141,7 @@ def _dataset(args) -> int:
     from skysim.campaign.dataset import campaign_recording, load_campaign, run_campaign
 
     config_path = args.config or shipped("configs", "campaign.toml")
-    config = load_campaign(config_path)
+    config = load_campaign(config_path).with_cell_file(args.cell)
     target = recording_target(args)
     if args.plot_current:
         check_figure_path(args.plot_current)
@@ -204,6 +207,7 @@ def _add_replay_log(sub) -> None:
     replay.add_argument("--airframe", default=None,
                         help="the logged drone's build: cf20, cf21 or a build of assets/drones/builds.toml "
                              "(default: the default build)")
+    add_cell(replay, "the logged drone")
     _add_payload(replay)
     replay.add_argument("--dt", type=DT_S, default=None,
                         help="sampling interval, s, of a log without a time column (default: none, such a "
@@ -221,9 +225,9 @@ def _replay_log(args) -> int:
     if (args.log is None) == (args.log_option is None):
         raise ConfigError("replay-log needs one log: give it as FILE or as --log FILE")
     if args.out is not None:
-        check_writable(args.out, inputs=[args.log or args.log_option])
+        check_writable(args.out, inputs=[args.log or args.log_option, *([args.cell] if args.cell else [])])
     result = replay_log(args.log or args.log_option, airframe=args.airframe, payload_g=args.payload_g,
-                        dt=args.dt, seed=args.seed, out=args.out)
+                        dt=args.dt, seed=args.seed, out=args.out, cell=args.cell)
     if args.json:
         print(json_text(result, indent=None))
     else:
@@ -237,6 +241,7 @@ def _add_validate(sub) -> None:
     check.add_argument("--data", type=Path, required=True,
                        help="folder searched recursively for CF2.1 hover tests, CF2.0 Real_path_N.csv flights and "
                             "t,x,y,z,vbat mission logs")
+    add_cell(check, "every replayed log's drone and the reference take-offs")
     add_out(check, "folder for report.md, metrics.json and a PNG per log (default: none written)")
     check.add_argument("--jobs", type=whole(1, 64), default=None, help="parallel replays (default: CPU count)")
     add_json(check, "print the metrics as JSON")
@@ -250,7 +255,7 @@ def _validate(args) -> int:
     if args.out is not None and args.out.exists() and not args.out.is_dir():
         raise ConfigError(f"--out {args.out} is a file; name a folder for the report")
     with ProgressBar(0, "logs", enabled=not args.quiet) as bar:
-        report = validate(args.data, args.out, jobs=args.jobs,
+        report = validate(args.data, args.out, jobs=args.jobs, cell=args.cell,
                           progress=lambda done, total: bar.update(done, total=total))
     if args.json:
         print(json_text(report, indent=None, sort_keys=False))
@@ -372,6 +377,7 @@ def _add_endurance(sub) -> None:
     _add_payload(endurance)
     endurance.add_argument("--cutoff-v", type=number(2.5, 4.1, unit="V"), default=3.0,
                            help="loaded voltage that ends the hover, V (firmware critical 3.0 V)")
+    add_cell(endurance)
     add_seed(endurance, NOISE)
     add_quiet(endurance)
     endurance.set_defaults(handler=_endurance)
@@ -381,7 +387,7 @@ def _endurance(args) -> int:
     from skysim.campaign.studies import hover_endurance
 
     with ProgressBar(0, f"mV fallen to the {args.cutoff_v:g} V cutoff", enabled=not args.quiet) as bar:
-        result = hover_endurance(payload_g=args.payload_g, cutoff_v=args.cutoff_v, seed=args.seed,
+        result = hover_endurance(payload_g=args.payload_g, cutoff_v=args.cutoff_v, seed=args.seed, cell=args.cell,
                                  progress=lambda fallen, fall, now_s: bar.update(
                                      max(fallen, bar.done), note=f"{now_s:.0f} s hovered", total=fall))
     print(json_text(result))

@@ -12,7 +12,8 @@ sessions only. A session is deterministic, so the engine changes no byte of the 
 Output directory:
 - ``telemetry.parquet`` every flight's 100 ms telemetry (``epds.core.telemetry`` schema);
 - ``flights.parquet`` one row per flight segment (see ``FLIGHT_COLUMNS``);
-- ``manifest.json`` config, seed, project version, row counts, checksums, energy by wind;
+- ``manifest.json`` config (with the cell file flown instead of the build's, where one was
+  given), seed, project version, row counts, checksums, energy by wind;
 - with ``csv=True`` also ``telemetry.csv`` and ``flights.csv``.
 """
 
@@ -22,13 +23,14 @@ import multiprocessing
 import os
 import shutil
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from epds import __version__
 from epds.core.atomic import atomic_path, write_json
+from epds.core.drone import Build, checked_cell_file, load_build, with_cell
 from epds.core.file_io import digest_of, sha256_file
 from epds.core.dataset_files import FLIGHTS, MANIFEST, TELEMETRY, read_manifest, verified, verified_dataset
 from epds.core.engines import ProcessEngine, RayEngine, check_engine
@@ -77,9 +79,25 @@ class CampaignConfig:
     payload_g: float = setting(float, minimum=0.0)
     start_nodes: tuple[str, ...] = setting(list)
     initial_voltage_v: float = setting(float, minimum=3.0, maximum=4.2)
+    cell: str | None = None
+    """A cell parameter file the drones carry instead of their build's (``skysim dataset --cell``,
+    :meth:`with_cell_file`); not read from the campaign file."""
 
     def to_dict(self) -> dict:
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+        """The fields as plain values; ``cell`` only where given, so that a campaign of the
+        build's own cell keeps its digest."""
+        values = {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+        if values["cell"] is None:
+            del values["cell"]
+        return values
+
+    def with_cell_file(self, path: str | Path | None) -> CampaignConfig:
+        """The campaign flown with the cell parameter file ``path`` (checked now); None keeps the build's."""
+        return self if path is None else replace(self, cell=str(checked_cell_file(path)))
+
+    def build(self) -> Build:
+        """The drone every session flies: the default build, with :attr:`cell` where given."""
+        return with_cell(load_build(), self.cell)
 
     def digest(self) -> str:
         return digest_of(self.to_dict())
@@ -201,7 +219,7 @@ def run_session(config: CampaignConfig, session: Session, progress=None) -> dict
     wind_seed = int(np.random.SeedSequence([config.seed, session.index, 1]).generate_state(1)[0])
     field = wind_from_spec(session.wind, layout.bounds(), wind_seed, buildings=layout.buildings.values())
     with Fleet(FleetSpec(layout, config.drones, seed=wind_seed, cell_seed=config.seed, wind=field,
-                         initial_voltage=config.initial_voltage_v)) as fleet:
+                         initial_voltage=config.initial_voltage_v, build=config.build())) as fleet:
         results = fly_routes(fleet, list(session.orders), on_route_done=progress)
         telemetry = fleet.telemetry()
         end_s = fleet.now

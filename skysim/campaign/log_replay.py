@@ -34,7 +34,7 @@ import numpy as np
 from epds.core.atomic import atomic_path
 from epds.core.cell import CellParams, load_cell_params
 from epds.core.config import Field, check_section, read_json_object
-from epds.core.drone import Build, load_build
+from epds.core.drone import Build, load_build, with_cell
 from epds.core.errors import ConfigError
 from epds.core.events import EventKind
 from epds.core.layout import CityLayout, parse_layout
@@ -460,17 +460,19 @@ def compare_vbat(real: np.ndarray, sim: np.ndarray, motor_on: int, motor_off: in
 
 
 def replay_log(path: str | Path, *, airframe: str | None = None, payload_g: float = 0.0, dt: float | None = None,
-               seed: int = 0, out: str | Path | None = None) -> dict:
+               seed: int = 0, out: str | Path | None = None, cell: str | Path | None = None) -> dict:
     """Fly a logged trajectory with its build (``airframe``: a build or short name, default the
-    default build); compare simulated with logged vbat."""
-    build = resolve_build(airframe)
+    default build), with the cell parameter file ``cell`` instead of the build's where given;
+    compare simulated with logged vbat."""
+    build = with_cell(resolve_build(airframe), cell)
     flight = read_log(path, dt)
     replay = replay_flight(flight, build, payload_g=payload_g, seed=seed)
     phases = replay.phases
     flown = np.isfinite(replay.sim_vbat)
     last = int(np.flatnonzero(flown)[-1]) if flown.any() else 0
     result: dict[str, Any] = {
-        "log": str(path), "build": build.name, "payload_g": payload_g, "samples": int(len(flight.times)),
+        "log": str(path), "build": build.name, "cell": build.cell, "payload_g": payload_g,
+        "samples": int(len(flight.times)),
         "duration_s": round(float(flight.times[-1]), 2),
         "motor_on_s": round(float(flight.times[phases.motor_on]), 2), "motor_on_from": phases.motor_on_from,
         "motor_off_s": None if phases.motor_off is None else round(float(flight.times[phases.motor_off]), 2),

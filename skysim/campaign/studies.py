@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from epds.core.atomic import check_writable, write_json
+from epds.core.drone import Build, load_build, with_cell
 from epds.core.events import EventKind, Outcome
 from epds.core.layout import CityLayout, load_layout
 from epds.core.telemetry import check_table_path, write_table
@@ -25,9 +26,12 @@ DEMO_ROUTES = (("N1", "N2", "N3"), ("N7", "N5", "N6"), ("N3", "N5", "N4"))
 
 def fly_route(route: list[str], *, speed: float | None = None, seed: int = 0,
               wind: str = "none", payload_g: float = 0.0, layout_path: Path | None = None,
-              telemetry_path: Path | None = None, record_path: Path | RecordingTarget | None = None) -> dict:
+              telemetry_path: Path | None = None, record_path: Path | RecordingTarget | None = None,
+              cell: Path | None = None) -> dict:
     """Fly one drone along ``route``; return a JSON-ready summary. ``record_path`` is an
-    ``.rrd`` file or a :class:`RecordingTarget` (file, live viewer, or both)."""
+    ``.rrd`` file or a :class:`RecordingTarget` (file, live viewer, or both); ``cell`` a cell
+    parameter file the default build carries instead of its own."""
+    build = with_cell(load_build(), cell)
     layout = load_layout(layout_path)
     layout.route_edges(route)
     if telemetry_path:
@@ -36,9 +40,9 @@ def fly_route(route: list[str], *, speed: float | None = None, seed: int = 0,
     if target.save is not None:
         check_writable(target.save, RECORDING_SUFFIXES, "recording")
     orders = [RouteOrder(0, tuple(route), speed=speed, payload_g=payload_g)]
-    summary, fleet_events, telemetry = _fly(layout, orders, wind, seed)
+    summary, fleet_events, telemetry = _fly(layout, orders, wind, seed, build=build)
     result = summary["routes"][0]
-    out = {"route": route, "wind": wind, "payload_g": payload_g, "seed": seed,
+    out = {"route": route, "wind": wind, "payload_g": payload_g, "seed": seed, "build": build.name, "cell": build.cell,
            "outcome": result["outcome"], "detail": result["detail"],
            "segments": result["segments"], "telemetry_rows": len(telemetry["time_ms"])}
     if telemetry_path:
@@ -79,9 +83,10 @@ def run_demo(out_dir: Path, seed: int = 0, wind: str = "N6.1", record: Recording
     return {"summary": summary, "lines": lines}
 
 
-def _fly(layout: CityLayout, orders: list[RouteOrder], wind: str, seed: int, on_route_done=None):
+def _fly(layout: CityLayout, orders: list[RouteOrder], wind: str, seed: int, on_route_done=None,
+         build: Build | None = None):
     field = wind_from_spec(wind, layout.bounds(), seed, buildings=layout.buildings.values())
-    with Fleet(FleetSpec(layout, len(orders), seed=seed, wind=field)) as fleet:
+    with Fleet(FleetSpec(layout, len(orders), seed=seed, wind=field, build=build)) as fleet:
         results = fly_routes(fleet, orders, on_route_done)
         telemetry = fleet.telemetry()
         events = list(fleet.state.events)
@@ -277,27 +282,26 @@ def campaign_segment_energy(config_path: Path | str | None = None, *, winds=None
 
 def hover_endurance(*, payload_g: float = 0.0, initial_voltage: float = 4.15,
                     cutoff_v: float = 3.0, seed: int = 0, max_s: float = 1800.0,
-                    build: str | None = None, nominal: bool = False,
+                    build: str | None = None, nominal: bool = False, cell: Path | None = None,
                     progress: Callable[[int, int, float], None] | None = None) -> dict:
     """Take off and hover until the loaded terminal voltage falls to ``cutoff_v``.
 
     ``progress`` is told, each simulated second, how far the voltage has fallen towards the
     cutoff (mV fallen, mV to fall in all) and the seconds flown.
 
-    ``build`` names the drone (``assets/drones/builds.toml``; default: its default build).
-    ``nominal`` flies the nominal drone instead of the one ``seed`` draws: no motor spread and
-    a new cell of the build's nominal capacity and resistance."""
+    ``build`` names the drone (``assets/drones/builds.toml``; default: its default build), ``cell``
+    a cell parameter file it carries instead of its own. ``nominal`` flies the nominal drone
+    instead of the one ``seed`` draws: no motor spread and a new cell of the build's nominal capacity and resistance."""
     import dataclasses
 
     from epds.core.cell import load_cell_params
-    from epds.core.drone import load_build
     from epds.core.flight_plan import load_plan_settings
     from skysim.vehicle.motors import MotorSpread
 
     layout = load_layout()
     plan = dataclasses.replace(load_plan_settings(), hover_s=max_s)
     src = layout.edges[0].a
-    drone = load_build(build)
+    drone = with_cell(load_build(build), cell)
     exact = {}
     if nominal:
         exact = {"motor_spread": MotorSpread.none(),
@@ -317,6 +321,7 @@ def hover_endurance(*, payload_g: float = 0.0, initial_voltage: float = 4.15,
     hover = table["phase"] == "hover"
     current = table["current_a"][hover]
     return {
+        "build": drone.name, "cell": drone.cell,
         "payload_g": payload_g, "initial_voltage_v": initial_voltage, "cutoff_v": cutoff_v,
         "endurance_s": round(endurance, 1), "endurance_min": round(endurance / 60.0, 2),
         "hover_current_mean_a": round(float(current.mean()), 3),

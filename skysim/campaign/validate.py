@@ -30,7 +30,7 @@ import numpy as np
 
 from epds.core.atomic import atomic_path, write_json
 from epds.core.cell import load_cell_params, voltage_trace
-from epds.core.drone import load_build
+from epds.core.drone import checked_cell_file, load_build, with_cell
 from epds.core.engines import ProcessEngine
 from epds.core.interrupts import keeping
 from epds.core.logs import airborne_hops, check_log_file, read_csv_text
@@ -133,10 +133,12 @@ def _with_relative_slope(metrics: dict[str, Any]) -> dict[str, Any]:
     return metrics
 
 
-def _hover_results(path: Path, settings: dict[str, Any], plot_dir: Path | None) -> list[dict[str, Any]]:
-    """Every motor test of a combined hover CSV: its cell under the current of its command."""
+def _hover_results(path: Path, settings: dict[str, Any], plot_dir: Path | None,
+                   cell_file: Path | None) -> list[dict[str, Any]]:
+    """Every motor test of a combined hover CSV: its cell (``cell_file`` where given) under the
+    current of its command."""
     priors = load_priors()
-    build = load_build(priors["hover_build"])
+    build = with_cell(load_build(priors["hover_build"]), cell_file)
     power = build_power(build)
     cell = load_cell_params(build.cell_path()).without_spread()
     results = []
@@ -145,8 +147,8 @@ def _hover_results(path: Path, settings: dict[str, Any], plot_dir: Path | None) 
             continue
         name = f"{path.name}:{log.name}"
         if has_unlogged_load_change(log, priors["unlogged_load_step_v"]):
-            results.append({"log": name, "kind": "cf21_hover", "build": build.name, "outcome": "skipped",
-                            "detail": "unlogged load change under a constant thrust command"})
+            results.append({"log": name, "kind": "cf21_hover", "build": build.name, "cell": build.cell,
+                            "outcome": "skipped", "detail": "unlogged load change under a constant thrust command"})
             continue
         trace: Trace = hover_trace(log, power)
         sim = voltage_trace(cell, trace.current_a, trace.period_s, soc_from_final_rest(cell, trace))
@@ -157,7 +159,7 @@ def _hover_results(path: Path, settings: dict[str, Any], plot_dir: Path | None) 
         metrics = _with_relative_slope(compare_vbat(log.vbat, sim, on, off, settings, loaded_until))
         window = window_samples(settings["jump_window_s"])
         load_a = float(np.median(trace.current_a[max(loaded_until - window, on):loaded_until]))
-        result = {"log": name, "kind": "cf21_hover", "build": build.name, "outcome": "ok",
+        result = {"log": name, "kind": "cf21_hover", "build": build.name, "cell": build.cell, "outcome": "ok",
                   "detail": "cell under the commanded thrust's current (no positions logged)", **_rounded(metrics),
                   "load_current_a": round(load_a, 4)}
         if result.get("real_jump_v") is not None:
@@ -169,14 +171,16 @@ def _hover_results(path: Path, settings: dict[str, Any], plot_dir: Path | None) 
     return results
 
 
-def _flight_result(found: FoundLog, settings: dict[str, Any], plot_dir: Path | None) -> list[dict[str, Any]]:
-    """A CF2.0 flight or a mission log, flown with its build: one result per hop where the log
-    lands, stops its motors and takes off again (:func:`hops`)."""
+def _flight_result(found: FoundLog, settings: dict[str, Any], plot_dir: Path | None,
+                   cell_file: Path | None) -> list[dict[str, Any]]:
+    """A CF2.0 flight or a mission log, flown with its build (its cell ``cell_file`` where given):
+    one result per hop where the log lands, stops its motors and takes off again (:func:`hops`)."""
     priors = load_priors()
     if found.kind == "cf20_flight":
         build, flight = resolve_build("cf20"), read_log(found.path, dt=priors["cf20"]["log_period_s"])
     else:
         build, flight = load_build(settings["mission_build"]), read_log(found.path)
+    build = with_cell(build, cell_file)
     parts = hops(flight)
     return [_hop_result(found, part, build, settings, plot_dir,
                         str(found.path) if len(parts) == 1 else f"{found.path} [hop {k + 1} of {len(parts)}]")
@@ -205,7 +209,7 @@ def _hop_result(found: FoundLog, flight: LoggedFlight, build, settings: dict[str
                 name: str) -> dict[str, Any]:
     replay = replay_flight(flight, build)
     phases = replay.phases
-    result: dict[str, Any] = {"log": name, "kind": found.kind, "build": build.name,
+    result: dict[str, Any] = {"log": name, "kind": found.kind, "build": build.name, "cell": build.cell,
                               "outcome": replay.outcome, "detail": replay.detail,
                               "motor_on_s": round(float(flight.times[phases.motor_on]), 2),
                               "motor_off_s": None if phases.motor_off is None
@@ -248,21 +252,22 @@ def _plot(plot_dir: Path, name: str, times: np.ndarray, real: np.ndarray, sim: n
     return path
 
 
-def _one(args: tuple[FoundLog, dict[str, Any], Path | None]) -> list[dict[str, Any]]:
+def _one(args: tuple[FoundLog, dict[str, Any], Path | None, Path | None]) -> list[dict[str, Any]]:
     """The results of one log file; a log that cannot be replayed is one refused result."""
-    found, settings, plot_dir = args
+    found, settings, plot_dir, cell_file = args
     if found.refusal is not None:
         return [_refused(found, found.refusal)]
     try:
         if found.kind == "cf21_hover":
-            return _hover_results(found.path, settings, plot_dir)
-        return _flight_result(found, settings, plot_dir)
+            return _hover_results(found.path, settings, plot_dir, cell_file)
+        return _flight_result(found, settings, plot_dir, cell_file)
     except ConfigError as exc:
         return [_refused(found, str(exc))]
 
 
 def _refused(found: FoundLog, reason: str) -> dict[str, Any]:
-    return {"log": str(found.path), "kind": found.kind, "build": None, "outcome": REFUSED, "detail": reason}
+    return {"log": str(found.path), "kind": found.kind, "build": None, "cell": None, "outcome": REFUSED,
+            "detail": reason}
 
 
 REFERENCE_BUILDS = ("cf21_paper", "cf21_bare")
@@ -270,9 +275,10 @@ REFERENCE_BUILDS = ("cf21_paper", "cf21_bare")
 Crazyflie 2.1 of the hover tests."""
 
 
-def reference_takeoff(settings: dict[str, Any], build_name: str = "cf21_paper") -> dict[str, Any]:
-    """A healthy CF2.1 cell (the build's nominal cell, rested at 4.15 V) taking off, hovering
-    and landing in the simulator: its hover current, loaded sag and motor-off jump."""
+def reference_takeoff(settings: dict[str, Any], build_name: str = "cf21_paper",
+                      cell_file: Path | None = None) -> dict[str, Any]:
+    """A healthy CF2.1 cell (the build's nominal cell, or ``cell_file``'s, rested at 4.15 V) taking
+    off, hovering and landing in the simulator: its hover current, loaded sag and motor-off jump."""
     period = TELEMETRY_PERIOD_S
     rest, climb, down = 1.0, 2.0, 2.0
     times = np.arange(0.0, rest + climb + REFERENCE_HOVER_S + down + 2.0 + 1e-9, period)
@@ -281,14 +287,15 @@ def reference_takeoff(settings: dict[str, Any], build_name: str = "cf21_paper") 
                                                                      REFERENCE_HOVER_M, 0.0])
     flight = LoggedFlight(times, np.column_stack([np.zeros_like(z), np.zeros_like(z), z]), None,
                           "reference take-off")
-    replay = replay_flight(flight, load_build(build_name), initial_voltage=REFERENCE_START_V)
+    build = with_cell(load_build(build_name), cell_file)
+    replay = replay_flight(flight, build, initial_voltage=REFERENCE_START_V)
     vbat = replay.sim_vbat
     on = int(np.argmax(replay.sim_current_a > 1.0))
     loaded = np.flatnonzero(replay.sim_current_a > 1.0)
     off = int(loaded[-1]) + 1 if loaded.size else None
     metrics = compare_vbat(vbat, vbat, on, off, settings)
     hover = (flight.times > 3.0 + 2.0) & (flight.times < 3.0 + REFERENCE_HOVER_S)
-    return {"build": build_name, "start_v": REFERENCE_START_V, "outcome": replay.outcome,
+    return {"build": build_name, "cell": build.cell, "start_v": REFERENCE_START_V, "outcome": replay.outcome,
             "hover_current_a": round(float(np.mean(replay.sim_current_a[hover])), 4),
             "sag_v": metrics["sim_sag_v"], "jump_v": metrics["sim_jump_v"],
             "slope_v_per_s": metrics["sim_slope_v_per_s"]}
@@ -350,23 +357,26 @@ def check_targets(summary: dict[str, Any], references: dict[str, dict[str, Any]]
 
 
 def validate(data: str | Path, out: str | Path | None = None, *, jobs: int | None = None,
-             progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
+             progress: Callable[[int, int], None] | None = None, cell: str | Path | None = None) -> dict[str, Any]:
     """Replay every log under ``data``; with ``out`` (an output folder, :class:`OutputFolder`),
     write a PNG per log, ``metrics.json`` and ``report.md`` there, each atomically. Returns the
-    metrics. ``progress`` is told the logs replayed and their total, first with none replayed."""
+    metrics. ``progress`` is told the logs replayed and their total, first with none replayed.
+    ``cell``, a cell parameter file, replaces every build's cell (the hover tests', the CF2.0
+    flights', the missions' and the reference take-offs'); their airframes and decks stay."""
     settings = load_validation_settings()
+    cell_file = None if cell is None else checked_cell_file(cell)
     found, skipped = find_logs(Path(data))
     if out is None:
-        return _validate(data, found, skipped, settings, None, jobs, progress)
+        return _validate(data, found, skipped, settings, None, jobs, progress, cell_file)
     with OutputFolder(out, "skysim validate"):
-        return _validate(data, found, skipped, settings, Path(out), jobs, progress)
+        return _validate(data, found, skipped, settings, Path(out), jobs, progress, cell_file)
 
 
 def _validate(data: str | Path, found: list[FoundLog], skipped: list[str], settings: dict[str, Any],
               out: Path | None, jobs: int | None,
-              progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
+              progress: Callable[[int, int], None] | None = None, cell_file: Path | None = None) -> dict[str, Any]:
     plot_dir = None if out is None else out / "plots"
-    tasks = [(f, settings, plot_dir) for f in found]
+    tasks = [(f, settings, plot_dir, cell_file) for f in found]
     workers = max(1, min(jobs or os.cpu_count() or 1, len(tasks)))
     tell = progress or (lambda _done, _total: None)
     batches: list = []
@@ -391,9 +401,10 @@ def _validate(data: str | Path, found: list[FoundLog], skipped: list[str], setti
         raise ConfigError(results[0]["detail"] if len(results) == 1 else
                           f"none of the {len(results)} logs under {data} can be replayed; the first, "
                           f"{results[0]['log']}: {results[0]['detail']}")
-    references = {name: reference_takeoff(settings, name) for name in REFERENCE_BUILDS}
+    references = {name: reference_takeoff(settings, name, cell_file) for name in REFERENCE_BUILDS}
     summary = summarise(results)
-    report = {"data": str(data), "logs": results, "skipped": skipped, "summary": summary,
+    report = {"data": str(data), "cell": None if cell_file is None else str(cell_file), "logs": results,
+              "skipped": skipped, "summary": summary,
               "reference_takeoff": references, "targets": check_targets(summary, references, settings["targets"])}
     if out is not None:
         report["report"] = str(write_report(out / "report.md", report))
@@ -410,14 +421,16 @@ def _cell(value: Any) -> str:
 def write_report(path: Path, report: dict[str, Any]) -> Path:
     """The validation as Markdown: targets, medians per format, one row per log."""
     lines = ["# Simulated against real battery logs", "",
-             f"Data: `{report['data']}`; command: `skysim validate --data {report['data']}`.", "",
+             f"Data: `{report['data']}`; command: `skysim validate --data {report['data']}"
+             + ("" if report["cell"] is None else f" --cell {report['cell']}") + "`.", "",
              "## Figures and targets (nothing is tuned to a target)", "",
              "| figure | measured | target | status |", "|---|---|---|---|"]
     lines += [f"| {t['figure']} | {_cell(t['value'])} | {t['target']} | {t['status']} |" for t in report["targets"]]
     lines.append("")
     for ref in report["reference_takeoff"].values():
-        lines.append(f"Reference take-off: build {ref['build']}, nominal cell rested at {ref['start_v']} V, hover at "
-                     f"{REFERENCE_HOVER_M} m drawing {_cell(ref['hover_current_a'])} A, outcome {ref['outcome']}: sag "
+        lines.append(f"Reference take-off: build {ref['build']}, nominal cell {ref['cell']} rested at "
+                     f"{ref['start_v']} V, hover at {REFERENCE_HOVER_M} m drawing {_cell(ref['hover_current_a'])} A, "
+                     f"outcome {ref['outcome']}: sag "
                      f"{_cell(ref['sag_v'])} V, motor-off jump {_cell(ref['jump_v'])} V.")
     lines += ["", "## Medians per log format", "",
               "| format | logs | ok | crash | refused | " + " | ".join(METRICS) + " |",

@@ -7,7 +7,7 @@ import time
 from pathlib import Path
 
 from epds.core.file_io import json_text
-from epds.core.commands import add_force, add_json, add_out, add_quiet
+from epds.core.commands import add_cell, add_force, add_json, add_out, add_quiet
 from epds.core.figures import add_format_option
 from epds.core.progress import ProgressBar
 from skysim.operation import approaches_help, scenario_bench
@@ -23,6 +23,7 @@ def register(subparsers) -> None:
                      help=f"approach to fly: {approaches_help()}; the oracle regime needs the replay "
                           "(epds simulate) (default: the scenario's first)")
     run.add_argument("--compare", action="store_true", help="fly every approach the scenario lists")
+    add_cell(run, "the scenario's drones (and plan with its capacity)")
     add_recording_options(run, "the approach flown", note="with --compare one file per approach, "
                           "NAME_<approach>.rrd, all one application in the viewer")
     add_out(run, "output folder (default runs/<scenario name>)")
@@ -47,7 +48,7 @@ def _run(args) -> int:
     from skysim.operation.scenario import approaches_to_fly, load_scenario
 
     start = time.perf_counter()
-    scenario = load_scenario(args.scenario)
+    scenario = load_scenario(args.scenario).with_cell_file(args.cell)
     approaches = approaches_to_fly(scenario, args.approach, args.compare)
     out = args.out or Path("runs") / scenario.name
     target = recording_target(args)

@@ -69,7 +69,8 @@ class ApproachRun:
 
 def scenario_settings(scenario: Scenario) -> SimulationSettings:
     """The scheduler's settings with the scenario's values in place."""
-    base = load_settings(resolve(scenario.simulation_config) if scenario.simulation_config else None)
+    base = load_settings(resolve(scenario.simulation_config) if scenario.simulation_config else None,
+                         cell=scenario.cell)
     return base.with_values(drones=scenario.drones, speed_mps=scenario.speed_mps,
                             charge_time_scale=scenario.charge_time_scale, seed=scenario.seed,
                             prediction_share=scenario.prediction_share,
@@ -127,7 +128,7 @@ def fly_approach(scenario: Scenario, approach_name: str, *, layout: CityLayout |
     wind = wind_from_spec(scenario.wind, layout.bounds(), scenario.seed, buildings=layout.buildings.values())
     started = time.perf_counter()
     with Fleet(FleetSpec(layout, len(requests), seed=scenario.seed, wind=wind, cell_seed=scenario.cell_seed,
-                         charge_time_scale=scenario.charge_time_scale)) as fleet:
+                         charge_time_scale=scenario.charge_time_scale, build=settings.build)) as fleet:
         backend = (PhysicsBackend(fleet, {r.id: r.source for r in requests}, speed_mps=scenario.speed_mps)
                    if watch is None else _WatchedBackend(fleet, requests, speed_mps=scenario.speed_mps, watch=watch))
         result = simulate(network, requests, approach_name=approach_name, settings=settings, backend=backend,

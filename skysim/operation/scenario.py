@@ -13,7 +13,7 @@ See ``configs/scenarios/demo.toml`` for every field with its meaning.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from epds.composition.approaches import (
@@ -25,6 +25,7 @@ from epds.composition.approaches import (
 )
 from epds.core.charging import load_charging
 from epds.core.config import Field, check_section, check_sections, field_values, read_section, read_toml, setting, spec_of
+from epds.core.drone import checked_cell_file
 from epds.core.errors import ConfigError, RouteError
 from epds.core.flight_plan import load_plan_settings
 from epds.core.layout import CityLayout, load_layout
@@ -103,14 +104,23 @@ class Scenario(ScenarioSection, DronesSection, RequestGenerator):
 
     requests: tuple[ER, ...]
     source: str
+    cell: str | None = None
+    """A cell parameter file the drones carry instead of their build's (``skysim run --cell``,
+    :meth:`with_cell_file`); not read from the scenario file."""
+
+    def with_cell_file(self, path: str | Path | None) -> Scenario:
+        """The scenario flown with the cell parameter file ``path`` (checked now); None keeps the build's."""
+        return self if path is None else replace(self, cell=str(checked_cell_file(path)))
 
     def describe(self) -> dict:
-        """The scenario as plain values (for summaries and reports)."""
-        return {"name": self.name, "city": self.city, "wind": self.wind, "drones": self.drones,
-                "speed_mps": self.speed_mps, "charge_time_scale": self.charge_time_scale, "seed": self.seed,
-                "cell_seed": self.cell_seed, "prediction_share": self.prediction_share,
-                "approaches": list(self.approaches), "dataset": self.dataset, "model": self.model or None,
-                "requests": "listed" if self.requests else "generated", "source": self.source}
+        """The scenario as plain values (for summaries and reports); the cell file only where one
+        was given, so that a scenario of the build's own cell describes itself as before."""
+        described = {"name": self.name, "city": self.city, "wind": self.wind, "drones": self.drones,
+                     "speed_mps": self.speed_mps, "charge_time_scale": self.charge_time_scale, "seed": self.seed,
+                     "cell_seed": self.cell_seed, "prediction_share": self.prediction_share,
+                     "approaches": list(self.approaches), "dataset": self.dataset, "model": self.model or None,
+                     "requests": "listed" if self.requests else "generated", "source": self.source}
+        return described if self.cell is None else {**described, "cell": self.cell}
 
 
 SCENARIO_FOLDER = ("configs", "scenarios")
