@@ -237,7 +237,7 @@ class Node:
 
     def free_after_all(self) -> list[float | None]:
         """Each pad's time free after all its reservations (None while that end is unknown)."""
-        return [timeline[-1].end_s if timeline else FREE_SINCE_START for timeline in self.status]
+        return [self.pad_free_from(pad) for pad in range(self.pad_count)]
 
     def appended(self, stays: Sequence[tuple[int, Interval]]) -> Node:
         """A new node with each ``(pad, interval)`` of ``stays`` last on its pad, in order: the

@@ -158,15 +158,21 @@ class PadProblem(Problem):
         landed = arrival_s + stop.wait_s
         return landed if stop.node == self.dst else landed + stop.stay_s
 
-    def walk(self, path: list[str]) -> list[Stop]:
-        """The stops along ``path`` as the search chose them, replayed from the departure."""
+    def walk(self, path: Sequence[str], bound_s: float = math.inf) -> list[Stop] | None:
+        """The stops along ``path`` as :meth:`landing` takes each pad, replayed from the
+        departure; None where some stop never lands, or where the drone is ready later than
+        ``bound_s`` after departure somewhere along it."""
         stops, elapsed = [], 0.0
         segments = self.segments()
         for u, v in zip(path, path[1:]):
             flight, recharge = segments[u, v]
             stop = self.stop(v, elapsed + flight, recharge)
+            if stop is None:
+                return None
             stops.append(stop)
             elapsed = self.ready_s(stop, elapsed + flight)
+            if elapsed > bound_s:
+                return None
         return stops
 
     def segments(self) -> dict[tuple[str, str], tuple[float, float]]:
@@ -175,32 +181,23 @@ class PadProblem(Problem):
         return self.network.memo(key, lambda: {(u, v): (f, r) for u, rows in self.costs.items()
                                                for v, f, r in rows})
 
-    def meets_bound(self, path: Sequence[str], bound_s: float) -> bool:
-        """Whether ``path`` (from the source to the destination, through no avoided node, on
-        usable segments) lands at the destination no later than ``bound_s`` after departure,
-        taking each pad as :meth:`landing` does. No path lands before the free time to go, so
-        a path that meets it is a fastest one and the search could find none faster."""
+    def kept_stops(self, path: Sequence[str], bound_s: float) -> list[Stop] | None:
+        """The stops of ``path`` (from the source to the destination, through no avoided node, on
+        usable segments) where it lands at the destination no later than ``bound_s`` after
+        departure, else None. No path lands before the free time to go, so a path that meets
+        it is a fastest one and the search could find none faster. Its free time (flights and
+        recharges) is checked first, without a landing."""
         if len(path) < 2 or path[0] != self.src or path[-1] != self.dst or any(n in self.avoid for n in path):
-            return False
-        segments = self.segments()
-        legs = [segments.get(leg) for leg in zip(path, path[1:])]
+            return None
+        legs = [self.segments().get(leg) for leg in zip(path, path[1:])]
         if None in legs or sum(f + r for f, r in legs[:-1]) + legs[-1][0] > bound_s:
-            return False
-        elapsed = 0.0
-        for v, (flight, recharge) in zip(path[1:], legs):
-            landed = self.landing(v, elapsed + flight, recharge)
-            if landed is None:
-                return False
-            _, _, stay, wait = landed
-            elapsed += flight + wait + (0.0 if v == self.dst else stay)
-            if elapsed > bound_s:
-                return False
-        return True
+            return None
+        return self.walk(path, bound_s)
 
     def result(self, path: list[str] | tuple[str, ...], compute_s: float, algorithm: str,
                stops: list[Stop] | None = None) -> PadAwarePlan:
         """The plan of ``path``; its ``stops`` as the search landed them, else walked again."""
-        stops = self.walk(list(path)) if stops is None else stops
+        stops = self.walk(path) if stops is None else stops
         waits = {stop.node: stop.wait_s for stop in stops}
         plain = evaluate_path(self.network, path, speed=self.speed, recharge_rate=self.recharge_rate,
                               payload_g=self.payload_g, wait_at=lambda node, _arrival: waits[node],
@@ -227,8 +224,9 @@ def plan(network: SkywayNetwork, src: str, dst: str, *, speed: float, recharge_r
                          nodes={} if nodes is None else nodes, recharge_at_destination=recharge_at_destination,
                          promised={} if promised is None else promised, avoid=avoid)
     to_go = free_time_to_go(problem)
-    if incumbent is not None and problem.meets_bound(incumbent, to_go(src) + BOUND_TOLERANCE_S):
-        return problem.result(incumbent, time.perf_counter() - started, algorithm)
+    kept = None if incumbent is None else problem.kept_stops(incumbent, to_go(src) + BOUND_TOLERANCE_S)
+    if kept is not None:
+        return problem.result(incumbent, time.perf_counter() - started, algorithm, kept)
     if not problem.destination_lands(to_go(src)):
         raise problem.unreachable()
     return lazy_search(problem, to_go, algorithm, started)

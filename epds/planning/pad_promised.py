@@ -92,11 +92,13 @@ class PromisedStays:
         for node_id, node in list(self.nodes.items()):
             status = []
             for timeline in node.status:
-                current = tuple(i for i in timeline if i.end_s is None or i.end_s >= now_s)
+                current = []
                 for interval in timeline:
                     if interval.end_s is not None and interval.end_s < now_s:
                         self._forget(interval.drone, node_id)
-                status.append(current)
+                    else:
+                        current.append(interval)
+                status.append(tuple(current))
                 kept += len(current)
             self.nodes[node_id] = replace(node, status=tuple(status))
         self._added, self._kept = 0, kept
